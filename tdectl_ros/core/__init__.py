@@ -8,9 +8,10 @@ the validated configuration.  Nothing here imports ROS.
 """
 
 from .build import build_controller, build_disturbance, build_model, build_reference
-from .config import Config, load_config, load_params_file, param_table
+from .config import Config, load_config, load_params_file, node_params, param_table
 from .controllers.base import Controller, DIAGNOSTIC_SIGNALS, StepResult
 from .errors import ConfigError, CoreError, ShapeError
+from .laws import get_law, law_params, LAW_NAMES, LAWS, LawSpec
 from .metrics import compute_metrics, format_table, Metrics
 from .model import RobotModel, TwoLinkArm
 from .saturation import TorqueLimits
@@ -18,9 +19,10 @@ from .simulate import Plant, SimResult, simulate, simulate_batch
 from .stability import check_lemma1, Lemma1Report, workspace_grid
 
 __all__ = [
-    'Config', 'ConfigError', 'Controller', 'CoreError', 'DIAGNOSTIC_SIGNALS', 'Lemma1Report',
+    'Config', 'ConfigError', 'Controller', 'CoreError', 'DIAGNOSTIC_SIGNALS', 'LAWS',
+    'LAW_NAMES', 'LawSpec', 'Lemma1Report',
     'Metrics', 'Plant', 'RobotModel', 'ShapeError', 'SimResult', 'StepResult', 'TorqueLimits',
     'TwoLinkArm', 'build_controller', 'build_disturbance', 'build_model', 'build_reference',
-    'check_lemma1', 'compute_metrics', 'format_table', 'load_config', 'load_params_file',
-    'param_table', 'simulate', 'simulate_batch', 'workspace_grid',
+    'check_lemma1', 'compute_metrics', 'format_table', 'get_law', 'law_params', 'load_config',
+    'load_params_file', 'node_params', 'param_table', 'simulate', 'simulate_batch', 'workspace_grid',
 ]

@@ -6,17 +6,14 @@ import numpy as np
 
 from .config import Config
 from .controllers.base import Controller
-from .controllers.baselines import (ClassicTDC, ModelBackstepping, ModelBacksteppingParams,
-                                    PDController, PDParams, TDCParams)
-from .controllers.proposed import BacksteppingParams, BacksteppingTDE, baseline_params
 from .errors import ConfigError
+from .laws import get_law
 from .model import RobotModel, TwoLinkArm
 from .reference import (ConstantReference, Disturbance, NoDisturbance,
                         paper_experiment_disturbance, paper_simulation_disturbance, Reference,
                         SinusoidReference, StepReference)
 
-__all__ = ['build_model', 'build_reference', 'build_disturbance', 'build_controller',
-           'law_params']
+__all__ = ['build_model', 'build_reference', 'build_disturbance', 'build_controller']
 
 
 def build_model(cfg: Config) -> RobotModel:
@@ -61,28 +58,6 @@ def build_disturbance(cfg: Config) -> Disturbance:
     return paper_simulation_disturbance(as_printed=d.type.endswith('as_printed'), scale=d.scale)
 
 
-def law_params(cfg: Config):
-    """Build the parameter dataclass of ``cfg.law`` (per-joint values as ``(n,)`` arrays)."""
-    g, o = cfg.gains, cfg.options
-    if cfg.law in ('proposed', 'tde_backstepping', 'aux_backstepping'):
-        p = BacksteppingParams(
-            mbar=g.mbar, k1=g.k1, k2=g.k2, p1=g.p1, p2=g.p2, j=g.j, beta=g.beta, mu=g.mu,
-            sigma=g.sigma, theta0=g.theta0, compensation=o.compensation, observer=o.observer,
-            aux_system=o.aux_system, adaptive=o.adaptive, velocity_source=o.velocity_source,
-            accel_filter_hz=o.accel_filter_hz, integration=o.integration,
-            u_prev_source=o.u_prev)
-        return baseline_params(p, cfg.law)
-    if cfg.law == 'tdc':
-        return TDCParams(mbar=g.mbar, kp=g.kp, kd=g.kd, velocity_source=o.velocity_source,
-                         accel_filter_hz=o.accel_filter_hz, u_prev_source=o.u_prev)
-    if cfg.law == 'pd':
-        return PDParams(kp=g.kp, kd=g.kd, gravity_compensation=o.gravity_compensation,
-                        velocity_source=o.velocity_source)
-    return ModelBacksteppingParams(k1=g.k1, k2=g.k2, p1=g.p1, p2=g.p2, sigma=g.sigma,
-                                   gamma=g.gamma, beta=g.beta, rho0=g.rho0,
-                                   velocity_source=o.velocity_source)
-
-
 def _stack_params(params: Sequence):
     """Stack parameter dataclasses of one law into ``(B, n)`` / ``(B, 1)`` arrays."""
     first = params[0]
@@ -112,26 +87,20 @@ def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
     ``len(batch)`` closed loops at once with per-member gains; ``cfg`` is then
     only used for the law, limits and period.
     """
+    spec = get_law(cfg.law)
     ref = build_reference(cfg) if reference is None else reference
     limits = cfg.torque_limits
     if batch is None:
-        params = law_params(cfg)
+        params = spec.params(cfg)
         b = None
     else:
         if any(c.law != cfg.law for c in batch):
             raise ConfigError('law: every member of a batch must use the same law')
-        params = _stack_params([law_params(c) for c in batch])
+        params = _stack_params([spec.params(c) for c in batch])
         b = len(batch)
-    if cfg.law in ('proposed', 'tde_backstepping', 'aux_backstepping'):
-        ctrl: Controller = BacksteppingTDE(params, ref, limits, cfg.control_period, batch=b)
-        ctrl.name = cfg.law
-        return ctrl
-    if cfg.law == 'tdc':
-        return ClassicTDC(params, ref, limits, cfg.control_period, batch=b)
-    needs_model = cfg.law == 'model_backstepping' or cfg.options.gravity_compensation
-    if needs_model and model is None:
-        model = build_model(cfg)
-    if cfg.law == 'pd':
-        return PDController(params, ref, limits, cfg.control_period, model=model, batch=b)
-    assert model is not None
-    return ModelBackstepping(params, ref, limits, cfg.control_period, model=model, batch=b)
+    kwargs = {}
+    if spec.needs_model(cfg):
+        kwargs['model'] = build_model(cfg) if model is None else model
+    ctrl = spec.controller(params, ref, limits, cfg.control_period, batch=b, **kwargs)
+    ctrl.name = spec.name
+    return ctrl

@@ -43,7 +43,7 @@ Baselines, all the same class with parts switched off:
   without the ``|Mbar^-1|^2 |dtau|^2`` term, no observer, no adaptive term.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
@@ -207,15 +207,3 @@ class BacksteppingTDE(Controller):
             diag['theta_hat'] = theta
         return self._result(tau, u, diag)      # absent entries are reported as NaN
 
-
-def baseline_params(params: BacksteppingParams, law: str) -> BacksteppingParams:
-    """Switch parts of the proposed law off to obtain a named baseline."""
-    if law == 'proposed':
-        return params
-    if law == 'tde_backstepping':
-        return replace(params, observer=False, aux_system='off', adaptive=False,
-                       compensation='none')
-    if law == 'aux_backstepping':
-        return replace(params, observer=False, aux_system='no_norm_term', adaptive=False,
-                       compensation='none')
-    raise ConfigError(f'law: {law!r} is not a TDE backstepping law')
