@@ -42,7 +42,7 @@ def main(argv=None) -> int:
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
     from tdectl_ros.analysis.bag import read_bag
-    from tdectl_ros.state_layout import joint_label, signal_label, STATE_SIGNALS
+    from tdectl_ros.wire import joint_label, signal_label, STATE_SIGNALS
 
     topics = ['/joint_states', '/effort_controller/commands', '/tde_controller/state']
     out = Path(tempfile.mkdtemp(prefix='bench_rec_'))

@@ -29,8 +29,8 @@ def run_demo(args) -> int:
 
     def make_recorder(context):
         node = RecorderNode(context=context, parameter_overrides=[
-            Parameter('output_dir', value=str(args.output)),
-            Parameter('discovery_period', value=0.05)])
+            Parameter('recorder.output_dir', value=str(args.output)),
+            Parameter('recorder.discovery_period', value=0.05)])
         holder['recorder'] = node
         return node
 

@@ -9,7 +9,7 @@ SQLite storage) with rosbags, and decodes
 * ``/effort_controller/commands`` (``std_msgs/Float64MultiArray``) into
   :class:`Commands`;
 * ``/tde_controller/state`` (``std_msgs/Float64MultiArray``, layout in
-  :mod:`tdectl_ros.state_layout`) into :class:`ControllerState`, a
+  :mod:`tdectl_ros.wire`) into :class:`ControllerState`, a
   ``(K, signals, joints)`` array addressed by the labels the bag carries;
 * ``/diagnostics`` and ``/clock``.
 
@@ -36,7 +36,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from . import _cdr
-from ..state_layout import parse_labels
+from .. import wire
+from ..wire import parse_labels
 
 __all__ = [
     'Bag', 'BagError', 'CLOCK_TOPIC', 'COMMAND_TOPIC', 'Commands', 'ControllerState',
@@ -44,16 +45,16 @@ __all__ = [
     'TopicInfo', 'read_bag', 'recover_bag', 'scan_mcap', 'typestore',
 ]
 
-JOINT_STATE_TOPIC = '/joint_states'
-COMMAND_TOPIC = '/effort_controller/commands'
-STATE_TOPIC = '/tde_controller/state'
-DIAGNOSTICS_TOPIC = '/diagnostics'
-CLOCK_TOPIC = '/clock'
+JOINT_STATE_TOPIC = wire.JOINT_STATES_TOPIC
+COMMAND_TOPIC = wire.COMMAND_TOPIC
+STATE_TOPIC = wire.STATE_TOPIC
+DIAGNOSTICS_TOPIC = wire.DIAGNOSTICS_TOPIC
+CLOCK_TOPIC = wire.CLOCK_TOPIC
 
-JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
-MULTIARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
-DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
-CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+JOINT_STATE_TYPE = wire.JOINT_STATE_TYPE
+MULTIARRAY_TYPE = wire.MULTIARRAY_TYPE
+DIAGNOSTICS_TYPE = wire.DIAGNOSTICS_TYPE
+CLOCK_TYPE = wire.CLOCK_TYPE
 
 
 class BagError(ValueError):
@@ -231,8 +232,9 @@ def _joint_states(log_ns: np.ndarray, raws: List[bytes], vectorised: bool) -> Jo
 
 
 def _layout_key(labels: Tuple[str, ...]) -> Tuple[str, ...]:
-    """Labels with a lock-step command's per-message ``stamp_ns=<stamp>`` tag folded."""
-    return tuple('stamp_ns=' if lbl.startswith('stamp_ns=') else lbl for lbl in labels)
+    """Labels with a command's per-message ``stamp_ns=<stamp>;seq=<n>`` tag folded."""
+    return tuple('stamp_ns=' if wire.parse_command_label(lbl) is not None else lbl
+                 for lbl in labels)
 
 
 def _multiarrays(raws: List[bytes], vectorised: bool):

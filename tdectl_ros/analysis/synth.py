@@ -21,7 +21,7 @@ import numpy as np
 
 from . import _cdr
 from .bag import CLOCK_TOPIC, COMMAND_TOPIC, JOINT_STATE_TOPIC, STATE_TOPIC, typestore
-from ..state_layout import joint_label, signal_label, STATE_SIGNALS
+from ..wire import joint_label, signal_label, STATE_SIGNALS
 
 __all__ = ['state_matrix', 'write_sim_bag']
 
@@ -31,7 +31,7 @@ def state_matrix(result, t0: float = 0.0) -> np.ndarray:
     Return the ``~/state`` rows of a single-run :class:`SimResult`.
 
     Shape ``(K, len(STATE_SIGNALS), n)``; row order as in
-    :data:`tdectl_ros.state_layout.STATE_SIGNALS`; row ``stamp`` is
+    :data:`tdectl_ros.wire.STATE_SIGNALS`; row ``stamp`` is
     ``t0 + t_k``, s.
     """
     K, n = result.q.shape

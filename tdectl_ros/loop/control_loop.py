@@ -493,10 +493,9 @@ class ControlLoop:
         if s.external_fault is not None:
             return self._safe(s.external_fault)
         if latest is s.stepped:
-            if sample_mode:
+            if sample_mode or s.last_u is None:
                 return Action(ActionKind.NONE, 'no new sample', self.safe_u)
             s.counters.held += 1
-            assert s.last_u is not None
             return Action(ActionKind.HOLD, 'no new sample since the last step', s.last_u,
                           s.last_stamp_ns, sample=latest)
         time_ns = s.latest_time_ns
@@ -537,7 +536,8 @@ class ControlLoop:
             s.counters.out_of_order += 1
             s.stepped = sample
             s.stepped_time_ns = time_ns
-            assert s.last_u is not None
+            if s.last_u is None:
+                return Action(ActionKind.NONE, 'sample not after the last step', self.safe_u)
             return Action(ActionKind.HOLD, 'sample not after the last step', s.last_u,
                           s.last_stamp_ns, sample=sample)
         t = law_ns * 1e-9

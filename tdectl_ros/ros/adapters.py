@@ -3,7 +3,9 @@ Output adapters: from the controller's clipped joint torques to what a driver ta
 
 Pure numpy conversions plus thin message builders that import their message
 classes only when called (importing this module needs no ROS).  The
-adapter is chosen by the node parameter ``output.adapter``:
+adapter is chosen by the node parameter ``output.adapter``; there is one
+class per kind (:class:`Float64ArrayAdapter`, :class:`JointStateEffortAdapter`,
+:class:`CartesianForceAdapter`), made by :func:`make_output_adapter`:
 
 ================== ============================== =====================================
 adapter            message                        fits
@@ -73,43 +75,30 @@ zero and the force is what a locked shoulder would see: on hardware the
 shoulder is not locked by this, the user (or a fixture) must hold it.
 """
 
+from abc import ABC, abstractmethod
+import array
 from dataclasses import dataclass
-from typing import Any, Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .convert import ConversionError, JointMap, to_float64_multiarray, to_joint_state_effort
-from ..core.omni import (base_joint_index, BASE_JOINTS, force_from_joint_torque,
-                         joint_to_raw_angles, joint_torque_from_force, raw_to_joint_angles)
+from .convert import ConversionError, JointMap
+from .. import wire
+from ..core.config import Config, OutputConfig
+from ..core.modes import ForceMessage, OutputKind
+from ..core.omni import (base_joint_index, force_from_joint_torque, joint_torque_from_force,
+                         raw_to_joint_angles)
 
 __all__ = [
-    'ADAPTERS', 'FORCE_MESSAGES', 'OUTPUT_PARAM_DEFAULTS', 'OutputConfig', 'ForceCommand',
-    'axes_matrix', 'to_driver_frame', 'from_driver_frame', 'expand_to_base',
-    'base_angles_from_joint_state', 'cartesian_force_command', 'to_wrench_stamped',
-    'to_vector3', 'OutputAdapter', 'fake_omni_common_joint_state',
-    'joint_torque_from_driver_force', 'OMNI_COMMON_NAMES',
+    'CartesianForceAdapter', 'Float64ArrayAdapter', 'ForceCommand', 'ForceMapping',
+    'JointStateEffortAdapter', 'OMNI_COMMON_NAMES', 'OutputAdapter', 'axes_matrix',
+    'base_angles_from_joint_state', 'cartesian_force_command', 'expand_to_base',
+    'fake_omni_common_joint_state', 'from_driver_frame', 'joint_torque_from_driver_force',
+    'make_output_adapter', 'to_driver_frame', 'to_vector3', 'to_wrench_stamped',
 ]
-
-ADAPTERS = ('float64_array', 'joint_state_effort', 'cartesian_force')
-FORCE_MESSAGES = ('wrench_stamped', 'vector3')
 
 #: The six joint names of the omni_common family, in its publishing order.
 OMNI_COMMON_NAMES = ('waist', 'shoulder', 'elbow', 'yaw', 'pitch', 'roll')
-
-_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-
-#: The ``output.*`` node parameters and their defaults.
-OUTPUT_PARAM_DEFAULTS = {
-    'output.adapter': 'float64_array',
-    'output.topic': '/effort_controller/commands',
-    'output.frame_id': '',
-    'output.message': 'wrench_stamped',
-    'output.axes': list(_IDENTITY),
-    'output.max_force': 3.3,
-    'output.force_scale': 1.0,
-    'output.base_joints': list(BASE_JOINTS),
-    'output.raw_angles': False,
-}
 
 
 def axes_matrix(values: Any) -> np.ndarray:
@@ -151,77 +140,50 @@ def from_driver_frame(axes: np.ndarray, vec: Any) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class OutputConfig:
+class ForceMapping:
     """
-    The validated ``output.*`` parameters.
+    The Cartesian-force part of ``output.*``, ready for the math.
 
     Attributes
     ----------
-    adapter : str
-        One of :data:`ADAPTERS`.
-    topic : str
-        Topic the adapter publishes on.
-    frame_id : str
-        Header frame of ``WrenchStamped`` (ignored otherwise).
-    message : str
-        ``cartesian_force`` only: ``wrench_stamped`` or ``vector3``.
     axes : numpy.ndarray, (3, 3)
         Signed permutation from the omni base frame to the driver frame.
     max_force : float
-        Bound on the force magnitude, N, > 0.
+        Bound on the force magnitude, N.
     force_scale : float
-        Wire units per N (1.0: N), > 0.
+        Wire units per N.
     base_joints : tuple of str
         Message names of the waist, shoulder and elbow (for ``J(q)``).
     raw_angles : bool
-        True if the message's base angles are raw OpenHaptics angles
-        (kinisi, sawSensablePhantom) rather than omni_common's.
+        The message carries raw OpenHaptics angles (kinisi, saw).
+    message : ForceMessage
+        ``wrench_stamped`` or ``vector3``.
+    frame_id : str
+        Header frame of ``WrenchStamped``.
 
     """
 
-    adapter: str = 'float64_array'
-    topic: str = '/effort_controller/commands'
-    frame_id: str = ''
-    message: str = 'wrench_stamped'
-    axes: Any = None
+    axes: np.ndarray
     max_force: float = 3.3
     force_scale: float = 1.0
-    base_joints: Tuple[str, ...] = BASE_JOINTS
+    base_joints: Tuple[str, ...] = ('waist', 'shoulder', 'elbow')
     raw_angles: bool = False
-
-    def __post_init__(self) -> None:
-        """Validate every field; errors name the parameter."""
-        if self.adapter not in ADAPTERS:
-            raise ConversionError(f'output.adapter: expected one of {list(ADAPTERS)}, '
-                                  f'got {self.adapter!r}')
-        if self.message not in FORCE_MESSAGES:
-            raise ConversionError(f'output.message: expected one of {list(FORCE_MESSAGES)}, '
-                                  f'got {self.message!r}')
-        axes = axes_matrix(_IDENTITY if self.axes is None else np.ravel(self.axes))
-        object.__setattr__(self, 'axes', axes)
-        for name in ('max_force', 'force_scale'):
-            v = float(getattr(self, name))
-            if not (np.isfinite(v) and v > 0.0):
-                raise ConversionError(f'output.{name}: expected a finite value > 0, got {v!r}')
-            object.__setattr__(self, name, v)
-        base = tuple(self.base_joints)
-        if len(base) != 3 or len(set(base)) != 3 or not all(isinstance(n, str) and n
-                                                            for n in base):
-            raise ConversionError(f'output.base_joints: expected 3 distinct names (waist, '
-                                  f'shoulder, elbow), got {list(base)}')
-        object.__setattr__(self, 'base_joints', base)
+    message: ForceMessage = ForceMessage.WRENCH_STAMPED
+    frame_id: str = ''
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> 'OutputConfig':
-        """Build from flat node parameters (missing ones take :data:`OUTPUT_PARAM_DEFAULTS`)."""
-        p: Dict[str, Any] = dict(OUTPUT_PARAM_DEFAULTS)
-        p.update({k: v for k, v in params.items() if k in OUTPUT_PARAM_DEFAULTS})
-        return cls(adapter=p['output.adapter'], topic=p['output.topic'],
-                   frame_id=p['output.frame_id'], message=p['output.message'],
-                   axes=p['output.axes'], max_force=p['output.max_force'],
-                   force_scale=p['output.force_scale'],
-                   base_joints=tuple(p['output.base_joints']),
-                   raw_angles=bool(p['output.raw_angles']))
+    def from_output(cls, out: OutputConfig) -> 'ForceMapping':
+        """Build from the validated ``output`` section of a :class:`Config`."""
+        return cls(axes=axes_matrix(out.axes), max_force=out.max_force,
+                   force_scale=out.force_scale, base_joints=tuple(out.base_joints),
+                   raw_angles=out.raw_angles, message=ForceMessage(out.message),
+                   frame_id=out.frame_id)
+
+    @classmethod
+    def from_params(cls, params: Any) -> 'ForceMapping':
+        """Build from flat parameters (a parameter file's ``output.*``; others ignored)."""
+        keys = {k: v for k, v in params.items() if k.startswith('output.')}
+        return cls.from_output(Config.from_params(keys).output)
 
 
 def expand_to_base(joints: Sequence[str], tau: Any) -> np.ndarray:
@@ -245,13 +207,13 @@ def expand_to_base(joints: Sequence[str], tau: Any) -> np.ndarray:
 
 
 def base_angles_from_joint_state(msg_names: Sequence[str], positions: Sequence[float],
-                                 cfg: OutputConfig, jmap: Optional[JointMap] = None
+                                 mapping: ForceMapping, jmap: Optional[JointMap] = None
                                  ) -> np.ndarray:
     """
     Return omni_common ``(waist, shoulder, elbow)`` angles from a JointState's fields, rad.
 
-    The three ``cfg.base_joints`` are selected by name; raw OpenHaptics
-    angles (``cfg.raw_angles``) are converted with
+    The three ``mapping.base_joints`` are selected by name; raw OpenHaptics
+    angles (``mapping.raw_angles``) are converted with
     :func:`~tdectl_ros.core.omni.raw_to_joint_angles`.  ``jmap`` (a 3-joint
     map of the base joints, optional) applies signs/offsets first.
 
@@ -261,7 +223,7 @@ def base_angles_from_joint_state(msg_names: Sequence[str], positions: Sequence[f
         If a base joint is missing or a position is not finite.
 
     """
-    bmap = JointMap(names=cfg.base_joints) if jmap is None else jmap
+    bmap = JointMap(names=mapping.base_joints) if jmap is None else jmap
     if len(positions) != len(msg_names):
         raise ConversionError(f'JointState.position: expected {len(msg_names)} values '
                               f'(one per name), got {len(positions)}')
@@ -269,7 +231,7 @@ def base_angles_from_joint_state(msg_names: Sequence[str], positions: Sequence[f
     q = bmap.positions_to_controller(np.asarray(positions, dtype=float)[index].tolist())
     if not np.all(np.isfinite(q)):
         raise ConversionError(f'JointState.position: non-finite base angle {q.tolist()}')
-    return raw_to_joint_angles(q) if cfg.raw_angles else q
+    return raw_to_joint_angles(q) if mapping.raw_angles else q
 
 
 class ForceCommand(NamedTuple):
@@ -299,9 +261,9 @@ class ForceCommand(NamedTuple):
     sigma_min: float
 
 
-def cartesian_force_command(q_base: Any, tau: Any, joints: Sequence[str], cfg: OutputConfig,
-                            *, l1: Optional[float] = None, l2: Optional[float] = None
-                            ) -> ForceCommand:
+def cartesian_force_command(q_base: Any, tau: Any, joints: Sequence[str],
+                            mapping: ForceMapping, *, l1: Optional[float] = None,
+                            l2: Optional[float] = None) -> ForceCommand:
     """
     Map clipped controller torques to the driver's Cartesian force.
 
@@ -313,7 +275,7 @@ def cartesian_force_command(q_base: Any, tau: Any, joints: Sequence[str], cfg: O
         Controller torques after clipping, N m, one per name in ``joints``.
     joints : sequence of str
         Controlled joint names (each a base joint, optionally prefixed).
-    cfg : OutputConfig
+    mapping : ForceMapping
         Axes, max force and scale.
     l1, l2 : float, optional
         Link lengths, m (default 133.35 mm).
@@ -331,8 +293,8 @@ def cartesian_force_command(q_base: Any, tau: Any, joints: Sequence[str], cfg: O
     if not np.all(np.isfinite(tau3)):
         raise ConversionError(f'tau: expected finite torques, got {tau3.tolist()}')
     kwargs = {k: v for k, v in (('l1', l1), ('l2', l2)) if v is not None}
-    res = force_from_joint_torque(q, tau3, max_force=cfg.max_force, **kwargs)
-    f_drv = to_driver_frame(cfg.axes, res.force) * cfg.force_scale
+    res = force_from_joint_torque(q, tau3, max_force=mapping.max_force, **kwargs)
+    f_drv = to_driver_frame(mapping.axes, res.force) * mapping.force_scale
     return ForceCommand(f_drv, res.force, res.tau_applied, bool(res.limited),
                         float(res.sigma_min))
 
@@ -356,76 +318,178 @@ def to_wrench_stamped(force: Any, stamp: Any, frame_id: str = '') -> Any:
     return msg
 
 
-class OutputAdapter:
+def _stamp_msg(stamp_ns: int) -> Any:
+    from builtin_interfaces.msg import Time
+
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+class OutputAdapter(ABC):
     """
-    One object per controller node: the message type and the message of a command.
+    The command message of one output kind.
 
-    Parameters
-    ----------
-    cfg : OutputConfig
-        The ``output.*`` parameters.
-    joints : sequence of str
-        Controlled joints, controller order.
-    jmap : JointMap, optional
-        Effort signs/scales of the joint adapters (``input.*``).
-
+    :meth:`message` returns the message for clipped torques ``u`` (N m); the
+    node publishes it.  ``answer_ns`` is the stamp of the joint state the
+    command answers (0 for none), ``seq`` the command's sequence number,
+    ``stamp_ns`` the node's clock now; ``q_base`` are the Omni base angles of
+    the sample (cartesian force only).  The second item of the result is the
+    :class:`ForceCommand` of a force adapter, else None.
     """
 
-    def __init__(self, cfg: OutputConfig, joints: Sequence[str],
-                 jmap: Optional[JointMap] = None):
-        self.cfg = cfg
+    kind: OutputKind
+
+    def __init__(self, joints: Sequence[str], jmap: Optional[JointMap] = None):
         self.joints = tuple(joints)
-        self.jmap = jmap
-        if cfg.adapter == 'cartesian_force':
-            expand_to_base(self.joints, np.zeros(len(self.joints)))  # validates the names
+        self.jmap = JointMap(names=self.joints) if jmap is None else jmap
 
     @property
     def needs_base_angles(self) -> bool:
-        """Tell whether :meth:`message` needs ``q_base`` (the cartesian_force adapter)."""
-        return self.cfg.adapter == 'cartesian_force'
+        """Whether :meth:`message` needs the Omni base angles of the sample."""
+        return False
 
+    @abstractmethod
     def msg_type(self) -> Any:
         """Return the message class to create the publisher with."""
-        if self.cfg.adapter == 'float64_array':
-            from std_msgs.msg import Float64MultiArray
-            return Float64MultiArray
-        if self.cfg.adapter == 'joint_state_effort':
-            from sensor_msgs.msg import JointState
-            return JointState
-        if self.cfg.message == 'vector3':
+
+    @abstractmethod
+    def message(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
+                q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
+        """Build the command message for clipped torques ``u``."""
+
+    def zero_message(self, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0) -> Any:
+        """Build the safe command (zero torque, or zero force for a force adapter)."""
+        return self.message(np.zeros(len(self.joints)), answer_ns=answer_ns, seq=seq,
+                            stamp_ns=stamp_ns)[0]
+
+
+class Float64ArrayAdapter(OutputAdapter):
+    """
+    ``std_msgs/Float64MultiArray`` efforts, one per joint (ros2_control's effort controllers).
+
+    ``layout.dim[0]`` carries :func:`tdectl_ros.wire.command_label` (the answered
+    stamp and the sequence number); the data stay the flat vector an effort
+    controller takes.  One message object is reused (publishing serialises it).
+    """
+
+    kind = OutputKind.FLOAT64_ARRAY
+
+    def __init__(self, joints: Sequence[str], jmap: Optional[JointMap] = None):
+        super().__init__(joints, jmap)
+        from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+        n = len(self.joints)
+        self._msg = Float64MultiArray()
+        self._dim = MultiArrayDimension(label='', size=n, stride=n)
+        self._msg.layout.dim = [self._dim]
+        self._gain = self.jmap._arrays[2]
+
+    def msg_type(self) -> Any:
+        """Return ``Float64MultiArray``."""
+        from std_msgs.msg import Float64MultiArray
+        return Float64MultiArray
+
+    def message(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
+                q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
+        """Fill the reused message with the wire efforts of ``u``."""
+        wire_u = self._gain * np.asarray(u, dtype=np.float64)
+        if wire_u.shape != (len(self.joints),) or not np.all(np.isfinite(wire_u)):
+            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got '
+                                  f'{np.asarray(u).tolist()}')
+        self._dim.label = wire.command_label(answer_ns, seq)
+        self._msg.data = array.array('d', wire_u.tobytes())
+        return self._msg, None
+
+
+class JointStateEffortAdapter(OutputAdapter):
+    """``sensor_msgs/JointState`` with the joint names and the efforts only."""
+
+    kind = OutputKind.JOINT_STATE_EFFORT
+
+    def __init__(self, joints: Sequence[str], jmap: Optional[JointMap] = None):
+        super().__init__(joints, jmap)
+        from sensor_msgs.msg import JointState
+
+        self._msg = JointState()
+        self._msg.name = list(self.joints)
+        self._gain = self.jmap._arrays[2]
+
+    def msg_type(self) -> Any:
+        """Return ``JointState``."""
+        from sensor_msgs.msg import JointState
+        return JointState
+
+    def message(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
+                q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
+        """Fill the reused message; ``header.stamp`` is the answered stamp (or now)."""
+        wire_u = self._gain * np.asarray(u, dtype=np.float64)
+        if wire_u.shape != (len(self.joints),) or not np.all(np.isfinite(wire_u)):
+            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got '
+                                  f'{np.asarray(u).tolist()}')
+        sec, nanosec = divmod(int(answer_ns or stamp_ns), 1_000_000_000)
+        self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = sec, nanosec
+        self._msg.effort = array.array('d', wire_u.tobytes())
+        return self._msg, None
+
+
+class CartesianForceAdapter(OutputAdapter):
+    """
+    The Omni drivers' Cartesian force: ``WrenchStamped`` or ``Vector3`` (``output.message``).
+
+    ``F = J(q)^-T tau`` at the base angles of the sample, damped near
+    singularities and bounded by ``output.max_force``; the safe command is the
+    zero force.  A ``WrenchStamped`` header carries the answered stamp (the
+    simulator's fake driver pairs lock-step commands by it).
+    """
+
+    kind = OutputKind.CARTESIAN_FORCE
+
+    def __init__(self, joints: Sequence[str], mapping: ForceMapping,
+                 jmap: Optional[JointMap] = None):
+        super().__init__(joints, jmap)
+        self.mapping = mapping
+        expand_to_base(self.joints, np.zeros(len(self.joints)))  # validates the names
+
+    @property
+    def needs_base_angles(self) -> bool:
+        """Return True: the force depends on the pose."""
+        return True
+
+    def msg_type(self) -> Any:
+        """Return ``Vector3`` or ``WrenchStamped``."""
+        if self.mapping.message is ForceMessage.VECTOR3:
             from geometry_msgs.msg import Vector3
             return Vector3
         from geometry_msgs.msg import WrenchStamped
         return WrenchStamped
 
-    def message(self, u: Any, stamp: Any, q_base: Any = None
-                ) -> Tuple[Any, Optional[ForceCommand]]:
-        """
-        Build the message for clipped torques ``u`` (N m); return it and the force info.
+    def _wrap(self, force: np.ndarray, stamp_ns: int) -> Any:
+        if self.mapping.message is ForceMessage.VECTOR3:
+            return to_vector3(force)
+        return to_wrench_stamped(force, _stamp_msg(stamp_ns), self.mapping.frame_id)
 
-        ``q_base`` (omni_common base angles) is required for ``cartesian_force``;
-        the second item is None for the joint adapters.
-        """
-        if self.cfg.adapter == 'float64_array':
-            return to_float64_multiarray(u, jmap=self.jmap), None
-        if self.cfg.adapter == 'joint_state_effort':
-            return to_joint_state_effort(self.joints, u, stamp, jmap=self.jmap), None
+    def message(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
+                q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
+        """Map ``u`` to the force at ``q_base``."""
         if q_base is None:
             raise ConversionError('q_base: the cartesian_force adapter needs the measured '
                                   'base angles')
-        cmd = cartesian_force_command(q_base, u, self.joints, self.cfg)
-        if self.cfg.message == 'vector3':
-            return to_vector3(cmd.force), cmd
-        return to_wrench_stamped(cmd.force, stamp, self.cfg.frame_id), cmd
+        cmd = cartesian_force_command(q_base, u, self.joints, self.mapping)
+        return self._wrap(cmd.force, answer_ns or stamp_ns), cmd
 
-    def zero_message(self, stamp: Any, q_base: Any = None) -> Any:
-        """Build the all-zero command (what to publish when stopping)."""
-        if self.needs_base_angles:
-            zero = np.zeros(3)
-            if self.cfg.message == 'vector3':
-                return to_vector3(zero)
-            return to_wrench_stamped(zero, stamp, self.cfg.frame_id)
-        return self.message(np.zeros(len(self.joints)), stamp)[0]
+    def zero_message(self, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0) -> Any:
+        """Return the zero force (needs no pose)."""
+        return self._wrap(np.zeros(3), answer_ns or stamp_ns)
+
+
+def make_output_adapter(cfg: Config, jmap: Optional[JointMap] = None) -> OutputAdapter:
+    """Return the adapter of ``cfg.output.adapter`` for the controlled joints."""
+    kind = OutputKind(cfg.output.adapter)
+    if kind is OutputKind.FLOAT64_ARRAY:
+        return Float64ArrayAdapter(cfg.joints, jmap)
+    if kind is OutputKind.JOINT_STATE_EFFORT:
+        return JointStateEffortAdapter(cfg.joints, jmap)
+    return CartesianForceAdapter(cfg.joints, ForceMapping.from_output(cfg.output), jmap)
 
 
 def fake_omni_common_joint_state(q_base: Any, gimbal: Sequence[float] = (0.0, 0.0, 0.0)
@@ -442,7 +506,7 @@ def fake_omni_common_joint_state(q_base: Any, gimbal: Sequence[float] = (0.0, 0.
     return OMNI_COMMON_NAMES, [float(v) for v in q] + [float(v) for v in gimbal]
 
 
-def joint_torque_from_driver_force(q_base: Any, force_driver: Any, cfg: OutputConfig,
+def joint_torque_from_driver_force(q_base: Any, force_driver: Any, mapping: ForceMapping,
                                    active: Sequence[int] = (0, 1, 2)) -> np.ndarray:
     """
     Return the joint torque a driver-frame force produces, ``J^T A^T F / scale``, N m.
@@ -451,11 +515,6 @@ def joint_torque_from_driver_force(q_base: Any, force_driver: Any, cfg: OutputCo
     message; ``active`` selects the simulated joints (indices into waist,
     shoulder, elbow).
     """
-    f = from_driver_frame(cfg.axes, force_driver) / cfg.force_scale
+    f = from_driver_frame(mapping.axes, force_driver) / mapping.force_scale
     tau = joint_torque_from_force(np.asarray(q_base, dtype=float), f)
     return tau[..., list(active)]
-
-
-def raw_angles_from_base(q_base: Any) -> np.ndarray:
-    """Return raw OpenHaptics angles for omni_common base angles (for raw-angle fakes)."""
-    return joint_to_raw_angles(q_base)

@@ -115,12 +115,13 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
         # No parameter services: nothing outside this process can reach them,
         # and each service adds entities to every executor wait (measured: the
         # wait set build dominates a lock-step step).
-        common = {'sim.lockstep': bool(lockstep)}
+        common = {'loop.lockstep': bool(lockstep)}
         sim = SimRobotNode(context=context, parameter_overrides=to_overrides(
             cfg, {**common, 'sim.duration': float(duration)}), start_parameter_services=False)
         nodes.append(sim)
         ctrl = ControllerNode(context=context, parameter_overrides=to_overrides(
-            cfg, {**common, 'use_sim_time': bool(lockstep)}), start_parameter_services=False)
+            cfg, {**common, 'use_sim_time': bool(lockstep)}), start_parameter_services=False,
+            enable_communication_interface=False)
         nodes.append(ctrl)
         for extra in extra_nodes:
             nodes.append(extra(context) if callable(extra) and not hasattr(extra, 'context')
@@ -145,10 +146,12 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
             executor.spin_once(timeout_sec=0.01)
         if progress is not None and sim.done:
             progress(total, total)
+        counters = dict(ctrl.loop.state.counters.as_dict()) if ctrl.loop is not None else {}
+        counters.update(ctrl.counters)
         ctrl.publish_safe_stop(wait=0.1)
         return ClosedLoopSummary(steps=sim.k, sim_time=sim.t, wall_time=wall,
                                  lockstep=bool(lockstep), completed=sim.done,
-                                 q_final=sim.q.copy(), controller_counters=dict(ctrl.counters))
+                                 q_final=sim.q.copy(), controller_counters=counters)
     finally:
         for node in nodes:
             executor.remove_node(node)

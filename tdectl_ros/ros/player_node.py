@@ -18,9 +18,10 @@ the bag:
 With ``publish_clock`` false a recorded ``/clock`` is not replayed unless it
 is listed in ``topics``.
 
-Parameters: ``bag`` (path), ``rate`` (1.0), ``start_offset`` (s after the
-first message), ``loop``, ``topics`` (filter, empty = all), ``remap``
-(``from:=to`` strings), ``publish_clock`` (true), ``qos_depth`` (1000).
+Parameters (``player.*`` of the parameter table): ``player.bag`` (path),
+``player.rate`` (1.0), ``player.start_offset`` (s after the first message),
+``player.loop``, ``player.topics`` (filter, empty = all), ``player.remap``
+(``from:=to`` strings), ``player.publish_clock`` (true), ``player.qos_depth`` (1000).
 Publishers are reliable and volatile, which matches reliable and best-effort
 subscribers alike.
 
@@ -35,16 +36,20 @@ import threading
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from tdectl_ros import wire
+from tdectl_ros.core.config import PLAYER
+from tdectl_ros.core.errors import ConfigError
+from tdectl_ros.ros.params import declare_node_parameters, read_config, usage, wants_help
 
 __all__ = ['Player', 'PlayerError', 'PlayerNode', 'main', 'parse_remaps']
 
-CLOCK_TOPIC = '/clock'
+CLOCK_TOPIC = wire.CLOCK_TOPIC
+_SUMMARY = 'Replays a bag with its recorded timing (and /clock), publishing the raw CDR bytes.'
 
 
 class PlayerError(ValueError):
@@ -238,10 +243,6 @@ class Player:
         return self.loops
 
 
-def _descriptor(description: str, **kwargs) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=True, **kwargs)
-
-
 class PlayerNode(Node):
     """
     Node ``player``: a :class:`Player` configured by parameters.
@@ -252,34 +253,15 @@ class PlayerNode(Node):
 
     def __init__(self, node_name: str = 'player', **kwargs):
         super().__init__(node_name, **kwargs)
-        ps = Parameter.Type
-        self.declare_parameter('bag', '', _descriptor('rosbag2 directory to play'))
-        self.declare_parameter('rate', 1.0, _descriptor(
-            'replay speed factor', floating_point_range=[
-                FloatingPointRange(from_value=0.01, to_value=100.0)]))
-        self.declare_parameter('start_offset', 0.0, _descriptor(
-            'skip this much of the bag, s', floating_point_range=[
-                FloatingPointRange(from_value=0.0, to_value=1e9)]))
-        self.declare_parameter('loop', False, _descriptor('start again at the end'))
-        self.declare_parameter('topics', [''], _descriptor(
-            'recorded topics to play (empty = all)', type=ps.STRING_ARRAY))
-        self.declare_parameter('remap', [''], _descriptor(
-            'topic remappings "from:=to"', type=ps.STRING_ARRAY))
-        self.declare_parameter('publish_clock', True, _descriptor(
-            'publish /clock (recorded /clock if the bag has one, else log time)'))
-        self.declare_parameter('qos_depth', 1000, _descriptor(
-            'publisher history depth', integer_range=[
-                IntegerRange(from_value=1, to_value=100000)]))
-        get = self.get_parameter
-        bag = get('bag').value
+        declare_node_parameters(self, PLAYER, all_read_only=True)
+        pc = read_config(self, PLAYER).player
+        bag = pc.bag
         if not bag:
-            raise PlayerError('bag: expected the path of a rosbag2 directory, got ""')
+            raise PlayerError('player.bag: expected the path of a rosbag2 directory, got ""')
         self.player = Player(
-            self, bag, rate=float(get('rate').value),
-            start_offset=float(get('start_offset').value), loop=bool(get('loop').value),
-            topics=[t for t in get('topics').value if t],
-            remap=parse_remaps([r for r in get('remap').value if r]),
-            publish_clock=bool(get('publish_clock').value), qos_depth=int(get('qos_depth').value))
+            self, bag, rate=pc.rate, start_offset=pc.start_offset, loop=pc.loop,
+            topics=[t for t in pc.topics if t], remap=parse_remaps([r for r in pc.remap if r]),
+            publish_clock=pc.publish_clock, qos_depth=pc.qos_depth)
         self.get_logger().info(f'playing {self.player.message_count} messages of {bag} at '
                                f'rate {self.player.rate}: {self.player.topics}')
 
@@ -291,6 +273,9 @@ class PlayerNode(Node):
 def main(args=None) -> int:
     """Run the ``player`` node until the bag ends (or SIGINT/SIGTERM)."""
     import sys
+    if wants_help(args):
+        print(usage(PLAYER, 'player', _SUMMARY))
+        return 0
     rclpy.init(args=args)
     node = None
     code = 0
@@ -306,7 +291,7 @@ def main(args=None) -> int:
         node.play(lambda: stop.is_set() or not context.ok())
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except PlayerError as err:
+    except (PlayerError, ConfigError) as err:
         print(f'player: error: {err}', file=sys.stderr)
         code = 2
     finally:

@@ -5,21 +5,25 @@ Every message is written as the CDR bytes that arrived (subscriptions with
 ``raw=True``, no re-serialisation), with log time = receive time on the
 node's clock (ns; the system clock unless ``use_sim_time`` is set).
 
-Parameters (all read once at start, ``read_only``):
+Parameters (``recorder.*`` of the parameter table, all read once at start,
+``read_only``):
 
-==================  ===========================================================
-``topics``          topics to record; each is subscribed as soon as it has a
-                    publisher (default the tdectl closed-loop topics)
-``output_dir``      directory of the bag (default ``runs``)
-``bag_name``        bag directory name; ``''`` gives ``tdectl_YYYYmmdd_HHMMSS``
-                    (with ``_1``, ``_2``, ... if taken).  An explicit name that
-                    exists already is an error: a bag is never overwritten
-``discovery_period``  s between looks at the graph for topics that appear later
-``flush_period``    s between forced chunk flushes (bounds the loss on a crash)
-``chunk_size``      bytes of messages after which a chunk is written anyway
-``qos_depth``       subscription history depth (1000: a 1 kHz reliable
-                    publisher can get ahead of the executor by a second)
-==================  ===========================================================
+==========================  ===================================================
+``recorder.topics``         topics to record; each is subscribed as soon as it
+                            has a publisher (default the closed-loop topics of
+                            :data:`tdectl_ros.wire.RECORDED_TOPICS`)
+``recorder.output_dir``     directory of the bag (default ``runs``)
+``recorder.bag_name``       bag directory name; ``''`` gives
+                            ``tdectl_YYYYmmdd_HHMMSS`` (with ``_1``, ``_2``, ...
+                            if taken).  An explicit name that exists already is
+                            an error: a bag is never overwritten
+``recorder.discovery_period``  s between looks at the graph for new topics
+``recorder.flush_period``   s between forced chunk flushes (bounds the loss on
+                            a crash)
+``recorder.chunk_size``     bytes of messages after which a chunk is written
+``recorder.qos_depth``      subscription history depth (1000: a 1 kHz reliable
+                            publisher can get ahead of the executor by a second)
+==========================  ===================================================
 
 QoS: durability volatile (transient local when every publisher offers it, so
 latched topics keep their last message), reliability matched to the
@@ -49,19 +53,23 @@ import threading
 import time
 from typing import Any, Dict, List, Optional, Set
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from tdectl_ros import wire
+from tdectl_ros.core.config import RECORDER
+from tdectl_ros.core.errors import ConfigError
+from tdectl_ros.ros.params import declare_node_parameters, read_config, usage, wants_help
 
 __all__ = ['BagWriter', 'DEFAULT_TOPICS', 'RecorderError', 'RecorderNode', 'main',
            'unique_bag_path']
 
-#: The closed loop's topics (see docs: ros2_control names, controller state).
-DEFAULT_TOPICS = ('/joint_states', '/effort_controller/commands', '/tde_controller/state',
-                  '/diagnostics', '/clock')
+#: The closed loop's topics (the wire contract's recorded topics).
+DEFAULT_TOPICS = wire.RECORDED_TOPICS
+_SUMMARY = ('Records topics as raw CDR into a new rosbag2 MCAP bag (never overwriting one); '
+            'topics that appear later are picked up.')
 
 
 class RecorderError(ValueError):
@@ -176,10 +184,6 @@ class BagWriter:
         return self.path
 
 
-def _descriptor(description: str, **kwargs) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=True, **kwargs)
-
-
 def _message_class(msgtype: str):
     pkg, kind, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
@@ -196,31 +200,14 @@ class RecorderNode(Node):
 
     def __init__(self, node_name: str = 'recorder', **kwargs):
         super().__init__(node_name, **kwargs)
-        ps = Parameter.Type
-        self.declare_parameter('topics', list(DEFAULT_TOPICS), _descriptor(
-            'topics to record (subscribed once they have a publisher)', type=ps.STRING_ARRAY))
-        self.declare_parameter('output_dir', 'runs', _descriptor('directory of the bag'))
-        self.declare_parameter('bag_name', '', _descriptor(
-            "bag directory name; '' = tdectl_YYYYmmdd_HHMMSS; never overwritten"))
-        self.declare_parameter('discovery_period', 0.5, _descriptor(
-            'period of the look for new topics, s', floating_point_range=[
-                FloatingPointRange(from_value=0.01, to_value=60.0)]))
-        self.declare_parameter('flush_period', 0.2, _descriptor(
-            'period of forced chunk flushes, s (bounds the loss on a crash)',
-            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
-        self.declare_parameter('chunk_size', 256 * 1024, _descriptor(
-            'bytes of messages after which a chunk is written', integer_range=[
-                IntegerRange(from_value=4096, to_value=64 * 1024 * 1024)]))
-        self.declare_parameter('qos_depth', 1000, _descriptor(
-            'subscription history depth', integer_range=[
-                IntegerRange(from_value=1, to_value=100000)]))
-        get = self.get_parameter
+        declare_node_parameters(self, RECORDER, all_read_only=True)
+        rc = read_config(self, RECORDER).recorder
         self._topics: List[str] = [t if t.startswith('/') else '/' + t
-                                   for t in get('topics').value]
-        self._depth = int(get('qos_depth').value)
-        path = unique_bag_path(get('output_dir').value, get('bag_name').value)
+                                   for t in rc.topics if t]
+        self._depth = int(rc.qos_depth)
+        path = unique_bag_path(rc.output_dir, rc.bag_name)
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._bag = BagWriter(path, chunk_size=int(get('chunk_size').value))
+        self._bag = BagWriter(path, chunk_size=int(rc.chunk_size))
         if not self._bag.chunk_control:
             self.get_logger().warning('rosbags MCAP writer without chunk control: chunks '
                                       'are written at 1 MiB only; a crash may lose more')
@@ -229,10 +216,8 @@ class RecorderNode(Node):
         self._closed = False
         self.get_logger().info(f'recording {", ".join(self._topics)} to {path}')
         self._discover()
-        self._discovery_timer = self.create_timer(float(get('discovery_period').value),
-                                                  self._discover)
-        self._flush_timer = self.create_timer(float(get('flush_period').value),
-                                              self._bag.flush)
+        self._discovery_timer = self.create_timer(rc.discovery_period, self._discover)
+        self._flush_timer = self.create_timer(rc.flush_period, self._bag.flush)
 
     @property
     def bag_path(self) -> Path:
@@ -338,6 +323,9 @@ class RecorderNode(Node):
 
 def main(args=None) -> int:
     """Run the ``recorder`` node until SIGINT/SIGTERM; the bag is closed on the way out."""
+    if wants_help(args):
+        print(usage(RECORDER, 'recorder', _SUMMARY))
+        return 0
     rclpy.init(args=args)    # installs rclpy's SIGINT and SIGTERM handlers
     node = None
     code = 0
@@ -346,7 +334,7 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RecorderError as err:
+    except (RecorderError, ConfigError) as err:
         print(f'recorder: error: {err}', file=sys.stderr)
         code = 2
     finally:

@@ -16,6 +16,9 @@ Real-time mode (default)
     state.  Until the first command arrives (``sim.wait_for_command``) the
     arm is held at its initial state, published every tick (time advances), so a
     controller that starts late finds the arm at rest rather than mid-fall.
+    Once commands flow, a command older than ``sim.command_timeout`` (steady
+    clock; a killed controller, a cut link) is not applied: the arm gets zero
+    torque until a new command arrives, and ``/diagnostics`` says so.
 
 Lock-step mode (``sim.lockstep: true``)
     Once ``sim.wait_for_subscribers`` JointState subscribers and a command
@@ -65,26 +68,30 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import SetBool
 
+from tdectl_ros import wire
 from tdectl_ros.core import build_disturbance, build_model, ConfigError, Plant
-from tdectl_ros.ros.adapters import (fake_omni_common_joint_state,
-                                     joint_torque_from_driver_force, OUTPUT_PARAM_DEFAULTS,
-                                     OutputConfig)
-from tdectl_ros.ros.controller_node import STAMP_LABEL_PREFIX
-from tdectl_ros.ros.params import declare_all, read_config, read_settings, SIM_PARAMS
+from tdectl_ros.core.config import SIM_ROBOT
+from tdectl_ros.core.modes import FakeDriver, ForceMessage
+from tdectl_ros.ros.adapters import (fake_omni_common_joint_state, ForceMapping,
+                                     joint_torque_from_driver_force)
+from tdectl_ros.ros.params import declare_node_parameters, read_config, usage, wants_help
+from tdectl_ros.ros.qos import profile
 
 __all__ = ['SimRobotNode', 'main']
 
 _THROTTLE = 1.0
-_DEFAULT_JS_TOPIC = '/joint_states'
+_DEFAULT_JS_TOPIC = wire.JOINT_STATES_TOPIC
 _FAKE_JS_TOPIC = '/phantom/joint_states'
 _FAKE_FORCE_TOPIC = '/phantom/force_feedback'
+_SUMMARY = ('Simulates the configured arm (the core Plant, as tdectl simulate) and publishes '
+            'sensor_msgs/JointState; real time or lock-step; optionally imitates an Omni driver.')
 
 
 class SimRobotNode(Node):
@@ -121,15 +128,14 @@ class SimRobotNode(Node):
 
     def __init__(self, node_name: str = 'sim_robot', **kwargs: Any):
         super().__init__(node_name, **kwargs)
-        declare_all(self, SIM_PARAMS, core_read_only=True)
-        cfg = read_config(self)
-        s = read_settings(self, SIM_PARAMS)
+        declare_node_parameters(self, SIM_ROBOT, all_read_only=True)
+        cfg = read_config(self, SIM_ROBOT)
         self.config = cfg
-        self.lockstep = bool(s['sim.lockstep'])
+        self.lockstep = bool(cfg.loop.lockstep)
         self.period = cfg.control_period
         self.plant = Plant(build_model(cfg), cfg.torque_limits, build_disturbance(cfg),
                            cfg.control_period, cfg.simulation.substeps)
-        duration = float(s['sim.duration'])
+        duration = cfg.sim.duration
         self.max_steps = int(round(duration / self.period)) if duration > 0.0 else None
         self.k = 0
         self.q = np.asarray(cfg.simulation.q0, dtype=float).copy()
@@ -138,58 +144,51 @@ class SimRobotNode(Node):
         self.applied = np.zeros(cfg.n_joints)
         self.done = False
         self.rejected = 0
+        self.command_timeouts = 0          # episodes of commands older than the timeout
+        self.timed_out = False             # currently applying zero for lack of commands
+        self._command_ns: Optional[int] = None   # steady time of the newest command
+        self._timeout_ns = int(round(cfg.sim.command_timeout * 1e9))
         self._started = False
         self._k_release = 0     # step at which real time released the brakes (sim.duration)
         self._waiting_since: Optional[float] = None
-        self._wait_subs = int(s['sim.wait_for_subscribers'])
-        self._resend = float(s['sim.resend_period'])
+        self._wait_subs = cfg.sim.wait_for_subscribers
+        self._resend = cfg.sim.resend_period
         self._names = list(cfg.joints)
-        self._wait_command = bool(s['sim.wait_for_command'])
+        self._wait_command = cfg.sim.wait_for_command
         self._got_command = False
         self._published_once = False
         self.frozen = False
         self.trace: Optional[list] = None
-        self.fake_driver = str(s['sim.fake_driver'])
+        self.fake_driver = FakeDriver(cfg.sim.fake_driver)
         self._force = np.zeros(3)     # fake driver: the last force received (driver frame)
-        self.out_cfg: Optional[OutputConfig] = None
-        js_topic = s['io.joint_states_topic']
-        if self.fake_driver not in ('none', 'omni_common'):
-            raise ConfigError(f"sim.fake_driver: expected one of ['none', 'omni_common'], "
-                              f'got {self.fake_driver!r}')
-        if self.fake_driver != 'none':
-            if cfg.plant.model != 'omni':
-                raise ConfigError(f'sim.fake_driver: {self.fake_driver} needs plant.model: '
-                                  f'omni, got {cfg.plant.model!r}')
-            out = {name: s[name] for name in OUTPUT_PARAM_DEFAULTS}
-            out['output.topic'] = out['output.topic'] or _FAKE_FORCE_TOPIC
-            self.out_cfg = OutputConfig.from_params(out)
-            self._gimbal = tuple(float(v) for v in s['sim.fake_gimbal'])
-            if len(self._gimbal) != 3:
-                raise ConfigError(f'sim.fake_gimbal: expected 3 angles (yaw, pitch, roll), '
-                                  f'got {list(self._gimbal)}')
+        self.mapping: Optional[ForceMapping] = None
+        self.force_topic = ''
+        js_topic = cfg.io.joint_states_topic
+        if self.fake_driver is not FakeDriver.NONE:
+            self.mapping = ForceMapping.from_output(cfg.output)
+            self.force_topic = cfg.output.topic or _FAKE_FORCE_TOPIC
+            self._gimbal = tuple(float(v) for v in cfg.sim.fake_gimbal)
             if js_topic == _DEFAULT_JS_TOPIC:
                 js_topic = _FAKE_JS_TOPIC
 
         # A recorder in another process must not miss a lock-step sample:
         # reliable with a deep history (a best-effort subscriber still matches).
-        depth = 1000 if self.lockstep else 10
         self.state_pub = self.create_publisher(
             JointState, js_topic,
-            QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                       history=HistoryPolicy.KEEP_LAST))
-        self.clock_pub = (self.create_publisher(ClockMsg, '/clock', 10)
-                          if s['sim.publish_clock'] else None)
-        self.done_pub = self.create_publisher(
-            Bool, '~/done', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                                       reliability=ReliabilityPolicy.RELIABLE))
-        cmd_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                             history=HistoryPolicy.KEEP_LAST)
-        if self.out_cfg is None:
+            profile('joint_states_sim_lockstep' if self.lockstep else 'joint_states_sim'))
+        self.clock_pub = (self.create_publisher(ClockMsg, wire.CLOCK_TOPIC, profile('clock'))
+                          if cfg.sim.publish_clock else None)
+        self.done_pub = self.create_publisher(Bool, '~/done', profile('done'))
+        self.diag_pub = self.create_publisher(DiagnosticArray, wire.DIAGNOSTICS_TOPIC,
+                                              profile('diagnostics'))
+        if self.mapping is None:
             self.command_sub = self.create_subscription(
-                Float64MultiArray, s['io.command_topic'], self._on_command, cmd_qos)
+                Float64MultiArray, cfg.io.command_topic, self._on_command,
+                profile('commands_in'))
         else:
             self.command_sub = self.create_subscription(
-                self._force_msg_type(), self.out_cfg.topic, self._on_force, cmd_qos)
+                self._force_msg_type(), self.force_topic, self._on_force,
+                profile('commands_in'))
             self.create_service(SetBool, '~/freeze', self._on_freeze)
         self.add_on_set_parameters_callback(self._refuse_changes)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -198,6 +197,7 @@ class SimRobotNode(Node):
                                            clock=steady)
         else:
             self.timer = self.create_timer(self.period, self._realtime_tick, clock=steady)
+        self.create_timer(1.0, self.publish_diagnostics, clock=steady)
 
     def _refuse_changes(self, params):
         from rcl_interfaces.msg import SetParametersResult
@@ -222,7 +222,7 @@ class SimRobotNode(Node):
         ns = self.stamp_ns()
         msg = JointState()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
-        if self.out_cfg is None:
+        if self.mapping is None:
             msg.name = self._names
             msg.position = array.array('d', self.q.tobytes())
             msg.velocity = array.array('d', self.qd.tobytes())
@@ -281,11 +281,12 @@ class SimRobotNode(Node):
         if not self.lockstep:
             self.u = u
             self._got_command = True
+            self._command_ns = time.monotonic_ns()
             return
         dims = msg.layout.dim
-        if dims and dims[0].label.startswith(STAMP_LABEL_PREFIX):
-            if dims[0].label != f'{STAMP_LABEL_PREFIX}{self.stamp_ns()}':
-                return                          # the answer to an earlier (re-sent) state
+        label = wire.parse_command_label(dims[0].label) if dims else None
+        if label is not None and label[0] != self.stamp_ns():
+            return                              # the answer to an earlier (re-sent) state
         self._lockstep_answer(u)
 
     def _lockstep_answer(self, u: np.ndarray) -> None:
@@ -298,7 +299,7 @@ class SimRobotNode(Node):
 
     # ------------------------------------------------------------- fake driver
     def _force_msg_type(self):
-        if self.out_cfg.message == 'vector3':
+        if self.mapping.message is ForceMessage.VECTOR3:
             from geometry_msgs.msg import Vector3
             return Vector3
         from geometry_msgs.msg import WrenchStamped
@@ -307,25 +308,26 @@ class SimRobotNode(Node):
     def force_torque(self) -> np.ndarray:
         """Return the joint torque of the held force at the current pose, N m (active joints)."""
         return joint_torque_from_driver_force(self.plant.model.full_q(self.q), self._force,
-                                              self.out_cfg, self.plant.model.active)
+                                              self.mapping, self.plant.model.active)
 
     def _on_force(self, msg: Any) -> None:
         """Take the driver's force message (the only command a fake driver accepts)."""
         if self.done:
             return
-        vec = msg if self.out_cfg.message == 'vector3' else msg.wrench.force
+        vec = msg if self.mapping.message is ForceMessage.VECTOR3 else msg.wrench.force
         force = np.array([vec.x, vec.y, vec.z], dtype=float)
         if not np.all(np.isfinite(force)):
             self.rejected += 1
             self.get_logger().warning(f'rejected force command {force.tolist()}: not finite',
                                       throttle_duration_sec=_THROTTLE)
             return
-        if self.lockstep and self.out_cfg.message == 'wrench_stamped':
+        if self.lockstep and self.mapping.message is ForceMessage.WRENCH_STAMPED:
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if stamp != self.stamp_ns():
                 return                          # the answer to an earlier (re-sent) state
         self._force = force
         self._got_command = True
+        self._command_ns = time.monotonic_ns()
         if self.lockstep:
             self._lockstep_answer(self.force_torque())
 
@@ -360,16 +362,60 @@ class SimRobotNode(Node):
             # sim.duration counts the closed loop, not the wait for a controller
             self._k_release = self.k
         else:
-            self._advance(self.u if self.out_cfg is None else self.force_torque())
+            self._advance(self._realtime_command())
             if self.done:
                 return
         self.publish_state()
 
+    def _realtime_command(self) -> np.ndarray:
+        """The torque to hold now: the newest command, or zero once it is too old."""
+        stale = (self._command_ns is None
+                 or time.monotonic_ns() - self._command_ns > self._timeout_ns)
+        if stale:
+            if not self.timed_out:
+                self.timed_out = True
+                self.command_timeouts += 1
+                self.get_logger().warning(
+                    f'no command for more than sim.command_timeout '
+                    f'({self._timeout_ns * 1e-9:g} s): applying zero torque',
+                    throttle_duration_sec=_THROTTLE)
+            return np.zeros(self.config.n_joints)
+        if self.timed_out:
+            self.timed_out = False
+            self.get_logger().info('commands are back')
+        return self.u if self.mapping is None else self.force_torque()
 
-def main(args=None) -> None:
+    def publish_diagnostics(self) -> None:
+        """Publish the simulator's status: command watchdog, rejected commands."""
+        if self.lockstep:
+            level, text = DiagnosticStatus.OK, 'lock-step'
+        elif not self._started:
+            level, text = DiagnosticStatus.WARN, 'holding the initial state: no command yet'
+        elif self.timed_out:
+            level, text = DiagnosticStatus.ERROR, ('commands stale: applying zero torque '
+                                                   '(sim.command_timeout)')
+        else:
+            level, text = DiagnosticStatus.OK, 'applying commands'
+        values = {'step': self.k, 'command_timeouts': self.command_timeouts,
+                  'rejected_commands': self.rejected, 'frozen': self.frozen,
+                  'command_timeout_s': self._timeout_ns * 1e-9}
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [DiagnosticStatus(level=level, name=f'{self.get_name()}: simulated robot',
+                                       message=text, hardware_id=','.join(self._names),
+                                       values=[KeyValue(key=k, value=str(v))
+                                               for k, v in values.items()])]
+        self.diag_pub.publish(msg)
+
+
+def main(args=None) -> int:
     """Run the simulated robot (``ros2 run tdectl_ros sim_robot``); exits when done."""
+    if wants_help(args):
+        print(usage(SIM_ROBOT, 'sim_robot', _SUMMARY))
+        return 0
     rclpy.init(args=args)
     node = None
+    code = 0
     try:
         node = SimRobotNode()
         executor = SingleThreadedExecutor()
@@ -382,12 +428,13 @@ def main(args=None) -> None:
         pass
     except ConfigError as err:
         sys.stderr.write(f'sim_robot: invalid configuration: {err}\n')
-        raise SystemExit(2) from None
+        code = 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return code
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -37,13 +37,62 @@ def test_round_trip_through_params():
 
 def test_read_only_flags():
     ro = {s.name for s in param_table() if s.read_only}
-    assert ro == {'joints', 'control_period', 'law', 'limits.effort_min', 'limits.effort_max'}
+    runtime = {s.name for s in param_table() if not s.read_only}
+    # the law's identity, the limits, every safety, loop, input and output setting,
+    # and the topics are fixed at start
+    for name in ('joints', 'control_period', 'law', 'limits.effort_min', 'limits.effort_max',
+                 'io.joint_states_topic', 'io.command_topic'):
+        assert name in ro
+    for prefix in ('safety.', 'loop.', 'input.', 'output.', 'diagnostics.'):
+        assert all(n in ro for n in (s.name for s in param_table()) if n.startswith(prefix))
+    # gains and options are what a user tunes while the loop runs
+    assert {'gains.k1', 'gains.mbar', 'options.compensation', 'io.state_decimation'} <= runtime
 
 
-def test_node_namespaces_pass_through():
+def test_recommended_yaml_holds_the_table_defaults():
+    flat = load_params_file(CONFIG_DIR / 'recommended.yaml')
+    table = {s.name: s for s in param_table()}
+    for name, value in flat.items():
+        spec = table[name]
+        assert spec.coerce(value) == spec.default, name
+    assert load_config(CONFIG_DIR / 'recommended.yaml') == Config()
+
+
+def test_node_parameters_are_validated_and_ros_keys_pass():
     cfg = Config.from_params({'io.command_topic': '/x', 'use_sim_time': True,
+                              'qos_overrides./clock.subscription.depth': 5,
                               'safety.joint_state_timeout': 0.1})
-    assert cfg == Config()
+    assert cfg.io.command_topic == '/x' and cfg.safety.joint_state_timeout == 0.1
+    with pytest.raises(ConfigError, match=r'safety.joint_state_timeout: expected values '
+                                          r'>= 0.0001 and <= 10.0, got 100.0'):
+        Config.from_params({'safety.joint_state_timeout': 100.0})
+    with pytest.raises(ConfigError, match=r'output.axes: expected a signed permutation'):
+        Config.from_params({'output.axes': [1.0] * 9})
+    with pytest.raises(ConfigError, match=r'loop.trigger: expected one of'):
+        Config.from_params({'loop.trigger': 'sometimes'})
+
+
+def test_every_node_declares_its_own_parameters():
+    from tdectl_ros.core.config import node_params
+    ctrl = {s.name for s in node_params('controller')}
+    sim = {s.name for s in node_params('sim_robot')}
+    rec = {s.name for s in node_params('recorder')}
+    assert 'safety.joint_state_timeout' in ctrl and 'safety.joint_state_timeout' not in sim
+    assert 'sim.command_timeout' in sim and 'sim.command_timeout' not in ctrl
+    assert 'gains.k1' in ctrl and 'gains.k1' in sim and 'gains.k1' not in rec
+    assert rec == {s.name for s in param_table() if s.name.startswith('recorder.')}
+
+
+def test_rules_are_named_functions_that_return_the_reason():
+    from tdectl_ros.core.config import RULES, two_link_has_two_joints
+    assert all(callable(r) and r.__doc__ for r in RULES)
+    assert two_link_has_two_joints(Config()) is None
+    # a rule reads only what it checks, so a stand-in shows the reason it returns
+    from types import SimpleNamespace
+    from tdectl_ros.core.modes import PlantModel
+    three = SimpleNamespace(n_joints=3, plant=SimpleNamespace(
+        model=PlantModel.TWO_LINK, masses=(1.0, 1.0), lengths=(1.0, 1.0)))
+    assert two_link_has_two_joints(three) == 'plant.model: two_link expects 2 joints, got 3'
 
 
 @pytest.mark.parametrize('update, match', [

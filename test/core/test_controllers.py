@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from tdectl_ros.core import build_controller, Config, simulate, simulate_batch, TorqueLimits
-from tdectl_ros.core.build import law_params
-from tdectl_ros.core.config import LAWS
+from tdectl_ros.core.laws import law_params
+from tdectl_ros.core.laws import LAW_NAMES as LAWS
 from tdectl_ros.core.controllers.base import DIAGNOSTIC_SIGNALS
 from tdectl_ros.core.errors import ShapeError
 

@@ -26,7 +26,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from tdectl_ros.core import load_config, simulate  # noqa: E402
 from tdectl_ros.resources import config_path  # noqa: E402
 from tdectl_ros.ros.bringup import run_closed_loop  # noqa: E402
-from tdectl_ros.state_layout import STATE_SIGNALS  # noqa: E402
+from tdectl_ros.wire import STATE_SIGNALS  # noqa: E402
 
 RECOMMENDED = str(config_path('recommended.yaml'))
 
@@ -82,7 +82,7 @@ def test_lockstep_across_two_processes_matches_offline_simulation(ctx, spin_unti
     node.create_subscription(JointState, '/joint_states', on_state, qos)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    lock = ['-p', 'sim.lockstep:=true']
+    lock = ['-p', 'loop.lockstep:=true']
     # The sim starts once both the controller and this probe are subscribed.
     sim = _start('sim_node', *lock, '-p', f'sim.duration:={duration}',
                  '-p', 'sim.wait_for_subscribers:=2')

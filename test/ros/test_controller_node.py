@@ -2,7 +2,9 @@
 In-process tests of the controller node: one private Context, bounded spin loops.
 
 Most tests use the PD law with a constant zero reference and ``kd = 0``, so
-the expected command is a hand calculation: ``u = clip(-kp * q)``.
+the expected command is a hand calculation: ``u = clip(-kp * q)``.  The loop
+primes its delay line with the first joint state after activation, so the
+first command answers the second state.
 """
 
 import math
@@ -12,6 +14,8 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
+from lifecycle_msgs.msg import State, Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -19,6 +23,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
+from tdectl_ros import wire  # noqa: E402
+from tdectl_ros.core import build_disturbance, build_model, Config, Plant  # noqa: E402
 from tdectl_ros.ros.controller_node import ControllerNode  # noqa: E402
 
 PD = {'law': 'pd', 'reference.type': 'constant', 'reference.offset': [0.0, 0.0],
@@ -35,18 +41,24 @@ class Harness:
         self.driver = rclpy.create_node('driver', context=ctx)
         self.js_pub = self.driver.create_publisher(JointState, '/joint_states', 10)
         self.commands = []
+        self.labels = []
         self.states = []
+
+        def on_command(m):
+            self.commands.append(list(m.data))
+            self.labels.append(m.layout.dim[0].label if m.layout.dim else '')
+
         self.driver.create_subscription(
-            Float64MultiArray, '/effort_controller/commands',
-            lambda m: self.commands.append(list(m.data)),
+            Float64MultiArray, '/effort_controller/commands', on_command,
             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.driver.create_subscription(Float64MultiArray, '/tde_controller/state',
                                         lambda m: self.states.append(m), 100)
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.ctrl)
         self.executor.add_node(self.driver)
-        assert self.spin_until(lambda: (self.js_pub.get_subscription_count() >= 1 and
-                                        self.ctrl.command_pub.get_subscription_count() >= 1))
+        if self.ctrl.command_pub is not None:
+            assert self.spin_until(lambda: (self.js_pub.get_subscription_count() >= 1 and
+                                            self.ctrl.command_pub.get_subscription_count() >= 1))
 
     def publish(self, names, positions, velocities=(), efforts=()):
         msg = JointState()
@@ -91,16 +103,30 @@ def harness(ctx, request, spin_until):
     h.close()
 
 
-def test_no_command_before_first_joint_state(harness):
+NAMES = ['joint1', 'joint2']
+
+
+def test_no_command_before_the_first_joint_states(harness):
     # ~100 timer periods pass with no input: nothing may be published.
     harness.spin_until(lambda: False, max_iterations=100, timeout_sec=0.001)
     assert harness.commands == []
     assert harness.ctrl.counters['commands'] == 0
     assert harness.ctrl.diagnostics_status().message.startswith('waiting')
-    harness.publish(['joint1', 'joint2'], [0.1, 0.2])
-    assert harness.spin_until(lambda: harness.commands)
+    assert harness.feed_until(NAMES, [0.1, 0.2], lambda: harness.commands)
     # PD, zero reference: u = -kp q = [-10 * 0.1, -20 * 0.2].
     np.testing.assert_allclose(harness.commands[0], [-1.0, -4.0], rtol=1e-12)
+    # every command carries the stamp it answers and an increasing sequence number
+    parsed = [wire.parse_command_label(lbl) for lbl in harness.labels]
+    assert all(p is not None and p[0] > 0 for p in parsed)
+    seqs = [p[1] for p in parsed]
+    assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+
+
+def test_autostart_closes_the_loop_and_reports_the_backend(harness):
+    assert harness.ctrl.lifecycle_state == 'active'
+    values = {kv.key: kv.value for kv in harness.ctrl.diagnostics_status().values}
+    assert values['lifecycle'] == 'active'
+    assert values['backend'] == getattr(harness.ctrl.loop.controller, 'backend', 'numpy')
 
 
 def test_joints_mapped_by_name_shuffled_with_extras(harness):
@@ -112,7 +138,9 @@ def test_joints_mapped_by_name_shuffled_with_extras(harness):
     assert harness.ctrl.counters['rejected'] == 0
 
 
-@pytest.mark.parametrize('harness', [{'gains.kp': [1e9, 1e12]}], indirect=True)
+@pytest.mark.parametrize('harness', [{'gains.kp': [1e9, 1e12],
+                                      'safety.max_joint_speed': [1e308, 1e308],
+                                      'safety.max_joint_jump': 1e308}], indirect=True)
 def test_limits_never_exceeded_on_the_wire(harness):
     lo, hi = np.array([-16.0, -16.0]), np.array([15.0, 15.0])
     inputs = [[1e300, -1e300], [-1e-3, 1e-3], [3.0, -2.0], [-1e308, 1e308], [0.0, 0.0]]
@@ -129,32 +157,41 @@ def test_limits_never_exceeded_on_the_wire(harness):
 
 @pytest.mark.parametrize('harness', [{'safety.joint_state_timeout': 0.02}], indirect=True)
 def test_timeout_gives_zero_effort_then_recovers(harness):
-    names, q = ['joint1', 'joint2'], [0.1, 0.2]
-    assert harness.feed_until(names, q, lambda: len(harness.commands) >= 5)
+    q = [0.1, 0.2]
+    assert harness.feed_until(NAMES, q, lambda: len(harness.commands) >= 5)
     assert harness.commands[-1] == pytest.approx([-1.0, -4.0])
     # Input stops: within the timeout (20 ms) plus a tick, the safe effort (0) goes out.
-    assert harness.spin_until(lambda: harness.commands[-1] == [0.0, 0.0], max_iterations=500)
-    assert harness.ctrl.counters['timeouts'] == 1
-    status = harness.ctrl.diagnostics_status()
-    assert 'stale' in status.message
+    counters = harness.ctrl.loop.state.counters
+    assert harness.spin_until(lambda: harness.commands[-1] == [0.0, 0.0]
+                              and counters.timeouts == 1, max_iterations=500)
+    assert 'stale' in harness.ctrl.diagnostics_status().message
     # Input returns: the law resumes from the measurement.
-    assert harness.feed_until(names, q, lambda: harness.commands[-1] != [0.0, 0.0])
+    assert harness.feed_until(NAMES, q, lambda: harness.commands[-1] != [0.0, 0.0])
     assert harness.commands[-1] == pytest.approx([-1.0, -4.0])
     assert harness.ctrl.diagnostics_status().message == 'running'
-    assert harness.ctrl.counters['timeouts'] == 1
+    assert harness.ctrl.loop.state.counters.timeouts == 1
 
 
 def test_nan_and_wrong_length_input_rejected_and_counted(harness):
-    harness.publish(['joint1', 'joint2'], [float('nan'), 0.2])       # non-finite position
-    harness.publish(['joint1', 'joint2'], [0.1])                     # wrong length
+    harness.publish(NAMES, [float('nan'), 0.2])       # non-finite position
+    harness.publish(NAMES, [0.1])                     # wrong length
     harness.publish(['joint1', 'joint3'], [0.1, 0.2])                # joint2 missing
-    harness.publish(['joint1', 'joint2'], [0.1, 0.2], [1.0])         # velocity wrong length
+    harness.publish(NAMES, [0.1, 0.2], [1.0])         # velocity wrong length
     assert harness.spin_until(lambda: harness.ctrl.counters['rejected'] == 4)
     harness.spin_until(lambda: False, max_iterations=20, timeout_sec=0.001)
     assert harness.commands == []                  # nothing reached the law
     values = {kv.key: kv.value for kv in harness.ctrl.diagnostics_status().values}
     assert values['rejected_messages'] == '4'
-    assert 'JointState.velocity' in values['last_error']   # the last of the four
+    assert 'JointState.velocity' in values['node_error']   # the last of the four
+
+
+def test_zero_stamps_after_stamped_states_are_rejected(harness):
+    assert harness.feed_until(NAMES, [0.1, 0.2], lambda: len(harness.commands) >= 2)
+    msg = JointState()
+    msg.name, msg.position = NAMES, [0.1, 0.2]          # header.stamp left at zero
+    for _ in range(5):
+        harness.js_pub.publish(msg)
+    assert harness.spin_until(lambda: harness.ctrl.loop.state.counters.zero_stamps == 5)
 
 
 def test_invalid_parameter_update_refused_with_reason(harness):
@@ -169,23 +206,26 @@ def test_invalid_parameter_update_refused_with_reason(harness):
     assert list(ctrl.get_parameter('gains.kp').value) == [10.0, 20.0]
 
 
+@pytest.mark.parametrize('harness', [{'safety.gain_ramp_time': 0.0}], indirect=True)
 def test_valid_gain_update_swapped_in_at_next_cycle(harness):
-    names, q = ['joint1', 'joint2'], [0.1, 0.2]
-    assert harness.feed_until(names, q, lambda: len(harness.commands) >= 2)
+    q = [0.1, 0.2]
+    assert harness.feed_until(NAMES, q, lambda: len(harness.commands) >= 2)
     result = harness.ctrl.set_parameters([Parameter('gains.kp', value=[30.0, 5.0])])[0]
     assert result.successful
     # Pending until the top of the next cycle: the law still has the old gains.
-    np.testing.assert_array_equal(harness.ctrl.controller.params.kp, [10.0, 20.0])
-    assert harness.feed_until(names, q, lambda: harness.commands[-1] == pytest.approx(
+    np.testing.assert_array_equal(harness.ctrl.loop.controller.params.kp, [10.0, 20.0])
+    assert harness.feed_until(NAMES, q, lambda: harness.commands[-1] == pytest.approx(
         [-3.0, -1.0]))
-    np.testing.assert_array_equal(harness.ctrl.controller.params.kp, [30.0, 5.0])
-    assert harness.ctrl.config.gains.kp == (30.0, 5.0)
+    np.testing.assert_array_equal(harness.ctrl.loop.controller.params.kp, [30.0, 5.0])
+    assert harness.ctrl.loop.config.gains.kp == (30.0, 5.0)
 
 
 @pytest.mark.parametrize('name, value', [
     ('joints', ['a', 'b']), ('limits.effort_max', [100.0, 100.0]),
     ('limits.effort_min', [-1.0, -1.0]), ('law', 'proposed'), ('control_period', 0.002),
-    ('io.command_topic', '/other'),
+    ('io.command_topic', '/other'), ('safety.joint_state_timeout', 10.0),
+    ('safety.max_joint_speed', [1e6, 1e6]), ('use_sim_time', True),
+    ('loop.jitter_tolerance', 0.0),
 ])
 def test_read_only_parameters_cannot_change(harness, name, value):
     result = harness.ctrl.set_parameters([Parameter(name, value=value)])[0]
@@ -198,57 +238,88 @@ def test_descriptors_carry_unit_range_and_choices(harness):
     d = harness.ctrl.describe_parameter('gains.mu')
     assert d.floating_point_range[0].from_value == 0.0
     assert d.floating_point_range[0].to_value == 1.0
+    assert '> 0.0, < 1.0' in d.description          # open bounds stated in the text
     d = harness.ctrl.describe_parameter('options.compensation')
     assert 'derived' in d.description and 'paper' in d.description
     assert '[s]' in harness.ctrl.describe_parameter('safety.joint_state_timeout').description
-    # Node defaults are config/recommended.yaml's (J = 50 there, 100 in the table).
+    # Node defaults are the table's, which are config/recommended.yaml's.
     assert list(harness.ctrl.get_parameter('gains.j').value) == [50.0, 50.0]
 
 
-def test_reset_service(harness):
-    response = harness.call(Trigger, '/tde_controller/reset', Trigger.Request())
-    assert not response.success and 'no valid joint state' in response.message
-    names, q = ['joint1', 'joint2'], [0.1, 0.2]
-    assert harness.feed_until(names, q, lambda: len(harness.commands) >= 3)
-    before = harness.ctrl.controller.snapshot()
-    response = harness.call(Trigger, '/tde_controller/reset', Trigger.Request())
-    assert response.success
-    after = harness.ctrl.controller.snapshot()
-    np.testing.assert_array_equal(after.q_1, [0.1, 0.2])     # re-initialised at the measurement
-    assert after.t >= before.t
-    n = len(harness.commands)
-    assert harness.feed_until(names, q, lambda: len(harness.commands) >= n + 2)
-    assert harness.commands[-1] == pytest.approx([-1.0, -4.0])   # no jump
-
-
-def test_set_enabled_service(harness):
-    names, q = ['joint1', 'joint2'], [0.1, 0.2]
-    assert harness.feed_until(names, q, lambda: len(harness.commands) >= 2)
-    response = harness.call(SetBool, '/tde_controller/set_enabled', SetBool.Request(data=False))
-    assert response.success and not harness.ctrl.enabled
-    n = len(harness.commands)
-    assert harness.feed_until(names, q, lambda: len(harness.commands) >= n + 5)
-    assert all(c == [0.0, 0.0] for c in harness.commands[n:])
-    assert 'disabled' in harness.ctrl.diagnostics_status().message
+@pytest.mark.parametrize('harness', [{'loop.autostart': False}], indirect=True)
+def test_no_autostart_waits_unconfigured(harness):
+    assert harness.ctrl.lifecycle_state == 'unconfigured'
+    assert harness.ctrl.loop is None
     response = harness.call(SetBool, '/tde_controller/set_enabled', SetBool.Request(data=True))
-    assert response.success and harness.ctrl.enabled
-    assert harness.feed_until(names, q, lambda: harness.commands[-1] != [0.0, 0.0])
+    assert response.success and harness.ctrl.lifecycle_state == 'active'
+
+
+def test_set_enabled_service_is_the_lifecycle(harness):
+    q = [0.1, 0.2]
+    assert harness.feed_until(NAMES, q, lambda: len(harness.commands) >= 2)
+    response = harness.call(SetBool, '/tde_controller/set_enabled', SetBool.Request(data=False))
+    assert response.success and harness.ctrl.lifecycle_state == 'inactive'
+    assert harness.spin_until(lambda: harness.commands[-1] == [0.0, 0.0])
+    n = len(harness.commands)
+    assert not harness.feed_until(NAMES, q, lambda: len(harness.commands) > n,
+                                  max_iterations=30)   # inactive: publishes nothing more
+    assert 'inactive' in harness.ctrl.diagnostics_status().message
+    response = harness.call(SetBool, '/tde_controller/set_enabled', SetBool.Request(data=True))
+    assert response.success and harness.ctrl.lifecycle_state == 'active'
+    assert harness.feed_until(NAMES, q, lambda: harness.commands[-1] != [0.0, 0.0])
     assert harness.commands[-1] == pytest.approx([-1.0, -4.0])
 
 
-def test_state_topic_layout(harness):
-    from tdectl_ros.state_layout import parse_labels, STATE_SIGNALS
+def _lifecycle(harness, transition_id):
+    req = ChangeState.Request()
+    req.transition = Transition(id=transition_id)
+    return harness.call(ChangeState, '/tde_controller/change_state', req).success
 
-    assert harness.feed_until(['joint1', 'joint2'], [0.1, 0.2], lambda: harness.states)
+
+def _state(harness):
+    return harness.call(GetState, '/tde_controller/get_state', GetState.Request()).current_state
+
+
+@pytest.mark.parametrize('harness', [{'loop.autostart': False,
+                                      'safety.joint_state_timeout': 1.0}], indirect=True)
+def test_lifecycle_transitions_through_the_services(harness):
+    q = [0.1, 0.2]
+    assert _state(harness).id == State.PRIMARY_STATE_UNCONFIGURED
+    assert _lifecycle(harness, Transition.TRANSITION_CONFIGURE)
+    assert _state(harness).id == State.PRIMARY_STATE_INACTIVE
+    assert harness.spin_until(lambda: harness.ctrl.command_pub.get_subscription_count() >= 1)
+    assert not harness.feed_until(NAMES, q, lambda: harness.commands, max_iterations=30)
+    assert _lifecycle(harness, Transition.TRANSITION_ACTIVATE)
+    assert harness.feed_until(NAMES, q, lambda: len(harness.commands) >= 3)
+    assert harness.commands[-1] == pytest.approx([-1.0, -4.0])
+    # deactivate: the safe effort goes out, then nothing more
+    assert _lifecycle(harness, Transition.TRANSITION_DEACTIVATE)
+    assert harness.spin_until(lambda: harness.commands[-1] == [0.0, 0.0])
+    n = len(harness.commands)
+    assert not harness.feed_until(NAMES, q, lambda: len(harness.commands) > n,
+                                  max_iterations=30)
+    # activate again: the law restarts from the measurement, no jump in the hand value
+    assert _lifecycle(harness, Transition.TRANSITION_ACTIVATE)
+    assert harness.feed_until(NAMES, q, lambda: harness.commands[-1] != [0.0, 0.0])
+    assert harness.commands[-1] == pytest.approx([-1.0, -4.0])
+    # shutdown leaves the safe effort on the wire
+    assert _lifecycle(harness, Transition.TRANSITION_ACTIVE_SHUTDOWN)
+    assert harness.spin_until(lambda: harness.commands[-1] == [0.0, 0.0])
+    assert harness.ctrl.lifecycle_state == 'finalized'
+
+
+def test_state_topic_layout(harness):
+    assert harness.feed_until(NAMES, [0.1, 0.2], lambda: harness.states)
     msg = harness.states[-1]
-    signals, joints = parse_labels(msg.layout.dim[0].label, msg.layout.dim[1].label)
-    assert signals == STATE_SIGNALS and joints == ('joint1', 'joint2')
-    data = np.array(msg.data).reshape(len(STATE_SIGNALS), 2)
-    row = dict(zip(STATE_SIGNALS, data))
+    signals, joints = wire.parse_labels(msg.layout.dim[0].label, msg.layout.dim[1].label)
+    assert signals == wire.STATE_SIGNALS and joints == ('joint1', 'joint2')
+    data = np.array(msg.data).reshape(len(wire.STATE_SIGNALS), 2)
+    row = dict(zip(wire.STATE_SIGNALS, data))
     np.testing.assert_array_equal(row['q'], [0.1, 0.2])
     np.testing.assert_allclose(row['u'], [-1.0, -4.0])
     np.testing.assert_array_equal(row['error'], [0.1, 0.2])
     assert math.isnan(row['theta_hat'][0])      # PD has no adaptive bound: NaN, not 0
+    np.testing.assert_array_equal(row['effort_max'], [15.0, 15.0])
 
 
 def _stamped(k_ns, q):
@@ -259,38 +330,102 @@ def _stamped(k_ns, q):
     return msg
 
 
-@pytest.mark.parametrize('harness', [{'io.stamp_source': 'header'}], indirect=True)
+@pytest.mark.parametrize('harness', [{'loop.stamp_source': 'header'}], indirect=True)
 def test_law_steps_at_sample_stamps_and_skips_stale_ones(harness):
     # Driven by hand (subscription callback, then the timer callback), so the stamps
     # are exact.  PD with kd = 0: u = -kp q; what matters here is when the law steps.
     ctrl = harness.ctrl
-    base = ctrl.get_clock().now().nanoseconds
-    ctrl._on_joint_state(_stamped(base + 1_000_000, [0.1, 0.1]))
-    ctrl._realtime_cycle()
-    ctrl._on_joint_state(_stamped(base + 2_000_000, [0.2, 0.1]))
-    ctrl._realtime_cycle()
-    assert ctrl.counters['steps'] == 2
-    assert ctrl.controller.state.t == pytest.approx(1e-3)       # t = stamp - first stamp
+    loop = ctrl.loop
+    base = 10 ** 12
+    for k, q in enumerate(([0.1, 0.1], [0.11, 0.1])):
+        ctrl._on_joint_state(_stamped(base + (k + 1) * 1_000_000, q))
+        ctrl._on_timer()
+    assert loop.state.counters.steps == 1                   # the first one primes
+    assert loop.state.law_ns == 1_000_000                   # t = stamp - first stamp
     # An older stamp (out of order) is not a new measurement: the command is held.
     ctrl._on_joint_state(_stamped(base + 1_500_000, [0.9, 0.9]))
-    ctrl._realtime_cycle()
-    assert ctrl.counters['steps'] == 2 and ctrl.counters['held_ticks'] == 1
-    np.testing.assert_allclose(ctrl._last_u, [-2.0, -2.0])
-    # A newer one is stepped over its real interval (here 3 ms after the previous).
-    ctrl._on_joint_state(_stamped(base + 5_000_000, [0.3, 0.1]))
-    ctrl._realtime_cycle()
-    assert ctrl.counters['steps'] == 3
-    assert ctrl.controller.state.t == pytest.approx(4e-3)
-    # Stamps that jump back by more than the timeout (a restarted robot): the law
-    # restarts from that measurement on the new time base.
-    ctrl._on_joint_state(_stamped(base - 10_000_000_000, [0.4, 0.1]))
-    ctrl._realtime_cycle()
-    assert ctrl.counters['steps'] == 4
-    assert ctrl.controller.state.t == pytest.approx(0.0)
+    ctrl._on_timer()
+    assert loop.state.counters.steps == 1 and loop.state.counters.out_of_order == 1
+    np.testing.assert_allclose(loop.state.last_u, [-1.1, -2.0])
+    # A newer one is stepped over its interval (here 3 ms after the previous).
+    ctrl._on_joint_state(_stamped(base + 5_000_000, [0.13, 0.1]))
+    ctrl._on_timer()
+    assert loop.state.counters.steps == 2
+    assert loop.state.law_ns == 4_000_000
 
 
 def test_integer_list_for_a_float_parameter_is_a_clear_error(ctx):
     from tdectl_ros.core import ConfigError
-    with pytest.raises(ConfigError, match=r'gains.k1: expected a list of float values '
+    with pytest.raises(ConfigError, match=r'gains.k1: expected a float\[\] value '
                                           r'\(write 2.0, not 2\)'):
         ControllerNode(context=ctx, parameter_overrides=[Parameter('gains.k1', value=[1, 2])])
+
+
+def test_unknown_parameter_in_the_overrides_is_a_clear_error(ctx):
+    from tdectl_ros.core import ConfigError
+    with pytest.raises(ConfigError, match=r"gains.kk2: unknown parameter \(did you mean "
+                                          r"'gains.k2'\?\)"):
+        ControllerNode(context=ctx, parameter_overrides=[Parameter('gains.kk2',
+                                                                   value=[1.0, 2.0])])
+
+
+def test_two_joint_state_publishers_are_refused(harness):
+    assert harness.feed_until(NAMES, [0.1, 0.2], lambda: len(harness.commands) >= 2)
+    other = harness.driver.create_publisher(JointState, '/joint_states', 10)
+    assert harness.spin_until(lambda: harness.ctrl.loop.state.external_fault is not None)
+    assert harness.feed_until(NAMES, [0.1, 0.2], lambda: harness.commands[-1] == [0.0, 0.0])
+    assert 'publishers' in harness.ctrl.diagnostics_status().message
+    harness.driver.destroy_publisher(other)
+    assert harness.spin_until(lambda: harness.ctrl.loop.state.external_fault is None)
+    assert harness.feed_until(NAMES, [0.1, 0.2], lambda: harness.commands[-1] != [0.0, 0.0])
+
+
+class PlantDriver:
+    """Stamped joint states of the core Plant, fed to the node's callbacks by hand."""
+
+    def __init__(self, cfg):
+        self.cfg = cfg
+        self.plant = Plant(build_model(cfg), cfg.torque_limits, build_disturbance(cfg),
+                           cfg.control_period)
+        self.q = np.array(cfg.simulation.q0)
+        self.qd = np.zeros(2)
+        self.k = 0
+
+    def message(self):
+        msg = _stamped(10 ** 12 + self.k * 1_000_000, self.q)
+        return msg
+
+    def apply(self, u):
+        self.q, self.qd = self.plant.step(self.k * 1e-3, self.q, self.qd, np.asarray(u))
+        self.k += 1
+
+
+def _step(ctrl, driver):
+    ctrl._on_joint_state(driver.message())
+    ctrl._on_timer()
+    last = ctrl.loop.state.last_u
+    u = np.zeros(2) if last is None else last.copy()
+    driver.apply(u)
+    return u
+
+
+def test_reset_service_is_bumpless_on_a_law_with_memory(ctx, spin_until):
+    # The proposed law (observer, auxiliary system, adaptive bound) on the core
+    # plant, driven tick by tick; ~/reset mid-run must not step the torque.
+    h = Harness(ctx, {'joints': NAMES}, spin_until)
+    try:
+        response = h.call(Trigger, '/tde_controller/reset', Trigger.Request())
+        assert not response.success and 'no valid joint state' in response.message
+        driver = PlantDriver(Config())
+        us = [_step(h.ctrl, driver) for _ in range(700)]
+        own = np.abs(np.diff(us[-50:], axis=0)).max()
+        before = us[-1]
+        response = h.call(Trigger, '/tde_controller/reset', Trigger.Request())
+        assert response.success
+        after = _step(h.ctrl, driver)
+        # the first command after the reset moves no more than the law's own
+        # largest per-period change over the 50 periods before it
+        assert np.abs(after - before).max() <= own
+        assert np.abs(before).max() > 10.0 * own    # a cold restart would jump by far more
+    finally:
+        h.close()

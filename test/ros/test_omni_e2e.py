@@ -56,7 +56,7 @@ class OmniLoop:
     """The fake-driver simulator, the controller and a probe in one executor."""
 
     def __init__(self, ctx, *, lockstep, sim_extra=None, ctrl_extra=None):
-        common = {'sim.lockstep': lockstep}
+        common = {'loop.lockstep': lockstep}
         # No parameter services: nothing outside the process reaches them, and
         # they slow every executor wait down.
         self.sim = SimRobotNode(context=ctx, start_parameter_services=False,
@@ -125,9 +125,10 @@ def test_lockstep_tracks_through_fake_driver_as_offline_simulation(ctx):
     try:
         assert loop.spin_until(lambda: loop.sim.done, 120.0)
         steps = int(round(duration / 0.001))
-        assert loop.sim.k == steps and loop.ctrl.counters['steps'] == steps
+        lc = loop.ctrl.loop.state.counters
+        assert loop.sim.k == steps and lc.steps == steps
         c = loop.ctrl.counters
-        assert (c['rejected'], c['timeouts'], c['force_limited']) == (0, 0, 0)
+        assert (c['rejected'], lc.timeouts, c['force_limited']) == (0, 0, 0)
         assert loop.sim.rejected == 0
 
         # What the fake driver published: six names, position only, gimbal as set,
@@ -176,7 +177,7 @@ def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx):
         # executor cannot keep up; the law uses the state stamps, so only the
         # wall rate changes).  0.5 s of simulated time first.
         assert loop.spin_until(lambda: loop.sim.k >= 500, 60.0)
-        assert loop.ctrl.counters['timeouts'] == 0
+        assert loop.ctrl.loop.state.counters.timeouts == 0
         assert np.linalg.norm(loop.forces[-1][1]) > 0.0
         k0, q0, _, _ = loop.trace()
         before = k0 >= k0.max() - 200              # the last 0.2 s before the freeze
@@ -184,7 +185,7 @@ def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx):
 
         loop.freeze(True)
         n_states = len(loop.states)
-        assert loop.spin_until(lambda: loop.ctrl.counters['timeouts'] == 1 and any(
+        assert loop.spin_until(lambda: loop.ctrl.loop.state.counters.timeouts == 1 and any(
             not f.any() for _, f in loop.forces[-5:]), 10.0)
         last_state = loop.states[-1][0]
         assert len(loop.states) <= n_states + 1      # the one in flight at most
@@ -207,9 +208,9 @@ def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx):
         assert len(loop.states) <= n_states + 1
 
         loop.freeze(False)
-        k_resume, steps = loop.sim.k, loop.ctrl.counters['steps']
-        assert loop.spin_until(lambda: loop.ctrl.counters['steps'] >= steps + 2000, 90.0)
-        assert loop.ctrl.counters['timeouts'] == 1
+        k_resume, steps = loop.sim.k, loop.ctrl.loop.state.counters.steps
+        assert loop.spin_until(lambda: loop.ctrl.loop.state.counters.steps >= steps + 2000, 90.0)
+        assert loop.ctrl.loop.state.counters.timeouts == 1
         assert loop.ctrl.diagnostics_status().message == 'running'
         assert np.linalg.norm(loop.forces[-1][1]) > 0.0
         k, q, u, applied = loop.trace()
@@ -266,7 +267,7 @@ def test_joint_state_effort_output_carries_names_and_clipped_efforts(ctx):
     ctrl, driver, pub, got, executor = _node_pair(
         ctx, [Parameter(k, value=v) for k, v in pd.items()], JointState, '/cmd_js')
     try:
-        assert ctrl.output.cfg.topic == '/cmd_js'
+        assert ctrl.command_pub.topic_name == '/cmd_js'
         # u = -kp q = [-10 * 0.1, -20 * 2.0] = [-1, -40] N m, clipped to the
         # recommended limits [-16, 15] -> [-1, -16] N m -> [-1000, -16000] mN m.
         assert _feed(executor, pub, ['joint2', 'joint1'], [2.0, 0.1], lambda: len(got) >= 3)
@@ -289,20 +290,21 @@ def test_cartesian_force_follows_the_adapter_and_is_zero_when_disabled(ctx):
     try:
         names = ['roll', 'elbow', 'pitch', 'shoulder', 'yaw', 'waist']   # any order
         pos = [float('nan'), 0.25, 1e9, 0.45, -3.0, 0.05]   # gimbal values never used
-        assert _feed(executor, pub, names, pos, lambda: ctrl.counters['steps'] >= 5)
+        counters = ctrl.loop.state.counters
+        assert _feed(executor, pub, names, pos, lambda: counters.steps >= 5)
         assert ctrl.counters['rejected'] == 0
         # Stop feeding: the controller now re-publishes its last command every tick
-        # (held ticks), so the last message received answers ctrl._last_u.
-        held, n = ctrl.counters['held_ticks'], len(got)
+        # (held ticks), so the last message received answers the loop's last torque.
+        held, n = counters.held, len(got)
         for _ in range(500):
-            if ctrl.counters['held_ticks'] >= held + 3 and len(got) >= n + 3:
+            if counters.held >= held + 3 and len(got) >= n + 3:
                 break
             executor.spin_once(timeout_sec=0.002)
-        assert ctrl.counters['held_ticks'] >= held + 3 and not ctrl._stale
+        assert counters.held >= held + 3 and not ctrl.loop.state.stale
         # The force published is the adapter's map of the last clipped torque at the
         # message's base angles (waist 0.05, shoulder 0.45, elbow 0.25 rad).
-        cmd = cartesian_force_command([0.05, 0.45, 0.25], ctrl._last_u, ['waist', 'elbow'],
-                                      ctrl.output.cfg)
+        cmd = cartesian_force_command([0.05, 0.45, 0.25], ctrl.loop.state.last_u,
+                                      ['waist', 'elbow'], ctrl.adapter.mapping)
         f = got[-1]
         np.testing.assert_allclose([f.x, f.y, f.z], cmd.force, rtol=1e-12, atol=1e-15)
         assert np.linalg.norm(cmd.force) > 0.0
@@ -318,15 +320,15 @@ def test_cartesian_force_follows_the_adapter_and_is_zero_when_disabled(ctx):
                 break
             executor.spin_once(timeout_sec=0.01)
         assert future.done() and future.result().success
-        # Disabled: every later command is zero (one published before the call may
-        # still have been in flight when the response arrived).
-        n = len(got)
+        # Disabled (deactivated): the zero force goes out and stays the last command
+        # (one published before the call may still have been in flight).
         for _ in range(500):
-            if len(got) >= n + 5:
+            if got and (got[-1].x, got[-1].y, got[-1].z) == (0.0, 0.0, 0.0):
                 break
             executor.spin_once(timeout_sec=0.002)
-        assert len(got) >= n + 5
-        assert all((f.x, f.y, f.z) == (0.0, 0.0, 0.0) for f in got[n + 1:])
+        n = len(got)
+        assert (got[-1].x, got[-1].y, got[-1].z) == (0.0, 0.0, 0.0)
+        assert not _feed(executor, pub, names, pos, lambda: len(got) > n, max_iterations=50)
     finally:
         executor.shutdown()
         ctrl.destroy_node()
@@ -339,12 +341,12 @@ def test_output_parameters_are_read_only_and_validated(ctx):
     try:
         res = ctrl.set_parameters([Parameter('output.max_force', value=10.0)])
         assert not res[0].successful
-        assert ctrl.output.cfg.max_force == 3.3
+        assert ctrl.adapter.mapping.max_force == 3.3
     finally:
         ctrl.destroy_node()
-    from tdectl_ros.ros.convert import ConversionError
+    from tdectl_ros.core import ConfigError
 
-    with pytest.raises(ConversionError, match='output.axes'):
+    with pytest.raises(ConfigError, match='output.axes'):
         ControllerNode(context=ctx, start_parameter_services=False,
                        parameter_overrides=_overrides({'output.axes': [1.0] * 9}))
 

@@ -106,9 +106,9 @@ def test_player_node_parameters(tmp_path):
     rclpy.init(context=ctx)
     try:
         pn = PlayerNode(context=ctx, parameter_overrides=[
-            rclpy.parameter.Parameter('bag', value=str(tmp_path / 'bag')),
-            rclpy.parameter.Parameter('topics', value=['/other']),
-            rclpy.parameter.Parameter('remap', value=['/other:=/x'])])
+            rclpy.parameter.Parameter('player.bag', value=str(tmp_path / 'bag')),
+            rclpy.parameter.Parameter('player.topics', value=['/other']),
+            rclpy.parameter.Parameter('player.remap', value=['/other:=/x'])])
         assert pn.get_name() == 'player'
         assert pn.player.topics == {'/other': '/x'}
         assert pn.player.message_count == 9

@@ -74,7 +74,7 @@ def _command(k: int) -> Float64MultiArray:
 
 
 def _recorder(context, tmp_path, **params):
-    overrides = [rclpy.parameter.Parameter(k, value=v) for k, v in {
+    overrides = [rclpy.parameter.Parameter(f'recorder.{k}', value=v) for k, v in {
         'topics': ['/joint_states', '/effort_controller/commands'],
         'output_dir': str(tmp_path), 'bag_name': 'run', 'discovery_period': 0.05,
         **params}.items()]

@@ -69,9 +69,9 @@ def talker():
 
 def _start_recorder(tmp_path):
     cmd = [sys.executable, '-m', 'tdectl_ros.ros.recorder_node', '--ros-args',
-           '-p', f'output_dir:={tmp_path}', '-p', 'bag_name:=run',
-           '-p', f'topics:=[{TOPIC}]', '-p', 'discovery_period:=0.05',
-           '-p', f'flush_period:={FLUSH_PERIOD}']
+           '-p', f'recorder.output_dir:={tmp_path}', '-p', 'recorder.bag_name:=run',
+           '-p', f'recorder.topics:=[{TOPIC}]', '-p', 'recorder.discovery_period:=0.05',
+           '-p', f'recorder.flush_period:={FLUSH_PERIOD}']
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
