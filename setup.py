@@ -58,6 +58,8 @@ ROS_REQUIRES = [
     'ros-jazzy-rosgraph-msgs',
     'ros-jazzy-diagnostic-msgs',
     'ros-jazzy-geometry-msgs',
+    'ros-jazzy-lifecycle-msgs',
+    'ros-jazzy-builtin-interfaces',
 ]
 BAG_REQUIRES = ['rosbags>=0.11', 'mcap', 'mcap-ros2-support']
 PLOT_REQUIRES = ['matplotlib']

@@ -11,7 +11,7 @@ from .build import build_controller, build_disturbance, build_model, build_refer
 from .config import Config, load_config, load_params_file, node_params, param_table
 from .controllers.base import Controller, DIAGNOSTIC_SIGNALS, StepResult
 from .errors import ConfigError, CoreError, ShapeError
-from .laws import get_law, law_params, LAW_NAMES, LAWS, LawSpec
+from .laws import get_law, LAW_NAMES, law_params, LAWS, LawSpec
 from .metrics import compute_metrics, format_table, Metrics
 from .model import RobotModel, TwoLinkArm
 from .saturation import TorqueLimits
@@ -24,5 +24,6 @@ __all__ = [
     'Metrics', 'Plant', 'RobotModel', 'ShapeError', 'SimResult', 'StepResult', 'TorqueLimits',
     'TwoLinkArm', 'build_controller', 'build_disturbance', 'build_model', 'build_reference',
     'check_lemma1', 'compute_metrics', 'format_table', 'get_law', 'law_params', 'load_config',
-    'load_params_file', 'node_params', 'param_table', 'simulate', 'simulate_batch', 'workspace_grid',
+    'load_params_file', 'node_params', 'param_table', 'simulate', 'simulate_batch',
+    'workspace_grid',
 ]

@@ -215,7 +215,7 @@ class IoConfig:
                                  'input, sim_robot output)', read_only=True)
     command_topic: str = _p(wire.COMMAND_TOPIC, 'Float64MultiArray effort topic (controller '
                             'output, sim_robot input)', read_only=True)
-    command_joint_state_topic: str = _p('', "also publish the applied effort as a JointState "
+    command_joint_state_topic: str = _p('', 'also publish the applied effort as a JointState '
                                         "here ('' = off)", read_only=True, nodes=_CTRL)
     state_decimation: int = _p(1, 'publish ~/state every N control steps (0 = off)', lo=0,
                                nodes=_CTRL)
@@ -498,7 +498,7 @@ class ParamSpec:
 
     @property
     def choices(self) -> Tuple[str, ...]:
-        """Allowed strings (empty unless the parameter is a mode or ``law``)."""
+        """Return the allowed strings (empty unless the parameter is a mode or ``law``)."""
         if self.mode is not None:
             return choices(self.mode)
         if self.name == 'law':
@@ -656,7 +656,7 @@ def param_table() -> Tuple[ParamSpec, ...]:
 
 
 def node_params(node: str) -> Tuple[ParamSpec, ...]:
-    """The parameters node ``node`` declares (one of :data:`NODES`)."""
+    """Return the parameters node ``node`` declares (one of :data:`NODES`)."""
     if node not in NODES:
         raise ConfigError(f'node: expected one of {list(NODES)}, got {node!r}')
     return tuple(s for s in _TABLE if node in s.nodes)
@@ -702,7 +702,7 @@ Rule = Callable[[Config], Optional[str]]
 
 
 def joints_named_once(cfg: Config) -> Optional[str]:
-    """At least one joint, each name once."""
+    """Check: at least one joint, each name once."""
     n = len(cfg.joints)
     if n == 0 or not all(cfg.joints):
         return f'joints: expected at least one non-empty joint name, got {list(cfg.joints)}'
@@ -712,7 +712,7 @@ def joints_named_once(cfg: Config) -> Optional[str]:
 
 
 def one_value_per_joint(cfg: Config) -> Optional[str]:
-    """Every per-joint parameter has one value per joint."""
+    """Check: every per-joint parameter has one value per joint."""
     n = len(cfg.joints)
     for spec in _TABLE:
         if spec.per_joint:
@@ -724,14 +724,14 @@ def one_value_per_joint(cfg: Config) -> Optional[str]:
 
 
 def law_is_registered(cfg: Config) -> Optional[str]:
-    """``law`` names an entry of the law registry."""
+    """Check that ``law`` names an entry of the law registry."""
     if cfg.law not in LAW_NAMES:
         return f'law: expected one of {list(LAW_NAMES)}, got {cfg.law!r}'
     return None
 
 
 def limits_ordered(cfg: Config) -> Optional[str]:
-    """``effort_min < effort_max`` for every joint."""
+    """Check that ``effort_min < effort_max`` for every joint."""
     try:
         TorqueLimits(cfg.limits.effort_min, cfg.limits.effort_max)
     except ConfigError as err:
@@ -740,7 +740,7 @@ def limits_ordered(cfg: Config) -> Optional[str]:
 
 
 def omni_locked_angles_are_three(cfg: Config) -> Optional[str]:
-    """The Omni has three base joints to lock."""
+    """Check that the Omni has three base joints to lock."""
     if len(cfg.plant.omni_locked_angles) != 3:
         return ('plant.omni_locked_angles: expected 3 values (waist, shoulder, elbow), got '
                 f'{len(cfg.plant.omni_locked_angles)}')
@@ -748,7 +748,7 @@ def omni_locked_angles_are_three(cfg: Config) -> Optional[str]:
 
 
 def two_link_has_two_joints(cfg: Config) -> Optional[str]:
-    """The two-link arm has two joints, two masses and two lengths."""
+    """Check that the two-link arm has two joints, two masses and two lengths."""
     if cfg.plant.model is not PlantModel.TWO_LINK:
         return None
     if cfg.n_joints != 2:
@@ -761,14 +761,14 @@ def two_link_has_two_joints(cfg: Config) -> Optional[str]:
 
 
 def tdc_has_a_position_gain(cfg: Config) -> Optional[str]:
-    """Classic TDC needs ``kp > 0`` on at least one joint."""
+    """Check: classic TDC needs ``kp > 0`` on at least one joint."""
     if cfg.law == 'tdc' and not any(cfg.gains.kp):
         return 'gains.kp: expected a value > 0 for at least one joint for law tdc'
     return None
 
 
 def euler_only_for_backstepping(cfg: Config) -> Optional[str]:
-    """``options.integration: euler`` applies to the TDE backstepping family only."""
+    """Check that ``options.integration: euler`` applies to the TDE backstepping family only."""
     if cfg.options.integration is Integration.EULER and cfg.law in LAW_NAMES and \
             not get_law(cfg.law).backstepping:
         return (f'options.integration: euler applies to the TDE backstepping laws only, not '
@@ -777,7 +777,7 @@ def euler_only_for_backstepping(cfg: Config) -> Optional[str]:
 
 
 def input_signs_are_unit(cfg: Config) -> Optional[str]:
-    """Each ``input.signs`` entry is +1.0 or -1.0."""
+    """Check: each ``input.signs`` entry is +1.0 or -1.0."""
     for i, s in enumerate(cfg.input.signs):
         if s not in (1.0, -1.0):
             return f'input.signs[{i}]: expected +1.0 or -1.0, got {s!r}'
@@ -785,7 +785,7 @@ def input_signs_are_unit(cfg: Config) -> Optional[str]:
 
 
 def output_axes_are_a_signed_permutation(cfg: Config) -> Optional[str]:
-    """``output.axes`` is a 3x3 signed permutation matrix."""
+    """Check that ``output.axes`` is a 3x3 signed permutation matrix."""
     a = cfg.output.axes
     if len(a) != 9:
         return f'output.axes: expected 9 values (a row-major 3x3 matrix), got {len(a)}'
@@ -800,7 +800,7 @@ def output_axes_are_a_signed_permutation(cfg: Config) -> Optional[str]:
 
 
 def output_base_joints_distinct(cfg: Config) -> Optional[str]:
-    """``output.base_joints`` names the waist, shoulder and elbow once each."""
+    """Check that ``output.base_joints`` names the waist, shoulder and elbow once each."""
     base = cfg.output.base_joints
     if len(base) != 3 or len(set(base)) != 3 or not all(base):
         return (f'output.base_joints: expected 3 distinct names (waist, shoulder, elbow), '
@@ -809,7 +809,7 @@ def output_base_joints_distinct(cfg: Config) -> Optional[str]:
 
 
 def fake_driver_needs_omni(cfg: Config) -> Optional[str]:
-    """The fake Omni driver simulates the Omni."""
+    """Check that the fake Omni driver simulates the Omni."""
     if cfg.sim.fake_driver is not FakeDriver.NONE and cfg.plant.model is not PlantModel.OMNI:
         return (f'sim.fake_driver: {cfg.sim.fake_driver} needs plant.model: omni, got '
                 f'{cfg.plant.model.value!r}')

@@ -73,13 +73,13 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
+from .stamps import StampGrid
 from ..core.build import build_controller, build_reference
 from ..core.config import Config
 from ..core.controllers.base import Controller, StepResult
 from ..core.errors import CoreError
 from ..core.laws import law_params
 from ..core.modes import StampSource, Trigger
-from .stamps import StampGrid
 
 __all__ = ['Action', 'ActionKind', 'ControlLoop', 'LoopSettings', 'LoopState', 'Sample',
            'Status', 'SampleVerdict']
@@ -740,7 +740,7 @@ def _same_params(a: Any, b: Any) -> bool:
 
 
 def _rampable(a: Any, b: Any) -> bool:
-    """Same law, same discrete options: only numbers differ."""
+    """Tell whether only numbers differ (same law, same discrete options)."""
     if type(a) is not type(b):
         return False
     arrays = set(_array_fields(a))

@@ -1,5 +1,5 @@
 """
-The ``controller`` node (``tde_controller``): a managed (lifecycle) node around :class:`ControlLoop`.
+The ``controller`` node (``tde_controller``): a lifecycle node around the ``ControlLoop``.
 
 The node converts and schedules; every rule about when the law steps, holds
 or yields the safe effort lives in the ROS-free

@@ -19,7 +19,7 @@ Regenerate the README table with ``python -m tdectl_ros.ros.params``.
 import sys
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
-from tdectl_ros.core.config import (Config, NODES, node_params, param_table, ParamSpec,
+from tdectl_ros.core.config import (Config, node_params, NODES, param_table, ParamSpec,
                                     ROS_OWNED_KEYS, unknown_key_error)
 from tdectl_ros.core.errors import ConfigError
 
@@ -186,7 +186,7 @@ def wants_help(argv: Optional[Sequence[str]]) -> bool:
 
 
 def usage(node_kind: str, program: str, summary: str) -> str:
-    """The ``--help`` text of a node: what it does and every parameter it declares."""
+    """Return the ``--help`` text of a node: what it does and every parameter it declares."""
     if node_kind not in NODES:
         raise ConfigError(f'node: expected one of {list(NODES)}, got {node_kind!r}')
     lines = [f'usage: {program} [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]', '',

@@ -63,12 +63,12 @@ import sys
 import time
 from typing import Any, Optional
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -368,7 +368,7 @@ class SimRobotNode(Node):
         self.publish_state()
 
     def _realtime_command(self) -> np.ndarray:
-        """The torque to hold now: the newest command, or zero once it is too old."""
+        """Return the torque to hold now: the newest command, or zero once it is too old."""
         stale = (self._command_ns is None
                  or time.monotonic_ns() - self._command_ns > self._timeout_ns)
         if stale:

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from tdectl_ros.core import build_controller, Config, simulate, simulate_batch, TorqueLimits
-from tdectl_ros.core.laws import law_params
-from tdectl_ros.core.laws import LAW_NAMES as LAWS
 from tdectl_ros.core.controllers.base import DIAGNOSTIC_SIGNALS
 from tdectl_ros.core.errors import ShapeError
+from tdectl_ros.core.laws import LAW_NAMES as LAWS
+from tdectl_ros.core.laws import law_params
 
 PI = math.pi
 

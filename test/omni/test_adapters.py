@@ -11,10 +11,10 @@ from tdectl_ros.core.omni import (joint_to_raw_angles, joint_torque_from_force,
                                   OMNI_COMMON_AXES, raw_to_joint_angles,
                                   raw_torque_from_joint_torque)
 from tdectl_ros.ros.adapters import (axes_matrix, base_angles_from_joint_state,
-                                     cartesian_force_command, expand_to_base,
-                                     fake_omni_common_joint_state, from_driver_frame,
-                                     joint_torque_from_driver_force, OutputAdapter,
-                                     OutputConfig, to_driver_frame)
+                                     cartesian_force_command, CartesianForceAdapter,
+                                     expand_to_base, fake_omni_common_joint_state,
+                                     ForceMapping, from_driver_frame,
+                                     joint_torque_from_driver_force, to_driver_frame)
 from tdectl_ros.ros.convert import ConversionError, joint_state_to_arrays, JointMap
 
 PRESETS = ['omni_common', 'touch_alebarte', 'kinisi', 'saw_phantom']
@@ -83,7 +83,7 @@ def test_preset_maps_a_recorded_style_message_to_the_controller_vector(name):
     np.testing.assert_allclose(sample.q, q_ctrl3[[0, 2]], atol=1e-12)
     assert sample.qd is None      # NaN velocity: estimate it
     assert params['options.velocity_source'] == 'difference'
-    cfg = OutputConfig.from_params(params)
+    cfg = ForceMapping.from_params(params)
     np.testing.assert_allclose(base_angles_from_joint_state(names, pos, cfg), q_ctrl3,
                                atol=1e-12)
 
@@ -108,7 +108,7 @@ def test_omni_common_driver_round_trip_raw_angles_to_controller_and_torque_back(
 @pytest.mark.parametrize('name', PRESETS)
 def test_preset_force_path_gives_back_the_clipped_torque(name):
     params = _preset(name)
-    cfg = OutputConfig.from_params(params)
+    cfg = ForceMapping.from_params(params)
     q_base = np.array([0.3, 0.5, -0.4])
     tau = np.array([0.02, -0.015])          # waist, elbow, N m
     cmd = cartesian_force_command(q_base, tau, params['joints'], cfg)
@@ -121,30 +121,46 @@ def test_preset_force_path_gives_back_the_clipped_torque(name):
 
 
 def test_cartesian_adapter_flags_and_bounds_near_a_singularity():
-    cfg = OutputConfig(adapter='cartesian_force', max_force=1.0)
+    cfg = ForceMapping(axes=np.eye(3), max_force=1.0)
     q_base = np.array([0.1, 0.3, math.pi / 2 - 1e-5])     # arm stretched
     cmd = cartesian_force_command(q_base, [0.0, 0.0, 0.2], ['waist', 'shoulder', 'elbow'], cfg)
     assert cmd.limited and np.linalg.norm(cmd.force) <= 1.0 + 1e-12
 
 
 def test_adapter_rejects_bad_names_and_missing_base_angles():
+    mapping = ForceMapping(axes=np.eye(3))
     with pytest.raises(ConversionError, match='not an Omni base joint'):
-        OutputAdapter(OutputConfig(adapter='cartesian_force'), ['joint1', 'joint2'])
-    adapter = OutputAdapter(OutputConfig(adapter='cartesian_force'), ['waist', 'elbow'])
+        CartesianForceAdapter(['joint1', 'joint2'], mapping)
+    adapter = CartesianForceAdapter(['waist', 'elbow'], mapping)
     with pytest.raises(ConversionError, match='q_base'):
-        adapter.message([0.0, 0.0], None)
+        adapter.message([0.0, 0.0])
 
 
 def test_messages_are_built_with_the_configured_type_and_frame():
     pytest.importorskip('geometry_msgs.msg')
-    cfg = OutputConfig.from_params(_preset('touch_alebarte'))
-    adapter = OutputAdapter(cfg, ['waist', 'elbow'])
-    from builtin_interfaces.msg import Time
-    msg, cmd = adapter.message([0.01, 0.02], Time(sec=1), q_base=[0.0, 0.5, 0.2])
-    assert type(msg) is adapter.msg_type()
+    adapter = CartesianForceAdapter(['waist', 'elbow'],
+                                    ForceMapping.from_params(_preset('touch_alebarte')))
+    msg, cmd = adapter.message([0.01, 0.02], answer_ns=1_000_000_000, q_base=[0.0, 0.5, 0.2])
+    assert type(msg) is adapter.msg_type() and msg.header.stamp.sec == 1
     np.testing.assert_allclose([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z],
                                cmd.force)
-    zero = adapter.zero_message(Time(sec=2))
+    zero = adapter.zero_message(stamp_ns=2_000_000_000)
     assert (zero.wrench.force.x, zero.wrench.force.y, zero.wrench.force.z) == (0.0, 0.0, 0.0)
-    vec = OutputAdapter(OutputConfig.from_params(_preset('kinisi')), ['waist', 'elbow'])
-    assert type(vec.message([0.01, 0.0], None, q_base=[0.0, 0.5, 0.2])[0]) is vec.msg_type()
+    vec = CartesianForceAdapter(['waist', 'elbow'], ForceMapping.from_params(_preset('kinisi')))
+    assert type(vec.message([0.01, 0.0], q_base=[0.0, 0.5, 0.2])[0]) is vec.msg_type()
+
+
+def test_float64_adapter_labels_the_answered_stamp_and_sequence():
+    pytest.importorskip('std_msgs.msg')
+    from tdectl_ros import wire
+    from tdectl_ros.ros.adapters import Float64ArrayAdapter
+    from tdectl_ros.ros.convert import JointMap
+
+    adapter = Float64ArrayAdapter(['j1', 'j2'], JointMap(names=('j1', 'j2'),
+                                                         effort_scale=(1000.0, 1.0)))
+    msg, info = adapter.message([0.5, -2.0], answer_ns=7_000_000, seq=42)
+    assert info is None and list(msg.data) == [500.0, -2.0]   # mN m on joint 1
+    assert wire.parse_command_label(msg.layout.dim[0].label) == (7_000_000, 42)
+    assert msg.layout.dim[0].size == 2
+    with pytest.raises(ConversionError, match='finite efforts'):
+        adapter.message([float('nan'), 0.0])

@@ -14,7 +14,7 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from lifecycle_msgs.msg import State, Transition  # noqa: E402
+from lifecycle_msgs.msg import State, Transition  # noqa: E402, I100
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -363,7 +363,7 @@ def test_integer_list_for_a_float_parameter_is_a_clear_error(ctx):
 
 def test_unknown_parameter_in_the_overrides_is_a_clear_error(ctx):
     from tdectl_ros.core import ConfigError
-    with pytest.raises(ConfigError, match=r"gains.kk2: unknown parameter \(did you mean "
+    with pytest.raises(ConfigError, match=r'gains.kk2: unknown parameter \(did you mean '
                                           r"'gains.k2'\?\)"):
         ControllerNode(context=ctx, parameter_overrides=[Parameter('gains.kk2',
                                                                    value=[1.0, 2.0])])

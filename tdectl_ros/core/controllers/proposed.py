@@ -206,4 +206,3 @@ class BacksteppingTDE(Controller):
         if p.adaptive:
             diag['theta_hat'] = theta
         return self._result(tau, u, diag)      # absent entries are reported as NaN
-
