@@ -819,12 +819,55 @@ def fake_driver_needs_omni(cfg: Config) -> Optional[str]:
     return None
 
 
+def gains_act_within_a_period(cfg: Config) -> Optional[str]:
+    """
+    Check that no gain makes the discrete law reverse within one control period.
+
+    A first-order error dynamics ``e_dot = -K e`` sampled at ``L`` becomes
+    ``e_{k+1} = (1 - K L) e_k``: for ``K L >= 1`` the error changes sign every
+    period and the torque goes bang-bang between the limits (``K L > 2``:
+    it diverges).  So every rate gain of the law in use must satisfy
+    ``K L < 1``: ``k1``, ``k2``, ``p1``, the observer ``j`` (TDE backstepping
+    family, model backstepping), ``kd`` of TDC, and ``kp L^2 < 1`` for TDC's
+    position gain (its ``1/s^2`` units).  PD gains are torques per error; they
+    are bounded through the inertia the TDE laws assume, ``Mbar``:
+    ``kd L / Mbar < 1`` and ``kp L^2 / Mbar < 1``.
+    """
+    L = cfg.control_period
+    g = cfg.gains
+    law = cfg.law
+    checks: List[Tuple[str, Tuple[float, ...], float, str]] = []
+    if law in LAW_NAMES and get_law(law).backstepping:
+        checks += [('k1', g.k1, L, '1/L'), ('k2', g.k2, L, '1/L'), ('p1', g.p1, L, '1/L'),
+                   ('j', g.j, L, '1/L')]
+    elif law == 'model_backstepping':
+        checks += [('k1', g.k1, L, '1/L'), ('k2', g.k2, L, '1/L'), ('p1', g.p1, L, '1/L')]
+    elif law == 'tdc':
+        checks += [('kd', g.kd, L, '1/L'), ('kp', g.kp, L * L, '1/L^2')]
+    elif law == 'pd':
+        checks += [('kd', tuple(k / m for k, m in zip(g.kd, g.mbar)), L, 'Mbar/L'),
+                   ('kp', tuple(k / m for k, m in zip(g.kp, g.mbar)), L * L, 'Mbar/L^2')]
+    for name, values, scale, bound in checks:
+        for i, v in enumerate(values):
+            if v * scale >= 1.0:
+                return (f'gains.{name}[{i}]: expected a value below {bound} = '
+                        f'{(g.mbar[i] if bound.startswith("Mbar") else 1.0) / scale:.6g} for '
+                        f'law {law} at L = {L:g} s, got {_gain_value(g, name, i):.6g}: with '
+                        'it the error would reverse sign every period and the torque go '
+                        'bang-bang between the limits')
+    return None
+
+
+def _gain_value(g: Gains, name: str, i: int) -> float:
+    return float(getattr(g, name)[i])
+
+
 #: The cross-field rules, checked in this order; the first failure is reported.
 RULES: Tuple[Rule, ...] = (
     joints_named_once, one_value_per_joint, law_is_registered, limits_ordered,
     omni_locked_angles_are_three, two_link_has_two_joints, tdc_has_a_position_gain,
     euler_only_for_backstepping, input_signs_are_unit, output_axes_are_a_signed_permutation,
-    output_base_joints_distinct, fake_driver_needs_omni,
+    output_base_joints_distinct, fake_driver_needs_omni, gains_act_within_a_period,
 )
 
 

@@ -138,7 +138,7 @@ def test_joints_mapped_by_name_shuffled_with_extras(harness):
     assert harness.ctrl.counters['rejected'] == 0
 
 
-@pytest.mark.parametrize('harness', [{'gains.kp': [1e9, 1e12],
+@pytest.mark.parametrize('harness', [{'gains.kp': [2e5, 3e4],    # just below Mbar / L^2
                                       'safety.max_joint_speed': [1e308, 1e308],
                                       'safety.max_joint_jump': 1e308}], indirect=True)
 def test_limits_never_exceeded_on_the_wire(harness):
@@ -196,6 +196,10 @@ def test_zero_stamps_after_stamped_states_are_rejected(harness):
 
 def test_invalid_parameter_update_refused_with_reason(harness):
     ctrl = harness.ctrl
+    # a gain that would make the law bang-bang within one period (issue: k2 := 1e300)
+    result = ctrl.set_parameters([Parameter('gains.kd', value=[1e300, 1e300])])[0]
+    assert not result.successful
+    assert 'gains.kd[0]: expected a value below Mbar/L = 250' in result.reason
     result = ctrl.set_parameters([Parameter('gains.k1', value=[-1.0, 2.0])])[0]
     assert not result.successful
     assert 'gains.k1' in result.reason and '> 0.0' in result.reason
