@@ -123,6 +123,7 @@ setup(
             'sim_robot = tdectl_ros.ros.sim_node:main',
             'recorder = tdectl_ros.ros.recorder_node:main',
             'player = tdectl_ros.ros.player_node:main',
+            'command_guard = tdectl_ros.ros.guard_node:main',
             'tdectl = tdectl_ros.cli:main',
         ],
     },

@@ -39,7 +39,8 @@ from typing import (Any, Callable, Dict, FrozenSet, List, Mapping, Optional, Tup
 from .errors import ConfigError
 from .laws import get_law, LAW_NAMES
 from .modes import (AuxSystem, choices, Compensation, DisturbanceType, FakeDriver,
-                    ForceMessage, Friction, Gravity, Integration, Mode, OmniParameterSet,
+                    ForceMessage, Friction, Gravity, GuardMessage, Integration, Mode,
+                    OmniParameterSet,
                     OutputKind, parse_mode, PlantModel, ReferenceType, StampSource, Trigger,
                     UPrevSource, VelocitySource)
 from .saturation import TorqueLimits
@@ -390,12 +391,38 @@ class PlayerConfig:
     qos_depth: int = _p(1000, 'publisher history depth', lo=1, hi=100000, nodes=(PLAYER,))
 
 
+@dataclass(frozen=True)
+class GuardConfig:
+    """The ``command_guard`` node: beside the driver, it forwards, clamps and times out."""
+
+    input_topic: str = _p(wire.GUARDED_COMMAND_TOPIC, 'commands from the controller (point the '
+                          "controller's io.command_topic or output.topic here)",
+                          nodes=(GUARD,))
+    output_topic: str = _p(wire.COMMAND_TOPIC, "the driver's command topic", nodes=(GUARD,))
+    message: GuardMessage = _p(GuardMessage.FLOAT64_ARRAY, 'what is forwarded: efforts, a '
+                               'Cartesian force, or a Vector3 relayed into '
+                               'omni_msgs/OmniFeedback', mode=GuardMessage, nodes=(GUARD,))
+    timeout: float = _p(0.01, 'no fresh command for this long (steady clock): publish the safe '
+                        'command', 's', lo=1e-4, hi=10.0, nodes=(GUARD,))
+    effort_min: Tuple[float, ...] = _p([-16.0, -16.0], "float64_array: the guard's own lower "
+                                       'bound per joint, in wire units', per_joint=True,
+                                       nodes=(GUARD,))
+    effort_max: Tuple[float, ...] = _p([15.0, 15.0], "float64_array: the guard's own upper "
+                                       'bound per joint, in wire units', per_joint=True,
+                                       nodes=(GUARD,))
+    max_force: float = _p(3.3, 'force messages: bound on the force magnitude, in wire units',
+                          lo=0.0, lo_open=True, nodes=(GUARD,))
+    check_period: float = _p(0.001, 'period of the staleness check (steady clock)', 's',
+                             lo=1e-4, hi=1.0, nodes=(GUARD,))
+
+
 _SECTIONS: Dict[str, type] = {
     'limits': LimitsConfig, 'gains': Gains, 'options': Options, 'reference': ReferenceConfig,
     'disturbance': DisturbanceConfig, 'plant': PlantConfig, 'simulation': SimulationConfig,
     'io': IoConfig, 'loop': LoopConfig, 'safety': SafetyConfig,
     'diagnostics': DiagnosticsConfig, 'input': InputConfig, 'output': OutputConfig,
     'sim': SimConfig, 'recorder': RecorderConfig, 'player': PlayerConfig,
+    'guard': GuardConfig,
 }
 
 
@@ -404,7 +431,7 @@ class Config:
     """The whole validated configuration: one typed, frozen snapshot of the table."""
 
     joints: Tuple[str, ...] = _p(['joint1', 'joint2'], 'controlled joints, in controller '
-                                 'order (mapped by name)', read_only=True)
+                                 'order (mapped by name)', read_only=True, nodes=_CORE + (GUARD,))
     control_period: float = _p(0.001, 'control period L (also the TDE delay)', 's',
                                lo=1e-5, hi=0.1, read_only=True)
     law: str = _p('proposed', 'control law (core/laws.py)', read_only=True)
@@ -424,6 +451,7 @@ class Config:
     sim: SimConfig = field(default_factory=SimConfig)
     recorder: RecorderConfig = field(default_factory=RecorderConfig)
     player: PlayerConfig = field(default_factory=PlayerConfig)
+    guard: GuardConfig = field(default_factory=GuardConfig)
 
     def __post_init__(self):
         reason = _first_failure(self)
@@ -819,6 +847,15 @@ def fake_driver_needs_omni(cfg: Config) -> Optional[str]:
     return None
 
 
+def guard_bounds_ordered(cfg: Config) -> Optional[str]:
+    """Check that the guard's bounds hold ``effort_min < effort_max`` per joint."""
+    for i, (lo, hi) in enumerate(zip(cfg.guard.effort_min, cfg.guard.effort_max)):
+        if not lo < hi:
+            return (f'guard.effort_min/effort_max: expected effort_min < effort_max for every '
+                    f'joint, got [{lo}, {hi}] for joint {i}')
+    return None
+
+
 def gains_act_within_a_period(cfg: Config) -> Optional[str]:
     """
     Check that no gain makes the discrete law reverse within one control period.
@@ -867,7 +904,8 @@ RULES: Tuple[Rule, ...] = (
     joints_named_once, one_value_per_joint, law_is_registered, limits_ordered,
     omni_locked_angles_are_three, two_link_has_two_joints, tdc_has_a_position_gain,
     euler_only_for_backstepping, input_signs_are_unit, output_axes_are_a_signed_permutation,
-    output_base_joints_distinct, fake_driver_needs_omni, gains_act_within_a_period,
+    output_base_joints_distinct, fake_driver_needs_omni, guard_bounds_ordered,
+    gains_act_within_a_period,
 )
 
 

@@ -13,6 +13,7 @@ from typing import Tuple, Type, TypeVar
 
 __all__ = [
     'AuxSystem', 'Compensation', 'DisturbanceType', 'FakeDriver', 'ForceMessage', 'Friction',
+    'GuardMessage',
     'Gravity', 'Integration', 'OmniParameterSet', 'OutputKind', 'PlantModel', 'ReferenceType',
     'StampSource', 'Trigger', 'UPrevSource', 'VelocitySource', 'choices', 'parse_mode',
 ]
@@ -140,6 +141,15 @@ class ForceMessage(Mode):
 
     WRENCH_STAMPED = 'wrench_stamped'
     VECTOR3 = 'vector3'
+
+
+class GuardMessage(Mode):
+    """Message the command guard forwards."""
+
+    FLOAT64_ARRAY = 'float64_array'     # efforts (ros2_control), forwarded as they come
+    VECTOR3 = 'vector3'                 # a Cartesian force, forwarded as it comes
+    WRENCH_STAMPED = 'wrench_stamped'
+    OMNI_FEEDBACK = 'omni_feedback'     # a Vector3 in, relayed into omni_msgs/OmniFeedback
 
 
 class FakeDriver(Mode):

@@ -77,8 +77,9 @@ from tdectl_ros.ros.convert import ConversionError, from_joint_state_msg, JointM
 from tdectl_ros.ros.params import (declare_node_parameters, read_config, updates_from, usage,
                                    wants_help)
 from tdectl_ros.ros.qos import profile
+from tdectl_ros.ros.spin import make_executor, spin_until_signal
 
-__all__ = ['ControllerNode', 'main', 'make_executor']
+__all__ = ['ControllerNode', 'main']
 
 _THROTTLE = 1.0   # s between repeated warnings of one kind
 _SUMMARY = ('Runs the configured control law on sensor_msgs/JointState input and publishes '
@@ -87,22 +88,6 @@ _SUMMARY = ('Runs the configured control law on sensor_msgs/JointState input and
 
 def _stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def make_executor(context: Any = None) -> Any:
-    """
-    Return rclpy's ``EventsExecutor`` when this rclpy has it, else a ``SingleThreadedExecutor``.
-
-    The events executor dispatches callbacks without rebuilding a wait set for
-    every one (the single-threaded executor's cost grows with every timer,
-    subscription and service of every node it spins).
-    """
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:       # pragma: no cover - older rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor(context=context)
-    return EventsExecutor(context=context)
 
 
 class ControllerNode(LifecycleNode):
@@ -573,36 +558,6 @@ class ControllerNode(LifecycleNode):
         """Stop the watchdog thread, then destroy the node."""
         self._stop_watchdog()
         return super().destroy_node()
-
-
-def spin_until_signal(node: Any, executor: Any) -> None:
-    """
-    Spin ``node`` until SIGINT/SIGTERM, then publish its safe effort.
-
-    rclpy's own signal handlers would shut the context down before the node
-    could publish, so :func:`main` initialises rclpy without them.  The
-    handlers installed here only set a flag (an exception raised from a handler
-    while rclpy is inside its C++ code surfaces as a ``RuntimeError``, not as
-    ``KeyboardInterrupt``).  The bounded wait of each spin sees the flag within 0.1 s.
-    """
-    import signal
-
-    stop: List[int] = []
-
-    def _stop(signum, frame):
-        stop.append(signum)
-
-    previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        while not stop and rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if rclpy.ok(context=node.context) and hasattr(node, 'publish_safe_stop'):
-            node.publish_safe_stop()
 
 
 def main(args=None) -> int:
