@@ -78,3 +78,7 @@
       offsets: [0.0, 0.0]
       position_scale: [1.0, 1.0]
       effort_scale: [1.0, 1.0]
+    safety:
+      # a hand-held stylus moves the base joints well below this; a faster sample
+      # is an encoder glitch or wrap
+      max_joint_speed: [20.0, 20.0]

@@ -57,3 +57,6 @@
       qd0: [0.0, 0.0]
     safety:
       joint_state_timeout: 0.05
+      # a hand-held stylus moves the base joints well below this; a faster sample
+      # is an encoder glitch or wrap
+      max_joint_speed: [20.0, 20.0]

@@ -258,13 +258,10 @@ class SafetyConfig:
     start_enabled: bool = _p(True, 'activate at start with loop.autostart (else '
                              '~/set_enabled or a lifecycle activate starts it)',
                              read_only=True, nodes=_CTRL)
-    max_joint_speed: Tuple[float, ...] = _p([20.0, 20.0], 'a sample implying a faster joint '
+    max_joint_speed: Tuple[float, ...] = _p([50.0, 50.0], 'a sample implying a faster joint '
                                             'motion than this is rejected (encoder wrap, '
-                                            'glitch)', 'rad/s', lo=0.0, lo_open=True,
+                                            'glitch); the Omni configs set 20', 'rad/s', lo=0.0, lo_open=True,
                                             per_joint=True, read_only=True, nodes=_CTRL)
-    max_joint_jump: float = _p(3.0, 'a sample further than this from the last accepted one '
-                               'is rejected, however long ago that was', 'rad', lo=0.0,
-                               lo_open=True, read_only=True, nodes=_CTRL)
     implausible_latch: int = _p(3, 'this many rejected implausible samples in a row latch a '
                                 'fault: safe effort until ~/reset or re-activation', lo=1,
                                 read_only=True, nodes=_CTRL)
@@ -351,9 +348,9 @@ class SimConfig:
                                    'are matched', lo=0, nodes=_SIM)
     resend_period: float = _p(0.2, 'lock-step: re-publish the state if no command arrived for '
                               'this long (wall time)', 's', lo=0.001, nodes=_SIM)
-    command_timeout: float = _p(0.005, 'real time: apply zero torque when the newest command '
-                                'is older than this (steady clock)', 's', lo=1e-4, hi=10.0,
-                                nodes=_SIM)
+    command_timeout: float = _p(0.02, 'real time: apply zero torque when the newest command '
+                                'is older than this (steady clock), or answers a state older '
+                                'than this', 's', lo=1e-4, hi=10.0, nodes=_SIM)
 
 
 @dataclass(frozen=True)

@@ -23,11 +23,13 @@ law sees them; a rejected sample does not refresh the watchdog:
   ``safety.joint_state_timeout`` back: then the robot's clock was restarted,
   the sample is accepted and the law restarts on the new time base with its
   time continuing (``rebases``);
-* a sample implying a joint speed above ``safety.max_joint_speed`` or a jump
-  above ``safety.max_joint_jump`` from the newest accepted sample is rejected
+* a sample implying a joint speed above ``safety.max_joint_speed`` from the
+  newest accepted sample (``|q - q_last| > v_max max(dt, L)``) is rejected
   (``implausible``: an encoder wrap or a glitch); ``safety.implausible_latch``
   of them in a row latch a fault: the safe effort until :meth:`request_reset`
-  or a new activation.
+  or a new activation.  After a long silence the allowance grows with ``dt``
+  (the arm may have moved), so a wrap that coincides with a gap longer than
+  ``2 pi / v_max`` is not caught by this rule.
 
 Each :meth:`~ControlLoop.tick` (timer, or a new sample with ``loop.trigger:
 sample``) returns one action:
@@ -172,7 +174,6 @@ class LoopSettings:
     jitter_tolerance: float
     max_gap_periods: int
     max_joint_speed: np.ndarray
-    max_joint_jump: float
     implausible_latch: int
     gain_ramp_steps: int
 
@@ -188,7 +189,6 @@ class LoopSettings:
             jitter_tolerance=float(cfg.loop.jitter_tolerance),
             max_gap_periods=int(cfg.loop.max_gap_periods),
             max_joint_speed=np.asarray(cfg.safety.max_joint_speed, dtype=float),
-            max_joint_jump=float(cfg.safety.max_joint_jump),
             implausible_latch=int(cfg.safety.implausible_latch),
             gain_ramp_steps=int(round(cfg.safety.gain_ramp_time / cfg.control_period)))
 
@@ -430,7 +430,7 @@ class ControlLoop:
         assert s.latest is not None and s.latest_time_ns is not None
         dt = max(time_ns - s.latest_time_ns, self.settings.period_ns) * 1e-9
         jump = np.abs(sample.q - s.latest.q)
-        allowed = np.minimum(self.settings.max_joint_speed * dt, self.settings.max_joint_jump)
+        allowed = self.settings.max_joint_speed * dt
         return bool(np.all(jump <= allowed))
 
     def _jump_text(self, sample: Sample) -> str:
@@ -573,7 +573,8 @@ class ControlLoop:
         are recent (within ``loop.max_gap_periods``): with two of them the
         first step sees the true velocity and acceleration, with one the true
         velocity.  Without any (activation, after stale input or a gap) the
-        sample only primes the delay line and the law steps from the next.
+        sample only primes the delay line (nothing is published) and the law
+        steps from the next.
         Lock-step resets like the offline simulation (at rest, or with the
         measured velocity), so both stay equal.
         """
@@ -604,11 +605,9 @@ class ControlLoop:
         s.stepped_time_ns = time_ns
         s.law_ns = law_ns
         self._remember(law_ns, sample.q)
-        if s.last_u is None:
-            return Action(ActionKind.NONE, 'priming the delay line', self.safe_u)
-        s.counters.held += 1
-        return Action(ActionKind.HOLD, 'priming the delay line', s.last_u, s.last_stamp_ns,
-                      sample=sample)
+        # Nothing is published: the last command, if any, answers a sample from before
+        # the silence (a gap, stale input) and must not be re-sent.
+        return Action(ActionKind.NONE, 'priming the delay line', self.safe_u)
 
     def _remember(self, law_ns: int, q: np.ndarray) -> None:
         hist = self.state.history

@@ -18,7 +18,9 @@ Real-time mode (default)
     controller that starts late finds the arm at rest rather than mid-fall.
     Once commands flow, a command older than ``sim.command_timeout`` (steady
     clock; a killed controller, a cut link) is not applied: the arm gets zero
-    torque until a new command arrives, and ``/diagnostics`` says so.
+    torque until a new command arrives, and ``/diagnostics`` says so.  A command
+    whose label says it answers a state more than ``sim.command_timeout`` older
+    than the current one (delivered late) is dropped as stale.
 
 Lock-step mode (``sim.lockstep: true``)
     Once ``sim.wait_for_subscribers`` JointState subscribers and a command
@@ -145,6 +147,7 @@ class SimRobotNode(Node):
         self.done = False
         self.rejected = 0
         self.command_timeouts = 0          # episodes of commands older than the timeout
+        self.late_commands = 0             # commands answering a state older than the timeout
         self.timed_out = False             # currently applying zero for lack of commands
         self._command_ns: Optional[int] = None   # steady time of the newest command
         self._timeout_ns = int(round(cfg.sim.command_timeout * 1e9))
@@ -278,13 +281,18 @@ class SimRobotNode(Node):
         u = self._parse(msg)
         if u is None:
             return
+        dims = msg.layout.dim
+        label = wire.parse_command_label(dims[0].label) if dims else None
         if not self.lockstep:
+            if label is not None and label[0] > 0 and \
+                    self.stamp_ns() - label[0] > self._timeout_ns:
+                # It answers a state older than the timeout (delivered late): stale.
+                self.late_commands += 1
+                return
             self.u = u
             self._got_command = True
             self._command_ns = time.monotonic_ns()
             return
-        dims = msg.layout.dim
-        label = wire.parse_command_label(dims[0].label) if dims else None
         if label is not None and label[0] != self.stamp_ns():
             return                              # the answer to an earlier (re-sent) state
         self._lockstep_answer(u)
@@ -382,7 +390,7 @@ class SimRobotNode(Node):
             return np.zeros(self.config.n_joints)
         if self.timed_out:
             self.timed_out = False
-            self.get_logger().info('commands are back')
+            self.get_logger().info('commands are back', throttle_duration_sec=_THROTTLE)
         return self.u if self.mapping is None else self.force_torque()
 
     def publish_diagnostics(self) -> None:
@@ -397,6 +405,7 @@ class SimRobotNode(Node):
         else:
             level, text = DiagnosticStatus.OK, 'applying commands'
         values = {'step': self.k, 'command_timeouts': self.command_timeouts,
+                  'late_commands': self.late_commands,
                   'rejected_commands': self.rejected, 'frozen': self.frozen,
                   'command_timeout_s': self._timeout_ns * 1e-9}
         msg = DiagnosticArray()

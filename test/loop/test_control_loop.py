@@ -42,6 +42,9 @@ class FakeRobot:
                       received_ns=stamp if received_ns is None else received_ns)
 
     def apply(self, u):
+        """Integrate one period under ``u`` (an Action: its torque, or hold when it publishes nothing)."""
+        if hasattr(u, 'publishes'):
+            u = u.u if u.publishes else self.applied
         t = self.k * self.cfg.control_period
         self.applied = self.plant.limits.clip(u)
         self.q, self.qd = self.plant.step(t, self.q, self.qd, u)
@@ -60,7 +63,7 @@ def run(loop, robot, steps, *, offset_ns=0, jitter=None):
         loop.on_sample(robot.sample(stamp_ns=stamp, received_ns=now))
         action = loop.tick(now)
         actions.append(action)
-        robot.apply(action.u)
+        robot.apply(action)
     return actions
 
 
@@ -118,7 +121,7 @@ def test_stale_input_gives_the_safe_effort_within_the_timeout_then_resumes_bumpl
     assert loop.state.counters.timeouts == 1
     assert loop.status(t0 + 15 * MS).level == 'ERROR'
     # Samples return (the arm kept moving under zero torque): the first one primes
-    # the delay line (the safe effort is held), the second restarts the law with
+    # the delay line (nothing is published), the second restarts the law with
     # the velocity of the two and u_prev = the safe (zero) torque it applied.
     for _ in range(15):
         robot.apply(np.zeros(2))
@@ -128,8 +131,8 @@ def test_stale_input_gives_the_safe_effort_within_the_timeout_then_resumes_bumpl
             is SampleVerdict.ACCEPTED
         action = loop.tick(robot.k * MS)
         kinds.append(action.kind)
-        robot.apply(action.u)
-    assert kinds == [ActionKind.HOLD, ActionKind.STEP] and not loop.state.stale
+        robot.apply(action)
+    assert kinds == [ActionKind.NONE, ActionKind.STEP] and not loop.state.stale
     assert loop.status(robot.k * MS).level == 'OK'
 
 
@@ -170,7 +173,7 @@ def test_zero_stamps_select_the_receive_time_or_are_rejected():
         action = loop.tick((k + 7) * MS)
         kinds.append(action.kind)
         times.append(action.t)
-        robot.apply(action.u)
+        robot.apply(action)
     assert loop.state.stamp_mode.value == 'receive'
     # the second sample starts the receive-time base and primes; steps follow
     assert kinds[2:] == [ActionKind.STEP] * 4
@@ -208,11 +211,11 @@ def test_robot_clock_restart_continues_the_law_time_and_restarts_the_law_bumples
         assert loop.on_sample(robot.sample(stamp_ns=(3 + i) * MS, received_ns=now + i * MS)) \
             is SampleVerdict.ACCEPTED
         actions.append(loop.tick(now + i * MS))
-        robot.apply(actions[-1].u)
+        robot.apply(actions[-1])
     assert loop.state.counters.rebases == 1
-    # the first sample on the new time base primes the delay line (holding the
-    # command), the second steps; law time goes on, never back to 0
-    assert [a.kind for a in actions] == [ActionKind.HOLD, ActionKind.STEP]
+    # the first sample on the new time base primes the delay line (publishing
+    # nothing), the second steps; law time goes on, never back to 0
+    assert [a.kind for a in actions] == [ActionKind.NONE, ActionKind.STEP]
     assert loop.state.law_ns == last_t + 2 * MS
     # bumpless: the restart keeps u_prev = the torque being applied
     assert np.max(np.abs(actions[1].u - last_u)) < 3.0
@@ -233,16 +236,17 @@ def gap_run(max_gap_periods):
         loop.on_sample(robot.sample(received_ns=robot.k * MS))
         actions.append(loop.tick(robot.k * MS))
         true_qd.append(robot.qd.copy())
-        robot.apply(actions[-1].u)
+        robot.apply(actions[-1])
     return loop, actions, true_qd
 
 
 def test_a_gap_of_many_periods_restarts_the_law_instead_of_differencing_across_it():
     loop, actions, true_qd = gap_run(10)
     assert loop.state.counters.gaps == 1
-    # the first sample after the gap primes the delay line, the second steps with
-    # the velocity of the two fresh samples and no acceleration estimate
-    assert [a.kind for a in actions] == [ActionKind.HOLD, ActionKind.STEP]
+    # the first sample after the gap primes the delay line (the command from before
+    # the gap is not re-sent), the second steps with the velocity of the two fresh
+    # samples and no acceleration estimate
+    assert [a.kind for a in actions] == [ActionKind.NONE, ActionKind.STEP]
     d = actions[1].result.diagnostics
     np.testing.assert_allclose(d['qd_est'], true_qd[1], rtol=0.02)
     np.testing.assert_array_equal(d['acc_est'], [0.0, 0.0])
@@ -288,7 +292,7 @@ def test_a_driver_at_another_rate_keeps_its_real_intervals():
         loop.on_sample(robot.sample(stamp_ns=k * period, received_ns=k * period))
         action = loop.tick(k * period)
         times.append(action.t)
-        robot.apply(action.u)
+        robot.apply(action)
     assert not loop._grid.on_grid
     np.testing.assert_allclose(np.diff(times[1:]), 1.43e-3, atol=1e-9)
 
@@ -349,10 +353,10 @@ def test_deactivate_and_activate_restart_the_reference_and_are_bumpless():
     for _ in range(2):
         loop.on_sample(robot.sample(received_ns=robot.k * MS))
         actions.append(loop.tick(robot.k * MS))
-        robot.apply(actions[-1].u)
-    # the first sample after activation primes (the safe effort is held), the law
-    # then steps with the reference restarted: anchored again at that first sample
-    assert actions[0].kind is ActionKind.HOLD and np.all(actions[0].u == 0.0)
+        robot.apply(actions[-1])
+    # the first sample after activation primes (nothing published), the law then
+    # steps with the reference restarted: anchored again at that first sample
+    assert actions[0].kind is ActionKind.NONE
     assert actions[1].kind is ActionKind.STEP and actions[1].t == 0.001
     # bumpless: u(t - L) of the first step is the safe torque that was applied
     assert np.all(loop.controller.snapshot().tde.u_prev == actions[1].u)

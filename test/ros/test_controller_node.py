@@ -139,8 +139,8 @@ def test_joints_mapped_by_name_shuffled_with_extras(harness):
 
 
 @pytest.mark.parametrize('harness', [{'gains.kp': [2e5, 3e4],    # just below Mbar / L^2
-                                      'safety.max_joint_speed': [1e308, 1e308],
-                                      'safety.max_joint_jump': 1e308}], indirect=True)
+                                      'safety.max_joint_speed': [1e308, 1e308]}],
+                         indirect=True)
 def test_limits_never_exceeded_on_the_wire(harness):
     lo, hi = np.array([-16.0, -16.0]), np.array([15.0, 15.0])
     inputs = [[1e300, -1e300], [-1e-3, 1e-3], [3.0, -2.0], [-1e308, 1e308], [0.0, 0.0]]

@@ -1,0 +1,371 @@
+"""
+Safety end to end, across processes: what the robot side does when the controller goes away.
+
+* SIGKILL of the controller while ``sim_robot`` runs in real time: the robot
+  applies zero torque within ``sim.command_timeout`` (plus a period), instead
+  of holding the last command forever.
+* SIGSTOP of the controller for 0.5 s: when it resumes, the law restarts from
+  fresh samples instead of differencing across the gap.
+* A cut network link between the controller's and the robot's network
+  namespaces: the ``command_guard`` beside the robot zeroes it within its
+  timeout, and the loop recovers when the link is back.  This one needs root
+  and ``ip netns``; it is skipped with the reason otherwise.
+
+Times are compared on the steady clock (``time.monotonic_ns``), which every
+process and every network namespace of the machine shares.
+"""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from tdectl_ros import wire  # noqa: E402
+from tdectl_ros.resources import config_path  # noqa: E402
+from tdectl_ros.wire import STATE_SIGNALS  # noqa: E402
+
+RECOMMENDED = str(config_path('recommended.yaml'))
+PERIOD = 1e-3
+COMMAND_TIMEOUT = 0.02           # sim.command_timeout default
+
+
+def _start(module, *ros_args, prefix=(), env=None):
+    cmd = [*prefix, sys.executable, '-m', f'tdectl_ros.ros.{module}', '--ros-args',
+           '--params-file', RECOMMENDED, *ros_args]
+    log = tempfile.TemporaryFile()
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                            env=dict(os.environ if env is None else env))
+    proc.log = log
+    return proc
+
+
+def _output(proc):
+    proc.log.seek(0)
+    return proc.log.read().decode(errors='replace')[-3000:]
+
+
+def _kill(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGCONT)
+            p.kill()
+        p.wait(timeout=10)
+
+
+class Probe:
+    """Records the simulator's joint states and the controller's commands and state."""
+
+    def __init__(self, ctx):
+        self.node = rclpy.create_node('safety_probe', context=ctx)
+        self.states = []      # (steady ns, stamp ns, effort, position, velocity)
+        self.commands = []    # (steady ns, data)
+        self.rows = []        # (steady ns, ~/state matrix)
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(JointState, '/joint_states', self._on_state, qos)
+        self.node.create_subscription(
+            Float64MultiArray, '/effort_controller/commands',
+            lambda m: self.commands.append((time.monotonic_ns(), list(m.data),
+                                            wire.parse_command_label(m.layout.dim[0].label))),
+            qos)
+        self.node.create_subscription(
+            Float64MultiArray, '/tde_controller/state',
+            lambda m: self.rows.append((time.monotonic_ns(), np.array(m.data).reshape(
+                len(STATE_SIGNALS), -1))), qos)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+
+    def _on_state(self, m):
+        self.states.append((time.monotonic_ns(),
+                            m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
+                            np.array(m.effort), np.array(m.position), np.array(m.velocity)))
+
+    def spin_for(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.005)
+
+    def spin_until(self, predicate, limit):
+        end = time.monotonic() + limit
+        while not predicate() and time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.005)
+        return predicate()
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+
+
+def _running(probe, n=300):
+    """The loop is closed: the last ``n`` states carry non-zero applied torques."""
+    return len(probe.states) > n and all(np.any(s[2] != 0.0) for s in probe.states[-n:])
+
+
+def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx):
+    probe = Probe(ctx)
+    ctrl = _start('controller_node', '-p', 'safety.joint_state_timeout:=0.2')
+    sim = None
+    try:
+        assert probe.spin_until(lambda: probe.node.count_publishers('/tde_controller/state'),
+                                60.0), _output(ctrl)
+        sim = _start('sim_node')
+        assert probe.spin_until(lambda: _running(probe), 60.0), _output(sim) + _output(ctrl)
+        ctrl.send_signal(signal.SIGKILL)
+        ctrl.wait(timeout=10)
+        probe.spin_for(0.5)
+    finally:
+        _kill(*[p for p in (ctrl, sim) if p is not None])
+        probe.close()
+    # The states carry the torque applied over the period before them.  After the
+    # controller died, the last non-zero torque applied is its last command, held
+    # for a run of periods, then zero for good.
+    last = np.array(probe.commands[-1][1])
+    efforts = [s[2] for s in probe.states]
+    nonzero = [i for i, e in enumerate(efforts) if np.any(e != 0.0)]
+    end = nonzero[-1]
+    assert end < len(efforts) - 100, 'the robot did not stay at zero torque'
+    assert np.array_equal(efforts[end], last)
+    start = end
+    while start > 0 and np.array_equal(efforts[start - 1], last):
+        start -= 1
+    held_steps = end - start + 1
+    # In the simulator's own time: the last command is applied for at most the
+    # timeout plus one period (the tick that finds it too old applies zero).
+    print(f'SIGKILL: the last command was applied for {held_steps} sim steps '
+          f'(sim.command_timeout {COMMAND_TIMEOUT * 1e3:g} ms at L = {PERIOD * 1e3:g} ms)')
+    assert held_steps <= int(round(COMMAND_TIMEOUT / PERIOD)) + 1, held_steps
+
+
+def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_the_gap(ctx):
+    probe = Probe(ctx)
+    # At zero torque during the stop the simulated arm falls freely (no brakes, no
+    # friction to speak of) and its light second link can whip past the default
+    # plausibility limit; that rule has its own tests, this one is about the gap.
+    ctrl = _start('controller_node', '-p', 'safety.joint_state_timeout:=1.0',
+                  '-p', 'io.state_decimation:=1', '-p', 'safety.max_joint_speed:=[1000.0, 1000.0]')
+    sim = None
+    try:
+        assert probe.spin_until(lambda: probe.node.count_publishers('/tde_controller/state'),
+                                60.0), _output(ctrl)
+        sim = _start('sim_node')
+        assert probe.spin_until(lambda: _running(probe), 60.0), _output(sim) + _output(ctrl)
+        ctrl.send_signal(signal.SIGSTOP)
+        stopped = time.monotonic_ns()
+        probe.spin_for(0.5)
+        ctrl.send_signal(signal.SIGCONT)
+        resumed = time.monotonic_ns()
+        assert probe.spin_until(lambda: any(t > resumed for t, _ in probe.rows), 10.0)
+        probe.spin_for(0.3)
+    finally:
+        _kill(*[p for p in (ctrl, sim) if p is not None])
+        probe.close()
+    # While the controller was stopped the robot did not hold its last command.  The
+    # pause is the largest jump of the answered state's stamp between two commands (in
+    # the simulator's time: the probe's own receive times are blurred by its backlog);
+    # in the simulator's states (in order), the last command before it is held for at
+    # most the timeout plus a period, then the torque is zero until commands come again.
+    answered = np.array([c[2][0] for c in probe.commands if c[2] is not None])
+    b = int(np.argmax(np.diff(answered)))
+    assert (answered[b + 1] - answered[b]) * 1e-9 > 0.1
+    efforts = [s[2] for s in probe.states]
+    stamps = [s[1] for s in probe.states]
+    # From the state the last command answered: the torque goes to zero once (after
+    # holding the last command at most timeout + one period) and stays zero until
+    # commands come again.
+    i0 = min(i for i in range(len(stamps)) if stamps[i] > answered[b])
+    z = min(i for i in range(i0, len(efforts)) if np.all(efforts[i] == 0.0))
+    held = 0
+    while np.array_equal(efforts[z - 1 - held], efforts[z - 1]):
+        held += 1
+    assert held <= int(round(COMMAND_TIMEOUT / PERIOD)) + 1, held
+    start_post = min(i for i in range(z, len(efforts)) if np.any(efforts[i] != 0.0))
+    between = efforts[z:start_post]
+    # a 0.5 s pause is hundreds of periods, even for a simulator slowed down by a busy
+    # machine (seen: 280 ticks in the 0.5 s with other jobs on the two cores)
+    assert len(between) > 100 and all(np.all(e == 0.0) for e in between)
+
+
+    # The first step after the gap: the law time jumps by the gap; its velocity
+    # estimate is the arm's velocity at that sample (two fresh samples), not the
+    # 0.5 s average, and there is no acceleration estimate.
+    idx = {n: i for i, n in enumerate(STATE_SIGNALS)}
+    rows = [r for _, r in probe.rows]
+    t_law = np.array([r[idx['stamp'], 0] for r in rows])
+    # (a loaded machine slows the simulator, so the gap in its time can be well under
+    # the 0.5 s of wall time; the rule restarts the law beyond 10 periods)
+    jumps = np.flatnonzero(np.diff(t_law) > 0.02)
+    assert len(jumps) == 1, t_law[jumps]
+    first = rows[jumps[0] + 1]
+    # zero up to the rounding of the rebuilt delay line
+    assert np.all(np.abs(first[idx['acc_est']]) < 1e-6), first[idx['acc_est']]
+    q = first[idx['q']]
+    k = [i for i, s in enumerate(probe.states) if np.array_equal(s[3], q)]
+    assert k, 'the stepped sample is not among the published states'
+    k = k[0]
+    # The velocity estimate is the difference quotient of this sample and a fresh one
+    # a few periods before it (the one that primed the delay line), not of a sample
+    # from before the gap.
+    qd_est = first[idx['qd_est']]
+    quotients = [(probe.states[k][3] - probe.states[i][3]) /
+                 ((probe.states[k][1] - probe.states[i][1]) * 1e-9) for i in range(k - 10, k)]
+    assert any(np.allclose(qd_est, v, rtol=1e-9, atol=1e-12) for v in quotients), qd_est
+
+
+# ------------------------------------------------------------------ network namespaces
+
+NS_ROBOT, NS_CTRL = 'tdectl_robot', 'tdectl_ctrl'
+VETH_R, VETH_C = 'tdr-veth-r', 'tdr-veth-c'
+GUARD_TIMEOUT = 0.05
+
+
+def _ip(*args):
+    return subprocess.run(['ip', *args], capture_output=True, text=True)
+
+
+@pytest.fixture
+def namespaces():
+    """Two network namespaces joined by a veth pair; skipped where that is not possible."""
+    if shutil.which('ip') is None:
+        pytest.skip('needs iproute2 (`ip`) to create network namespaces')
+    for ns in (NS_ROBOT, NS_CTRL):
+        _ip('netns', 'del', ns)
+    r = _ip('netns', 'add', NS_ROBOT)
+    if r.returncode != 0:
+        pytest.skip(f'cannot create a network namespace here: {r.stderr.strip()}')
+    try:
+        cmds = [
+            ('netns', 'add', NS_CTRL),
+            ('link', 'add', VETH_R, 'type', 'veth', 'peer', 'name', VETH_C),
+            ('link', 'set', VETH_R, 'netns', NS_ROBOT),
+            ('link', 'set', VETH_C, 'netns', NS_CTRL),
+            ('-n', NS_ROBOT, 'addr', 'add', '10.77.0.1/24', 'dev', VETH_R),
+            ('-n', NS_CTRL, 'addr', 'add', '10.77.0.2/24', 'dev', VETH_C),
+            ('-n', NS_ROBOT, 'link', 'set', VETH_R, 'up'),
+            ('-n', NS_CTRL, 'link', 'set', VETH_C, 'up'),
+            ('-n', NS_ROBOT, 'link', 'set', 'lo', 'up'),
+            ('-n', NS_CTRL, 'link', 'set', 'lo', 'up'),
+        ]
+        for c in cmds:
+            r = _ip(*c)
+            if r.returncode != 0:
+                pytest.skip(f'cannot set up the namespaces (ip {" ".join(c)}): '
+                            f'{r.stderr.strip()}')
+        yield
+    finally:
+        for ns in (NS_ROBOT, NS_CTRL):
+            _ip('netns', 'del', ns)
+
+
+PROBE_SCRIPT = textwrap.dedent('''
+    import json, sys, time
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+    rclpy.init()
+    node = rclpy.create_node('netns_probe')
+    out = []
+    node.create_subscription(
+        Float64MultiArray, '/effort_controller/commands',
+        lambda m: out.append((time.monotonic_ns(), [float(v) for v in m.data])),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    end = time.monotonic() + float(sys.argv[2])
+    ready = False
+    try:
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+            if not ready and sum(1 for _, u in out[-300:] if any(u)) >= 300:
+                ready = True
+                print('flowing', flush=True)     # the loop is closed through the guard
+    except KeyboardInterrupt:
+        pass
+    json.dump(out, open(sys.argv[1], 'w'))
+''')
+
+
+def test_cut_link_the_guard_zeroes_the_robot_and_the_loop_recovers(namespaces, tmp_path):
+    env = dict(os.environ)
+    env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+                # shared memory would cross the namespaces: UDP only, so a cut is a cut
+                'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})
+    in_robot = ('ip', 'netns', 'exec', NS_ROBOT)
+    in_ctrl = ('ip', 'netns', 'exec', NS_CTRL)
+    guarded = '/tdectl/guarded_commands'
+    probe_file = tmp_path / 'probe.json'
+    script = tmp_path / 'probe.py'
+    script.write_text(PROBE_SCRIPT)
+    procs = []
+    try:
+        # The robot side: the simulator (its own command timeout out of the way, so
+        # only the guard protects it) and the guard in front of it.
+        procs.append(_start('sim_node', '-p', 'sim.command_timeout:=10.0', prefix=in_robot,
+                            env=env))
+        procs.append(_start('guard_node', '-p', f'guard.input_topic:={guarded}',
+                            '-p', f'guard.timeout:={GUARD_TIMEOUT}', prefix=in_robot, env=env))
+        # The controller on the other host, publishing to the guard.
+        # (max_joint_speed: the simulated arm falls freely at zero torque during the
+        # cut; the plausibility rule has its own tests)
+        procs.append(_start('controller_node', '-p', f'io.command_topic:={guarded}',
+                            '-p', 'safety.joint_state_timeout:=0.1',
+                            '-p', 'safety.max_joint_speed:=[1000.0, 1000.0]',
+                            prefix=in_ctrl, env=env))
+        probe = subprocess.Popen([*in_robot, sys.executable, str(script), str(probe_file),
+                                  '60.0'], env=env, stdout=subprocess.PIPE, text=True)
+        procs.append(probe)
+        # bring-up of three Python nodes and DDS discovery over UDP: wait until the
+        # probe sees the guard forward the controller's commands
+        assert probe.stdout.readline().strip() == 'flowing', '\n'.join(
+            _output(p) for p in procs[:3])
+        assert all(p.poll() is None for p in procs[:3]), '\n'.join(_output(p) for p in
+                                                                    procs[:3])
+        cut_start = time.monotonic_ns()
+        assert _ip('-n', NS_CTRL, 'link', 'set', VETH_C, 'down').returncode == 0
+        cut = time.monotonic_ns()          # the link is down for sure from here
+        time.sleep(1.0)
+        restored = time.monotonic_ns()
+        assert _ip('-n', NS_CTRL, 'link', 'set', VETH_C, 'up').returncode == 0
+        time.sleep(4.0)
+        probe.send_signal(signal.SIGINT)
+        probe.wait(timeout=30)
+        states = json.loads(probe_file.read_text())
+    finally:
+        _ip('-n', NS_CTRL, 'link', 'set', VETH_C, 'up')
+        logs = [_output(p) for p in procs if hasattr(p, 'log')]
+        _kill(*procs)
+    # What the guard sent to the robot (the probe is beside it, in the robot's namespace)
+    t = np.array([s[0] for s in states])
+    u = np.array([s[1] for s in states])
+    before = u[(t > cut - 1_000_000_000) & (t < cut)]
+    assert len(before) > 100 and np.mean(np.any(before != 0.0, axis=1)) > 0.9, logs
+    during = (t > cut) & (t < restored)
+    zero = np.all(u == 0.0, axis=1)
+    first_zero = t[during & zero].min()
+    last_fresh = t[during & ~zero & (t < first_zero)].max(initial=cut)
+    latency = (first_zero - cut) * 1e-9
+    print(f'link cut: `ip link set down` took {(cut - cut_start) * 1e-6:.1f} ms; the guard '
+          f'sent zero {latency * 1e3:.1f} ms after it returned, '
+          f'{(first_zero - last_fresh) * 1e-6:.1f} ms after the last command it forwarded '
+          f'(guard.timeout {GUARD_TIMEOUT * 1e3:g} ms)')
+    # the guard's timeout from the last command that got through, plus its 1 ms check
+    # period and the probe's callback latency
+    assert (first_zero - last_fresh) * 1e-9 <= GUARD_TIMEOUT + 0.01
+    assert latency <= GUARD_TIMEOUT + 0.02
+    # ... and zero for the rest of the cut
+    assert np.all(zero[during & (t >= first_zero)])
+    # After the link is back the loop closes again: the guard forwards the
+    # controller's (non-zero) commands as before the cut.
+    after = u[t > restored + 2_000_000_000]
+    assert len(after) > 100 and np.mean(np.any(after != 0.0, axis=1)) > 0.9, logs
