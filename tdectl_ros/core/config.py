@@ -260,7 +260,8 @@ class SafetyConfig:
                              read_only=True, nodes=_CTRL)
     max_joint_speed: Tuple[float, ...] = _p([50.0, 50.0], 'a sample implying a faster joint '
                                             'motion than this is rejected (encoder wrap, '
-                                            'glitch); the Omni configs set 20', 'rad/s', lo=0.0, lo_open=True,
+                                            'glitch); the Omni configs set 20', 'rad/s',
+                                            lo=0.0, lo_open=True,
                                             per_joint=True, read_only=True, nodes=_CTRL)
     implausible_latch: int = _p(3, 'this many rejected implausible samples in a row latch a '
                                 'fault: safe effort until ~/reset or re-activation', lo=1,

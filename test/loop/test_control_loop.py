@@ -42,7 +42,7 @@ class FakeRobot:
                       received_ns=stamp if received_ns is None else received_ns)
 
     def apply(self, u):
-        """Integrate one period under ``u`` (an Action: its torque, or hold when it publishes nothing)."""
+        """Integrate one period under ``u`` (an Action: its torque, or hold if it has none)."""
         if hasattr(u, 'publishes'):
             u = u.u if u.publishes else self.applied
         t = self.k * self.cfg.control_period

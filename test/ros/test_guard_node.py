@@ -13,7 +13,7 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from geometry_msgs.msg import Vector3  # noqa: E402
+from geometry_msgs.msg import Vector3  # noqa: E402, I100
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -27,6 +27,8 @@ IN, OUT = '/test/guard_in', '/test/guard_out'
 
 
 class GuardHarness:
+    """The guard, a peer node publishing to its input and recording its output."""
+
     def __init__(self, ctx, msg_type, **params):
         overrides = {'guard.input_topic': IN, 'guard.output_topic': OUT,
                      'guard.timeout': 0.02, **params}

@@ -111,7 +111,7 @@ class Probe:
 
 
 def _running(probe, n=300):
-    """The loop is closed: the last ``n`` states carry non-zero applied torques."""
+    """Tell whether the loop is closed: the last ``n`` states carry non-zero torques."""
     return len(probe.states) > n and all(np.any(s[2] != 0.0) for s in probe.states[-n:])
 
 
@@ -164,7 +164,6 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
         sim = _start('sim_node')
         assert probe.spin_until(lambda: _running(probe), 60.0), _output(sim) + _output(ctrl)
         ctrl.send_signal(signal.SIGSTOP)
-        stopped = time.monotonic_ns()
         probe.spin_for(0.5)
         ctrl.send_signal(signal.SIGCONT)
         resumed = time.monotonic_ns()
@@ -197,7 +196,6 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
     # a 0.5 s pause is hundreds of periods, even for a simulator slowed down by a busy
     # machine (seen: 280 ticks in the 0.5 s with other jobs on the two cores)
     assert len(between) > 100 and all(np.all(e == 0.0) for e in between)
-
 
     # The first step after the gap: the law time jumps by the gap; its velocity
     # estimate is the arm's velocity at that sample (two fresh samples), not the
@@ -270,7 +268,7 @@ def namespaces():
             _ip('netns', 'del', ns)
 
 
-PROBE_SCRIPT = textwrap.dedent('''
+PROBE_SCRIPT = textwrap.dedent("""
     import json, sys, time
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -293,7 +291,7 @@ PROBE_SCRIPT = textwrap.dedent('''
     except KeyboardInterrupt:
         pass
     json.dump(out, open(sys.argv[1], 'w'))
-''')
+""")
 
 
 def test_cut_link_the_guard_zeroes_the_robot_and_the_loop_recovers(namespaces, tmp_path):
@@ -329,8 +327,8 @@ def test_cut_link_the_guard_zeroes_the_robot_and_the_loop_recovers(namespaces, t
         # probe sees the guard forward the controller's commands
         assert probe.stdout.readline().strip() == 'flowing', '\n'.join(
             _output(p) for p in procs[:3])
-        assert all(p.poll() is None for p in procs[:3]), '\n'.join(_output(p) for p in
-                                                                    procs[:3])
+        assert all(p.poll() is None for p in procs[:3]), '\n'.join(
+            _output(p) for p in procs[:3])
         cut_start = time.monotonic_ns()
         assert _ip('-n', NS_CTRL, 'link', 'set', VETH_C, 'down').returncode == 0
         cut = time.monotonic_ns()          # the link is down for sure from here
