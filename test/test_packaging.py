@@ -30,6 +30,7 @@ EXECUTABLES = {
     'sim_robot': 'tdectl_ros.ros.sim_node',
     'recorder': 'tdectl_ros.ros.recorder_node',
     'player': 'tdectl_ros.ros.player_node',
+    'command_guard': 'tdectl_ros.ros.guard_node',
     'tdectl': 'tdectl_ros.cli',
 }
 PROBE = 'zz_packaging_probe.yaml'

@@ -1,5 +1,6 @@
 """Control laws: hand calculations, analytic closed loops, limits, windup, stiffness."""
 
+import dataclasses
 import math
 
 from hypothesis import given, settings, strategies as st
@@ -102,10 +103,13 @@ def test_applied_torque_never_leaves_the_limits(law, data):
     hi = np.array(data.draw(st.lists(st.floats(0.01, 50), min_size=2, max_size=2)))
     gain = data.draw(st.floats(0.6, 1e4))
     cfg = Config().with_params({'law': law, 'limits.effort_min': lo.tolist(),
-                                'limits.effort_max': hi.tolist(),
-                                'gains.k2': [gain, gain], 'gains.kp': [gain, gain],
-                                'gains.j': [gain, gain]})
+                                'limits.effort_max': hi.tolist()})
     ctrl = build_controller(cfg)
+    # Gains beyond what the parameter table accepts (K L < 1): the clip must hold
+    # whatever parameters reach the law.
+    big = {name: np.full(2, gain) for name in ('k2', 'kp', 'j')
+           if hasattr(ctrl.params, name)}
+    ctrl.set_params(dataclasses.replace(ctrl.params, **big))
     q = np.array(data.draw(st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=2)))
     ctrl.reset(0.0, q)
     for k in range(20):
