@@ -1,4 +1,4 @@
-"""Every executable answers ``--help`` / ``-h`` with its usage and parameters, and starts nothing."""
+"""Every node answers ``--help`` / ``-h`` with its usage and parameters and starts nothing."""
 
 import subprocess
 import sys
