@@ -1,10 +1,11 @@
 """
 Start ``sim_robot`` and ``controller`` (and optional extra nodes) in one process.
 
-:func:`run_closed_loop` is what ``tdectl demo`` calls: one
-``SingleThreadedExecutor`` spins every node until the simulator has run
-``duration`` seconds of simulated time, in lock-step (deterministic, as fast
-as the machine allows; reproduces :func:`tdectl_ros.core.simulate`) or in
+:func:`run_closed_loop` is what ``tdectl demo`` calls: one executor (rclpy's
+``EventsExecutor`` where available, :func:`tdectl_ros.ros.spin.make_executor`)
+spins every node until the simulator has run ``duration`` seconds of simulated
+time, in lock-step (deterministic, as fast as the machine allows; reproduces
+:func:`tdectl_ros.core.simulate`) or in
 real time (wall-clock paced, like a real robot).
 """
 
@@ -98,11 +99,11 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
     """
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
     from tdectl_ros.ros.controller_node import ControllerNode
     from tdectl_ros.ros.params import to_overrides
     from tdectl_ros.ros.sim_node import SimRobotNode
+    from tdectl_ros.ros.spin import make_executor
 
     cfg = config if isinstance(config, Config) else load_config(config)
     own = context is None
@@ -110,7 +111,7 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
         context = Context()
         rclpy.init(context=context)
     nodes = []
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context)
     try:
         # No parameter services: nothing outside this process can reach them,
         # and each service adds entities to every executor wait (measured: the

@@ -82,6 +82,8 @@ from tdectl_ros.ros.spin import make_executor, spin_until_signal
 __all__ = ['ControllerNode', 'main']
 
 _THROTTLE = 1.0   # s between repeated warnings of one kind
+#: Reasons of a safe effort that are a decision, not a fault (no warning).
+_DELIBERATE = ('deactivated', 'stopping', 'cleaned up', 'shut down', 'error', 'inactive')
 _SUMMARY = ('Runs the configured control law on sensor_msgs/JointState input and publishes '
             'joint efforts clipped to per-joint limits (a lifecycle node that autostarts).')
 
@@ -370,7 +372,7 @@ class ControllerNode(LifecycleNode):
                     throttle_duration_sec=_THROTTLE)
         elif safe:
             self._force_info = None
-        if action.kind is ActionKind.SAFE:
+        if action.kind is ActionKind.SAFE and action.reason not in _DELIBERATE:
             self.get_logger().warning(f'safe effort: {action.reason}',
                                       throttle_duration_sec=_THROTTLE)
         if self.command_js_pub is not None:

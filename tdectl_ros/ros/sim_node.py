@@ -70,7 +70,7 @@ import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -85,6 +85,7 @@ from tdectl_ros.ros.adapters import (fake_omni_common_joint_state, ForceMapping,
                                      joint_torque_from_driver_force)
 from tdectl_ros.ros.params import declare_node_parameters, read_config, usage, wants_help
 from tdectl_ros.ros.qos import profile
+from tdectl_ros.ros.spin import make_executor
 
 __all__ = ['SimRobotNode', 'main']
 
@@ -427,7 +428,7 @@ def main(args=None) -> int:
     code = 0
     try:
         node = SimRobotNode()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not node.done:
             executor.spin_once(timeout_sec=0.1)

@@ -126,7 +126,9 @@ def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx):
         assert probe.spin_until(lambda: _running(probe), 60.0), _output(sim) + _output(ctrl)
         ctrl.send_signal(signal.SIGKILL)
         ctrl.wait(timeout=10)
-        probe.spin_for(0.5)
+        n = len(probe.states)
+        # at least 0.3 s of the robot's states after the kill (a busy probe may lag)
+        assert probe.spin_until(lambda: len(probe.states) > n + 300, 10.0)
     finally:
         _kill(*[p for p in (ctrl, sim) if p is not None])
         probe.close()
@@ -137,7 +139,8 @@ def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx):
     efforts = [s[2] for s in probe.states]
     nonzero = [i for i, e in enumerate(efforts) if np.any(e != 0.0)]
     end = nonzero[-1]
-    assert end < len(efforts) - 100, 'the robot did not stay at zero torque'
+    assert end < len(efforts) - 100, ('the robot did not stay at zero torque',
+                                      len(efforts), end, _output(sim))
     assert np.array_equal(efforts[end], last)
     start = end
     while start > 0 and np.array_equal(efforts[start - 1], last):
