@@ -12,7 +12,7 @@ real time (wall-clock paced, like a real robot).
 from dataclasses import dataclass
 from pathlib import Path
 import time
-from typing import Any, Callable, Dict, Optional, Sequence, Union
+from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 
@@ -110,7 +110,7 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
     if own:
         context = Context()
         rclpy.init(context=context)
-    nodes = []
+    nodes: List[Any] = []
     executor = make_executor(context)
     try:
         # No parameter services: nothing outside this process can reach them,
@@ -129,7 +129,7 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
                          else extra)
         for node in nodes:
             executor.add_node(node)
-        total = sim.max_steps
+        total = int(sim.max_steps or 0)
         every = max(1, total // 100)
         limit = 60.0 + 3.0 * float(duration) if timeout is None else float(timeout)
         start = time.perf_counter()

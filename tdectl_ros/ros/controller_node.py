@@ -378,7 +378,7 @@ class ControllerNode(LifecycleNode):
         if self.command_js_pub is not None:
             from tdectl_ros.ros.convert import to_joint_state_effort
             self.command_js_pub.publish(to_joint_state_effort(
-                loop.config.joints, u, self.get_clock().now().to_msg(), jmap=self.jmap))
+                loop.config.joints, u.tolist(), self.get_clock().now().to_msg(), jmap=self.jmap))
         if action.kind is ActionKind.STEP and action.result is not None:
             every = loop.config.io.state_decimation
             if every and loop.state.counters.steps % every == 0:

@@ -162,32 +162,32 @@ class JointMap:
         """Return the number of controlled joints."""
         return len(self.names)
 
-    def positions_to_controller(self, q_msg: Sequence[float]) -> FloatArray:
+    def positions_to_controller(self, q_msg: npt.ArrayLike) -> FloatArray:
         """Map wire positions (controller order) to controller positions in rad."""
         gain, offset, _ = self._arrays
         return gain * self._vector('q_msg', q_msg) + offset
 
-    def positions_to_message(self, q: Sequence[float]) -> FloatArray:
+    def positions_to_message(self, q: npt.ArrayLike) -> FloatArray:
         """Map controller positions in rad back to wire positions (inverse map)."""
         gain, offset, _ = self._arrays
         return (self._vector('q', q) - offset) / gain
 
-    def velocities_to_controller(self, qd_msg: Sequence[float]) -> FloatArray:
+    def velocities_to_controller(self, qd_msg: npt.ArrayLike) -> FloatArray:
         """Map wire velocities (controller order) to controller velocities in rad/s."""
         gain, _, _ = self._arrays
         return gain * self._vector('qd_msg', qd_msg)
 
-    def efforts_to_controller(self, effort_msg: Sequence[float]) -> FloatArray:
+    def efforts_to_controller(self, effort_msg: npt.ArrayLike) -> FloatArray:
         """Map wire efforts (controller order) to joint torques in N m."""
         _, _, gain = self._arrays
         return self._vector('effort_msg', effort_msg) / gain
 
-    def efforts_to_message(self, tau: Sequence[float]) -> FloatArray:
+    def efforts_to_message(self, tau: npt.ArrayLike) -> FloatArray:
         """Map controller joint torques in N m to wire efforts."""
         _, _, gain = self._arrays
         return gain * self._vector('tau', tau)
 
-    def _vector(self, label: str, values: Sequence[float]) -> FloatArray:
+    def _vector(self, label: str, values: npt.ArrayLike) -> FloatArray:
         arr = np.asarray(values, dtype=np.float64)
         if arr.shape != (self.n,):
             raise ConversionError(

@@ -210,9 +210,11 @@ class Player:
                 if not self.loop:
                     return None
                 self.loops += 1
+                assert self._start is not None
                 self._start = self._start + (msgs[-1][0] - t0) * scale
                 self._i = 0
             t, topic, raw = msgs[self._i]
+            assert self._start is not None
             due = self._start + (t - t0) * scale
             if due > now:
                 return due

@@ -81,6 +81,7 @@ from tdectl_ros import wire
 from tdectl_ros.core import build_disturbance, build_model, ConfigError, Plant
 from tdectl_ros.core.config import SIM_ROBOT
 from tdectl_ros.core.modes import FakeDriver, ForceMessage
+from tdectl_ros.core.omni import PhantomOmni
 from tdectl_ros.ros.adapters import (fake_omni_common_joint_state, ForceMapping,
                                      joint_torque_from_driver_force)
 from tdectl_ros.ros.params import declare_node_parameters, read_config, usage, wants_help
@@ -154,7 +155,7 @@ class SimRobotNode(Node):
         self._timeout_ns = int(round(cfg.sim.command_timeout * 1e9))
         self._started = False
         self._k_release = 0     # step at which real time released the brakes (sim.duration)
-        self._waiting_since: Optional[float] = None
+        self._waiting_since = time.monotonic()
         self._wait_subs = cfg.sim.wait_for_subscribers
         self._resend = cfg.sim.resend_period
         self._names = list(cfg.joints)
@@ -232,7 +233,7 @@ class SimRobotNode(Node):
             msg.velocity = array.array('d', self.qd.tobytes())
             msg.effort = array.array('d', self.applied.tobytes())
         else:   # what the omni_common driver publishes: names and positions only
-            names, positions = fake_omni_common_joint_state(self.plant.model.full_q(self.q),
+            names, positions = fake_omni_common_joint_state(self._omni().full_q(self.q),
                                                             self._gimbal)
             msg.name = list(names)
             msg.position = positions
@@ -308,6 +309,7 @@ class SimRobotNode(Node):
 
     # ------------------------------------------------------------- fake driver
     def _force_msg_type(self):
+        assert self.mapping is not None
         if self.mapping.message is ForceMessage.VECTOR3:
             from geometry_msgs.msg import Vector3
             return Vector3
@@ -316,13 +318,22 @@ class SimRobotNode(Node):
 
     def force_torque(self) -> np.ndarray:
         """Return the joint torque of the held force at the current pose, N m (active joints)."""
-        return joint_torque_from_driver_force(self.plant.model.full_q(self.q), self._force,
-                                              self.mapping, self.plant.model.active)
+        omni = self._omni()
+        assert self.mapping is not None
+        return joint_torque_from_driver_force(omni.full_q(self.q), self._force, self.mapping,
+                                              omni.active)
+
+    def _omni(self) -> PhantomOmni:
+        """Return the simulated Omni (the fake driver needs its base-joint conventions)."""
+        model = self.plant.model
+        assert isinstance(model, PhantomOmni), 'the fake driver needs plant.model: omni'
+        return model
 
     def _on_force(self, msg: Any) -> None:
         """Take the driver's force message (the only command a fake driver accepts)."""
         if self.done:
             return
+        assert self.mapping is not None
         vec = msg if self.mapping.message is ForceMessage.VECTOR3 else msg.wrench.force
         force = np.array([vec.x, vec.y, vec.z], dtype=float)
         if not np.all(np.isfinite(force)):
