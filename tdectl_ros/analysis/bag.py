@@ -21,27 +21,39 @@ first one of their topic go through the rosbags typestore one by one, so the
 result never depends on the fast path.
 
 Every failure to read a bag raises :class:`BagError` (a ``ValueError``) with a
-message that names the path and what was expected.  :func:`recover_bag`
-rebuilds a readable bag from the MCAP file of a recorder that was killed
-before it could write the file's summary and ``metadata.yaml``.
+one-line message that names the path, the topic and message where it can,
+and what was expected; damage to the storage or to a message (truncation, a
+chunk CRC mismatch, undecodable bytes, a broken ``metadata.yaml``) raises its
+subclass :class:`BagDamagedError`.  Only the exceptions that damaged input
+makes the third-party readers raise are converted (:func:`damage_errors`);
+anything else is a bug and propagates.
+
+:func:`recover` (and :func:`recover_bag`) rebuilds a readable bag from the
+MCAP file(s) of a bag whose summary or ``metadata.yaml`` is missing or
+damaged, e.g. from a recorder killed before it could write them: the file is
+scanned chunk by chunk (:class:`tdectl_ros.analysis._mcap.McapScan`), chunks
+with a bad CRC and undecodable messages are skipped and counted.
 """
 
 from dataclasses import dataclass, field
 from functools import lru_cache
 import gc
 from pathlib import Path
+import sqlite3
 import struct
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import _cdr
+from ._mcap import enable_chunk_crcs, McapScan, record_errors, ScanReport
 from ..state_layout import parse_labels
 
 __all__ = [
-    'Bag', 'BagError', 'CLOCK_TOPIC', 'COMMAND_TOPIC', 'Commands', 'ControllerState',
-    'DIAGNOSTICS_TOPIC', 'Diagnostics', 'JOINT_STATE_TOPIC', 'JointStates', 'STATE_TOPIC',
-    'TopicInfo', 'read_bag', 'recover_bag', 'scan_mcap', 'typestore',
+    'Bag', 'BagDamagedError', 'BagError', 'CLOCK_TOPIC', 'COMMAND_TOPIC', 'Commands',
+    'ControllerState', 'DIAGNOSTICS_TOPIC', 'Diagnostics', 'JOINT_STATE_TOPIC', 'JointStates',
+    'Recovery', 'STATE_TOPIC', 'TopicInfo', 'damage_errors', 'enable_chunk_crcs', 'read_bag',
+    'recover', 'recover_bag', 'scan_mcap', 'typestore',
 ]
 
 JOINT_STATE_TOPIC = '/joint_states'
@@ -58,6 +70,40 @@ CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 class BagError(ValueError):
     """A bag cannot be read, or lacks what the analysis needs."""
+
+    def __init__(self, message: str):
+        # One line: messages quoted from YAML or storage errors may span several.
+        super().__init__(' '.join(str(message).split()))
+
+
+class BagDamagedError(BagError):
+    """The bag's storage, metadata or a message in it is damaged (truncated, corrupt)."""
+
+
+def damage_errors() -> Tuple[type, ...]:
+    """
+    Return the exceptions that damaged bytes make the bag readers and decoders raise.
+
+    Established by fuzzing bags (byte flips, truncations, damaged
+    ``metadata.yaml``; ``test/analysis/test_bag.py``): rosbags raises
+    ``ReaderError`` for what it recognises and ``SerdeError`` from the
+    typestore decoder, and lets ``struct.error``, ``EOFError``,
+    ``UnicodeDecodeError`` and ``OverflowError`` (a length field beyond
+    ``ssize_t``) through from its MCAP parser; a length field that asks for
+    more memory than there is gives ``MemoryError``; SQLite storage raises
+    ``sqlite3.DatabaseError``; a damaged message definition makes rosbags'
+    ``.msg`` parser raise ``TypesysError``; the MCAP scanner adds ``mcap``'s
+    errors (:func:`tdectl_ros.analysis._mcap.record_errors`); the bulk
+    decoder raises :class:`tdectl_ros.analysis._cdr.CdrError`.  (rosbags also
+    raises a ``KeyError`` for an unknown schema encoding; that one is
+    converted only where it comes from rosbags, see ``_open_reader``.)
+    """
+    from rosbags.rosbag2.errors import ReaderError
+    from rosbags.serde import SerdeError
+    from rosbags.typesys import TypesysError
+    return (ReaderError, SerdeError, TypesysError, _cdr.CdrError, struct.error, EOFError,
+            UnicodeDecodeError, OverflowError, MemoryError, sqlite3.DatabaseError,
+            *record_errors())
 
 
 @lru_cache(maxsize=1)
@@ -161,12 +207,6 @@ class Bag:
         return lo, hi
 
 
-def _reader_errors():
-    from rosbags.rosbag2.errors import ReaderError
-    return (ReaderError, OSError, EOFError, struct.error, KeyError, IndexError, ValueError,
-            UnicodeDecodeError)
-
-
 def _check_path(path: Path) -> None:
     if not path.exists():
         raise BagError(f'{path}: no such bag (path does not exist)')
@@ -181,8 +221,24 @@ def _check_path(path: Path) -> None:
         raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml){hint}')
 
 
-def _deserialize(raw, msgtype: str):
-    return typestore().deserialize_cdr(bytes(raw), msgtype)
+class _Decoder:
+    """Decode the messages of one topic; damage becomes a BagDamagedError naming the message."""
+
+    def __init__(self, path: Path, topic: str, log_ns: np.ndarray):
+        self.path, self.topic, self.log_ns = path, topic, log_ns
+        self.errors = damage_errors()
+
+    def where(self, k: int) -> str:
+        return f'{self.path}: {self.topic}: message {k} (log time {int(self.log_ns[k])} ns)'
+
+    def __call__(self, k: int, raw, msgtype: str):
+        try:
+            return typestore().deserialize_cdr(bytes(raw), msgtype)
+        except self.errors as err:
+            raise BagDamagedError(f'{self.where(k)}: expected a CDR-encoded {msgtype}, got '
+                                  f'{len(raw)} bytes that do not decode ({err}); the bag '
+                                  f'is damaged (tdectl analyze --recover drops undecodable '
+                                  f'messages)') from err
 
 
 def _check_type(topics: Dict[str, TopicInfo], topic: str, expected: str, path: Path) -> bool:
@@ -197,12 +253,16 @@ def _check_type(topics: Dict[str, TopicInfo], topic: str, expected: str, path: P
     return True
 
 
-def _joint_states(log_ns: np.ndarray, raws: List[bytes], vectorised: bool) -> JointStates:
+def _joint_states(dec: _Decoder, raws: List[bytes], vectorised: bool) -> JointStates:
     K = len(raws)
     names: Tuple[str, ...] = ()
     done = np.zeros(K, dtype=bool)
     if vectorised:
-        tpl, idx, stamp_v, pos_v, vel_v, eff_v = _cdr.decode_joint_states(raws)
+        try:
+            tpl, idx, stamp_v, pos_v, vel_v, eff_v = _cdr.decode_joint_states(raws)
+        except _cdr.CdrError:
+            vectorised = False      # the first message is damaged: decode one by one
+    if vectorised:
         names = tpl.names
         n = len(names)
         stamp = np.full(K, np.nan)
@@ -214,7 +274,7 @@ def _joint_states(log_ns: np.ndarray, raws: List[bytes], vectorised: bool) -> Jo
         done[idx] = True
     rest = np.nonzero(~done)[0]
     for j, k in enumerate(rest):
-        msg = _deserialize(raws[k], JOINT_STATE_TYPE)
+        msg = dec(k, raws[k], JOINT_STATE_TYPE)
         if j == 0 and not names:
             names = tuple(msg.name)
             n = len(names)
@@ -227,7 +287,7 @@ def _joint_states(log_ns: np.ndarray, raws: List[bytes], vectorised: bool) -> Jo
                 for c, v in zip(cols, values):
                     if c >= 0:
                         dst[k, c] = v
-    return JointStates(log_ns, stamp, names, pos, vel, eff)
+    return JointStates(dec.log_ns, stamp, names, pos, vel, eff)
 
 
 def _layout_key(labels: Tuple[str, ...]) -> Tuple[str, ...]:
@@ -235,69 +295,80 @@ def _layout_key(labels: Tuple[str, ...]) -> Tuple[str, ...]:
     return tuple('stamp_ns=' if lbl.startswith('stamp_ns=') else lbl for lbl in labels)
 
 
-def _multiarrays(raws: List[bytes], vectorised: bool):
+def _multiarrays(dec: _Decoder, raws: List[bytes], vectorised: bool):
     """Return ``(labels, data (K, m))``; raises BagError when the length changes."""
     K = len(raws)
     done = np.zeros(K, dtype=bool)
     labels: Optional[Tuple[str, ...]] = None
     data: Optional[np.ndarray] = None
     if vectorised:
-        tpl, idx, values = _cdr.decode_multiarrays(raws)
+        try:
+            tpl, idx, values = _cdr.decode_multiarrays(raws)
+        except _cdr.CdrError:
+            vectorised = False      # the first message is damaged: decode one by one
+    if vectorised:
         labels = tpl.labels
         data = np.full((K, tpl.data[1]), np.nan)
         data[idx] = values
         done[idx] = True
     for k in np.nonzero(~done)[0]:
-        msg = _deserialize(raws[k], MULTIARRAY_TYPE)
+        msg = dec(k, raws[k], MULTIARRAY_TYPE)
         these = tuple(d.label for d in msg.layout.dim)
         if data is None:
             labels = these
             data = np.full((K, len(msg.data)), np.nan)
         if _layout_key(these) != _layout_key(labels) or len(msg.data) != data.shape[1]:
-            raise BagError(f'message {k} has layout {these} with {len(msg.data)} values, '
+            raise BagError(f'{dec.where(k)} has layout {these} with {len(msg.data)} values, '
                            f'the first one {labels} with {data.shape[1]}')
         data[k] = msg.data
     assert labels is not None and data is not None
     return labels, data
 
 
-def _state(log_ns: np.ndarray, raws: List[bytes], vectorised: bool, path: Path):
-    try:
-        labels, flat = _multiarrays(raws, vectorised)
-    except BagError as err:
-        raise BagError(f'{path}: {STATE_TOPIC}: {err}') from err
+def _state(dec: _Decoder, raws: List[bytes], vectorised: bool) -> ControllerState:
+    where = f'{dec.path}: {STATE_TOPIC}'
+    labels, flat = _multiarrays(dec, raws, vectorised)
     if len(labels) != 2:
-        raise BagError(f'{path}: {STATE_TOPIC}: expected a 2-D layout labelled '
-                       f'signal:... and joint:..., got labels {labels}')
+        raise BagError(f'{where}: expected a 2-D layout labelled signal:... and joint:..., '
+                       f'got labels {labels}')
     try:
         signals, joints = parse_labels(*labels)
     except ValueError as err:
-        raise BagError(f'{path}: {STATE_TOPIC}: {err}') from err
+        raise BagError(f'{where}: {err}') from err
     S, n = len(signals), len(joints)
     if flat.shape[1] != S * n:
-        raise BagError(f'{path}: {STATE_TOPIC}: expected {S} x {n} = {S * n} values per '
-                       f'message, got {flat.shape[1]}')
+        raise BagError(f'{where}: expected {S} x {n} = {S * n} values per message, got '
+                       f'{flat.shape[1]}')
     if 'stamp' not in signals:
-        raise BagError(f'{path}: {STATE_TOPIC}: no stamp row in the layout {signals}')
-    return ControllerState(log_ns, signals, joints, flat.reshape(-1, S, n))
+        raise BagError(f'{where}: no stamp row in the layout {signals}')
+    data = flat.reshape(-1, S, n)
+    # The controller writes one time per message, repeated per joint: a row
+    # whose entries differ or are not finite is a damaged message.
+    stamp = data[:, signals.index('stamp'), :]
+    bad = ~np.isfinite(stamp[:, 0]) | np.any(stamp != stamp[:, :1], axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise BagDamagedError(f'{dec.where(k)}: expected one finite stamp repeated for '
+                              f'every joint, got {stamp[k].tolist()}; the bag is damaged')
+    return ControllerState(dec.log_ns, signals, joints, data)
 
 
-def _clock(log_ns: np.ndarray, raws: List[bytes]):
+def _clock(dec: _Decoder, raws: List[bytes]):
     clock = np.empty(len(raws))
     for k, raw in enumerate(raws):
-        if len(raw) == 12:
+        if len(raw) == 12 and raw[:4] == b'\x00\x01\x00\x00':
             sec, nsec = struct.unpack_from('<iI', raw, 4)
         else:
-            msg = _deserialize(raw, CLOCK_TYPE)
+            msg = dec(k, raw, CLOCK_TYPE)
             sec, nsec = msg.clock.sec, msg.clock.nanosec
         clock[k] = sec + 1e-9 * nsec
-    return log_ns, clock
+    return dec.log_ns, clock
 
 
-def _diagnostics(log_ns: np.ndarray, raws: List[bytes]) -> Diagnostics:
+def _diagnostics(dec: _Decoder, raws: List[bytes]) -> Diagnostics:
     rows: List[Tuple[int, str, int, str, Dict[str, str]]] = []
-    for t, raw in zip(log_ns, raws):
-        msg = _deserialize(raw, DIAGNOSTICS_TYPE)
+    for k, (t, raw) in enumerate(zip(dec.log_ns, raws)):
+        msg = dec(k, raw, DIAGNOSTICS_TYPE)
         for st in msg.status:
             level = st.level if isinstance(st.level, int) else int(np.asarray(st.level).ravel()[0])
             rows.append((int(t), st.name, level, st.message,
@@ -305,6 +376,100 @@ def _diagnostics(log_ns: np.ndarray, raws: List[bytes]) -> Diagnostics:
     return Diagnostics(np.array([r[0] for r in rows], dtype=np.int64),
                        tuple(r[1] for r in rows), np.array([r[2] for r in rows], dtype=int),
                        tuple(r[3] for r in rows), tuple(r[4] for r in rows))
+
+
+def _load_metadata(path: Path) -> Dict[str, Any]:
+    """
+    Parse and check ``metadata.yaml`` before rosbags does.
+
+    rosbags converts most bad metadata into ``ReaderError`` but lets a
+    ``TypeError`` through when, e.g., a damaged byte turns ``duration`` into a
+    string; the fields it uses are therefore checked here, with what was
+    expected in the message.
+    """
+    import yaml
+    where = f'{path / "metadata.yaml"}'
+    try:
+        doc = yaml.safe_load((path / 'metadata.yaml').read_bytes().decode('utf-8'))
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        raise BagDamagedError(f'{where}: expected YAML text, got {type(err).__name__}: '
+                              f'{err}') from err
+    info = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        raise BagDamagedError(f'{where}: expected a mapping rosbag2_bagfile_information')
+
+    def need(value, kind, name):
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise BagDamagedError(f'{where}: expected {name} to be {kind.__name__}, got '
+                                  f'{value!r}')
+        return value
+
+    need(info.get('version'), int, 'version')
+    need(info.get('storage_identifier'), str, 'storage_identifier')
+    for name in ('duration', 'starting_time'):
+        need(info.get(name), dict, name)
+    need(info['duration'].get('nanoseconds'), int, 'duration.nanoseconds')
+    need(info['starting_time'].get('nanoseconds_since_epoch'), int,
+         'starting_time.nanoseconds_since_epoch')
+    need(info.get('message_count'), int, 'message_count')
+    for rel in need(info.get('relative_file_paths'), list, 'relative_file_paths'):
+        need(rel, str, 'each of relative_file_paths')
+    for k, topic in enumerate(need(info.get('topics_with_message_count'), list,
+                                   'topics_with_message_count')):
+        item = f'topics_with_message_count[{k}]'
+        need(topic, dict, item)
+        need(topic.get('message_count'), int, f'{item}.message_count')
+        meta = need(topic.get('topic_metadata'), dict, f'{item}.topic_metadata')
+        for key in ('name', 'type', 'serialization_format'):
+            need(meta.get(key), str, f'{item}.topic_metadata.{key}')
+    for key in ('compression_format', 'compression_mode'):
+        if info.get(key) is not None:
+            need(info[key], str, key)
+    custom = info.get('custom_data')
+    if custom is not None:
+        need(custom, dict, 'custom_data')
+    return info
+
+
+def _raised_in_rosbags_storage(err: BaseException) -> bool:
+    """Whether ``err`` was raised by rosbags' storage code (the innermost frame)."""
+    tb = err.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb is not None and 'rosbags' in Path(tb.tb_frame.f_code.co_filename).parts
+
+
+def _open_reader(path: Path):
+    from rosbags.rosbag2 import Reader
+    _load_metadata(path)
+    reader = Reader(path)
+    try:
+        reader.open()
+    except (*damage_errors(), OSError) as err:
+        raise BagDamagedError(f'{path}: cannot open the bag (truncated or corrupt?): '
+                              f'{err}{_diagnosis(path)}') from err
+    except KeyError as err:
+        # rosbags' MCAP index reader looks the schema encoding up in a dict
+        # (``get_msgdef``): a damaged encoding string is a KeyError.  Only
+        # that origin is damage; a KeyError from elsewhere is a bug.
+        if not _raised_in_rosbags_storage(err):
+            raise
+        raise BagDamagedError(f'{path}: cannot open the bag: a schema record names the '
+                              f'unknown encoding {err} (expected ros2msg or ros2idl; the '
+                              f'file is corrupt){_diagnosis(path)}') from err
+    return reader
+
+
+def _diagnosis(path: Path) -> str:
+    """Return ``'; <what the chunk scan found>'`` for the first damaged MCAP file, or ``''``."""
+    for file in sorted(path.glob('*.mcap')):
+        scan = McapScan(file)
+        for _ in scan:
+            pass
+        if scan.report.damage:
+            return (f'; {file.name} {scan.report.damage[0].describe()}'
+                    f'; rebuild what is readable with tdectl analyze --recover')
+    return ''
 
 
 def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
@@ -329,30 +494,27 @@ def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
 
     Raises
     ------
+    BagDamagedError
+        The storage or ``metadata.yaml`` is truncated or corrupt, a chunk's
+        CRC does not match, or a message does not decode.
     BagError
-        The path is missing or not a bag, the storage is truncated or
-        corrupt, a topic has an unknown or unexpected type, or a required
-        topic is missing.
+        The path is missing or not a bag, a topic has an unknown or
+        unexpected type, or a required topic is missing.
 
     """
     path = Path(path)
     _check_path(path)
     only = None if topics is None else set(topics) | set(require)
-    from rosbags.rosbag2 import Reader
-    errors = _reader_errors()
+    errors = damage_errors()
     wanted = {JOINT_STATE_TOPIC: JOINT_STATE_TYPE, COMMAND_TOPIC: MULTIARRAY_TYPE,
               STATE_TOPIC: MULTIARRAY_TYPE, DIAGNOSTICS_TOPIC: DIAGNOSTICS_TYPE,
               CLOCK_TOPIC: CLOCK_TYPE}
-    try:
-        reader = Reader(path)
-        reader.open()
-    except errors as err:
-        raise BagError(f'{path}: cannot open the bag (truncated or corrupt?): {err}') from err
+    reader = _open_reader(path)
     try:
         infos = {name: TopicInfo(info.msgtype or '', int(info.msgcount))
                  for name, info in reader.topics.items()}
         meta = getattr(getattr(reader, 'storage', None), 'metadata', None)
-        custom = dict(getattr(meta, 'custom', None) or {})
+        custom = {str(k): str(v) for k, v in (getattr(meta, 'custom', None) or {}).items()}
         present = [t for t, ty in wanted.items() if _check_type(infos, t, ty, path)
                    and (only is None or t in only)]
         for topic in require:
@@ -371,9 +533,9 @@ def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
             for conn, t_ns, raw in reader.messages(connections=conns) if conns else ():
                 raws[conn.topic].append(raw)
                 stamps[conn.topic].append(t_ns)
-        except errors as err:
-            raise BagError(f'{path}: cannot read the messages (truncated or corrupt '
-                           f'storage?): {err}') from err
+        except (*errors, OSError) as err:
+            raise BagDamagedError(f'{path}: cannot read the messages (truncated or corrupt '
+                                  f'storage?): {err}{_diagnosis(path)}') from err
         finally:
             if gc_was_enabled:
                 gc.enable()
@@ -384,73 +546,112 @@ def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
     for topic in present:
         if not raws[topic]:
             continue
-        log_ns = np.asarray(stamps[topic], dtype=np.int64)
         try:
-            if topic == JOINT_STATE_TOPIC:
-                out['joint_states'] = _joint_states(log_ns, raws[topic], vectorised)
-            elif topic == COMMAND_TOPIC:
-                out['commands'] = Commands(log_ns, _multiarrays(raws[topic], vectorised)[1])
-            elif topic == STATE_TOPIC:
-                out['state'] = _state(log_ns, raws[topic], vectorised, path)
-            elif topic == DIAGNOSTICS_TOPIC:
-                out['diagnostics'] = _diagnostics(log_ns, raws[topic])
-            else:
-                out['clock'] = _clock(log_ns, raws[topic])
-        except BagError:
-            raise
-        except (_cdr.CdrError, *errors) as err:
-            raise BagError(f'{path}: {topic}: cannot decode a message: {err}') from err
-    if STATE_TOPIC in require and out['state'].data.shape[0] < 2:
-        raise BagError(f'{path}: {STATE_TOPIC}: expected at least 2 messages, got 1')
+            log_ns = np.asarray(stamps[topic], dtype=np.int64)
+        except OverflowError as err:
+            raise BagDamagedError(f'{path}: {topic}: a log time beyond 2^63 ns (the MCAP '
+                                  f'record is damaged)') from err
+        dec = _Decoder(path, topic, log_ns)
+        if topic == JOINT_STATE_TOPIC:
+            out['joint_states'] = _joint_states(dec, raws[topic], vectorised)
+        elif topic == COMMAND_TOPIC:
+            out['commands'] = Commands(log_ns, _multiarrays(dec, raws[topic], vectorised)[1])
+        elif topic == STATE_TOPIC:
+            out['state'] = _state(dec, raws[topic], vectorised)
+        elif topic == DIAGNOSTICS_TOPIC:
+            out['diagnostics'] = _diagnostics(dec, raws[topic])
+        else:
+            out['clock'] = _clock(dec, raws[topic])
+    if STATE_TOPIC in require:
+        got = 0 if 'state' not in out else out['state'].data.shape[0]
+        if got < 2:
+            raise BagDamagedError(f'{path}: {STATE_TOPIC}: expected at least 2 messages, the '
+                                  f'storage holds {got} (metadata.yaml says '
+                                  f'{infos[STATE_TOPIC].count})')
     return Bag(path, infos, start_ns, duration_ns, custom, **out)
 
 
-def scan_mcap(path: Union[str, Path]):
+def scan_mcap(path: Union[str, Path], *, check_crc: bool = True,
+              report: Optional[List[ScanReport]] = None
+              ) -> Iterator[Tuple[str, str, str, int, bytes]]:
     """
     Yield ``(topic, msgtype, msgdef, log_time_ns, data)`` of every readable message.
 
-    Reads the file front to back with the ``mcap`` stream reader (records
-    inside chunks included) and stops silently at the first incomplete or
-    corrupt record: the end of what reached the disk when a writer died.
-    Works on a file that is still being written.
+    Reads the file front to back, chunk by chunk, without its summary (see
+    :class:`tdectl_ros.analysis._mcap.McapScan`): a chunk with a bad CRC (when
+    ``check_crc``) or a damaged record is skipped and the scan goes on where
+    the framing allows; it ends at the first incomplete record, the end of
+    what reached the disk when a writer died.  Works on a file that is still
+    being written.  When ``report`` is a list, the scan's
+    :class:`ScanReport` is appended to it.
     """
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
-
-    schemas: Dict[int, Schema] = {}
-    channels: Dict[int, Channel] = {}
-    with Path(path).open('rb') as stream:
-        try:
-            for record in StreamReader(stream).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    channel = channels[record.channel_id]
-                    schema = schemas[channel.schema_id]
-                    yield (channel.topic, schema.name, schema.data.decode(), record.log_time,
-                           record.data)
-        except (McapError, EOFError, struct.error, KeyError, ValueError):
-            return
+    scan = McapScan(path, check_crc=check_crc)
+    if report is not None:
+        report.append(scan.report)
+    yield from scan
 
 
-def recover_bag(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Tuple[Path, int]:
+@dataclass(frozen=True)
+class Recovery:
+    """What :func:`recover` wrote and what it could not."""
+
+    path: Path
+    count: int                       # messages written
+    scans: Tuple[ScanReport, ...]    # one per MCAP file
+    undecodable: Dict[str, int]      # per topic: messages dropped as undecodable
+
+    @property
+    def lost(self) -> int:
+        """Count the messages known or estimated to be lost: damaged chunks, undecodable ones."""
+        return sum(s.lost for s in self.scans) + sum(self.undecodable.values())
+
+    def summary(self) -> str:
+        """Return one line: what was recovered from where, and what was lost."""
+        damage = [f'{s.path.name} {d.describe()}' for s in self.scans for d in s.damage]
+        dropped = [f'{t} {n}' for t, n in sorted(self.undecodable.items()) if n]
+        crc = sum(s.chunks_with_crc for s in self.scans)
+        chunks = sum(s.chunks for s in self.scans)
+        text = (f'recovered {self.count} messages into {self.path} ({chunks} chunks read, '
+                f'{crc} of them with a CRC)')
+        if damage:
+            text += '; skipped ' + '; '.join(damage)
+        if dropped:
+            text += '; undecodable messages dropped: ' + ', '.join(dropped)
+        if not damage and not dropped:
+            text += '; nothing damaged was found'
+        return text
+
+
+def _custom_data(src: Path) -> Dict[str, str]:
+    """Return the ``custom_data`` of ``src/metadata.yaml`` when it is readable, else ``{}``."""
+    if not (src.is_dir() and (src / 'metadata.yaml').is_file()):
+        return {}
+    try:
+        custom = _load_metadata(src).get('custom_data') or {}
+    except BagDamagedError:
+        return {}
+    return {str(k): str(v) for k, v in custom.items()}
+
+
+def recover(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Recovery:
     """
-    Rebuild a readable bag from the MCAP file(s) of an interrupted recording.
+    Rebuild a readable bag from the MCAP file(s) of a damaged or interrupted recording.
 
     A recorder killed with SIGKILL leaves an MCAP file without its summary
     section and footer, and no ``metadata.yaml``.  Every chunk that reached
     the file is complete and self-contained (it carries the schemas and
     channels first used in it), so :func:`scan_mcap` finds every message up
-    to the last flushed chunk; they are written into a new bag ``dst``
-    (default ``<src>_recovered``).
+    to the last flushed chunk.  A damaged file is scanned the same way:
+    chunks whose CRC does not match are skipped, and so is every message the
+    typestore cannot decode.  What was found is written into a new bag
+    ``dst`` (default ``<src>_recovered``), with the ``custom_data`` of
+    ``src/metadata.yaml`` when that is readable.  ``metadata.yaml`` itself is
+    not needed.
 
-    Returns
-    -------
-    (path, count):
-        The new bag and the number of messages it holds.
+    Raises
+    ------
+    BagError
+        ``src`` does not exist or holds no ``.mcap`` file, or ``dst`` exists.
 
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -464,25 +665,53 @@ def recover_bag(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -
         raise BagError(f'{src}: no .mcap file to recover')
     dst = Path(dst) if dst is not None else src.with_name(src.name + '_recovered')
     if dst.exists():
-        raise BagError(f'{dst} exists already, not overwriting')
+        raise BagError(f'{dst} exists already, not overwriting (analyse it, or move it away '
+                       f'to recover again)')
+    errors = damage_errors()
     store = typestore()
     conns: Dict[str, Any] = {}
+    types: Dict[str, str] = {}
+    undecodable: Dict[str, int] = {}
+    scans: List[ScanReport] = []
     count = 0
     writer = Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
+    enable_chunk_crcs(writer.storage)
     try:
+        for key, value in _custom_data(src).items():
+            writer.set_custom_data(key, value)
         for file in files:
-            for topic, msgtype, msgdef, log_time, data in scan_mcap(file):
-                conn = conns.get(topic)
-                if conn is None:
-                    if msgtype not in store.types:
-                        # A type from outside Jazzy: take it from the schema.
+            for topic, msgtype, msgdef, log_time, data in scan_mcap(file, report=scans):
+                if topic in types and types[topic] != msgtype:
+                    undecodable[topic] = undecodable.get(topic, 0) + 1
+                    continue
+                if msgtype not in store.types:
+                    # A type from outside Jazzy: take it from the schema.
+                    try:
+                        parsed = get_types_from_msg(msgdef, msgtype)
                         if store is typestore():
                             store = get_typestore(Stores.ROS2_JAZZY)
-                        store.register(get_types_from_msg(msgdef, msgtype))
+                        store.register(parsed)
+                    except errors:
+                        undecodable[topic] = undecodable.get(topic, 0) + 1
+                        continue
+                try:
+                    store.deserialize_cdr(data, msgtype)
+                except errors:
+                    undecodable[topic] = undecodable.get(topic, 0) + 1
+                    continue
+                conn = conns.get(topic)
+                if conn is None:
                     conn = conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+                    types[topic] = msgtype
                 writer.write(conn, log_time, data)
                 count += 1
     finally:
         writer.close()
-    return dst, count
+    return Recovery(dst, count, tuple(scans), undecodable)
+
+
+def recover_bag(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Tuple[Path, int]:
+    """Run :func:`recover`; return ``(path of the new bag, messages written)``."""
+    rec = recover(src, dst)
+    return rec.path, rec.count

@@ -27,7 +27,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .bag import Bag, BagError, JOINT_STATE_TOPIC, read_bag, recover_bag, STATE_TOPIC
+from .bag import Bag, BagDamagedError, BagError, JOINT_STATE_TOPIC, read_bag, recover, STATE_TOPIC
 from ..core.metrics import compute_metrics, format_table, Metrics
 
 __all__ = ['Series', 'add_analyze_parser', 'aligned_series', 'analyze_main', 'bag_metrics',
@@ -185,18 +185,32 @@ def _fill_parser(p: argparse.ArgumentParser) -> None:
                    help='start of the rmse_settled window after the first sample (default 1.0)')
     p.add_argument('--no-plots', action='store_true', help='skip the figures')
     p.add_argument('--recover', action='store_true',
-                   help='if a bag lacks metadata.yaml (recorder killed), rebuild it first '
-                        'into <BAG>_recovered')
+                   help='if a bag is damaged or incomplete (no metadata.yaml, a truncated '
+                        'file, a chunk with a bad CRC), rebuild what is readable into '
+                        '<BAG>_recovered and analyse that; what was lost is printed')
 
 
-def _load(path: str, recover: bool) -> Tuple[Bag, str]:
+def _load(path: str, recover_damaged: bool) -> Tuple[Bag, str]:
+    """Read the bag at ``path``; with ``recover_damaged`` rebuild it first when it is damaged."""
     bag_path = Path(path)
-    notes = ''
-    if recover and bag_path.is_dir() and not (bag_path / 'metadata.yaml').is_file():
-        new, count = recover_bag(bag_path)
-        notes = f'recovered {count} messages of {bag_path} into {new}'
-        bag_path = new
-    return read_bag(bag_path, topics=(STATE_TOPIC, JOINT_STATE_TOPIC)), notes
+    topics = (STATE_TOPIC, JOINT_STATE_TOPIC)
+    if not recover_damaged:
+        return read_bag(bag_path, topics=topics), ''
+    why = 'no metadata.yaml'
+    if bag_path.is_dir() and (bag_path / 'metadata.yaml').is_file():
+        try:
+            return read_bag(bag_path, topics=topics), ''
+        except BagDamagedError as err:
+            why = str(err)
+    elif not bag_path.is_dir():
+        read_bag(bag_path)          # raises the error that says what the path is
+    rec = recover(bag_path)
+    found = any(s.damage for s in rec.scans) or any(rec.undecodable.values())
+    note = f'{bag_path}: ' + ('' if found else f'{why}; ') + rec.summary()
+    try:
+        return read_bag(rec.path, topics=topics), note
+    except BagError as err:
+        raise BagError(f'{err} (after recovery: {note})') from err
 
 
 def run_analyze(args: argparse.Namespace, out=None) -> int:
@@ -236,7 +250,8 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
             path = write_series_csv(args.csv, runs[0][1])
             print(f'csv: {path} ({runs[0][1].t.size} rows)', file=out)
     except (BagError, OSError) as err:
-        print(f'tdectl analyze: error: {err}', file=sys.stderr)
+        text = ' '.join(str(err).split())       # one line, whatever the source said
+        print(f'tdectl analyze: error: {text}', file=sys.stderr)
         return 2
     return 0
 

@@ -20,7 +20,8 @@ from typing import Dict, Optional, Sequence, Union
 import numpy as np
 
 from . import _cdr
-from .bag import CLOCK_TOPIC, COMMAND_TOPIC, JOINT_STATE_TOPIC, STATE_TOPIC, typestore
+from .bag import (CLOCK_TOPIC, COMMAND_TOPIC, enable_chunk_crcs, JOINT_STATE_TOPIC, STATE_TOPIC,
+                  typestore)
 from ..state_layout import joint_label, signal_label, STATE_SIGNALS
 
 __all__ = ['state_matrix', 'write_sim_bag']
@@ -66,7 +67,7 @@ def _fill(template: bytes, K: int, blocks: Dict[int, np.ndarray]) -> np.ndarray:
 
 def write_sim_bag(result, path: Union[str, Path], *, t0_ns: int = 0,
                   topics: Optional[Sequence[str]] = None,
-                  limits_metadata: bool = True) -> Path:
+                  limits_metadata: bool = True, chunk_crcs: bool = True) -> Path:
     """
     Write ``result`` (a single-run SimResult) as a new rosbag2 MCAP bag at ``path``.
 
@@ -82,6 +83,9 @@ def write_sim_bag(result, path: Union[str, Path], *, t0_ns: int = 0,
         The subset of the four topics to write (default all).
     limits_metadata:
         Store the torque limits in the bag's ``custom_data``.
+    chunk_crcs:
+        Store each chunk's CRC-32, as the recorder does (``False``: zero, "no
+        CRC", as rosbags writes by default).
 
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -138,6 +142,8 @@ def write_sim_bag(result, path: Union[str, Path], *, t0_ns: int = 0,
     path = Path(path)
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
+    if chunk_crcs:
+        enable_chunk_crcs(writer.storage)
     try:
         if limits_metadata:
             writer.set_custom_data('tdectl.effort_min',

@@ -37,9 +37,12 @@ so after SIGKILL the file holds every message received up to the last flush,
 in complete chunks, and lacks only its summary.  Such a file is readable by a
 chunk-scanning reader (``mcap``'s stream reader), and
 :func:`tdectl_ros.analysis.bag.recover_bag` (``tdectl analyze --recover``)
-rebuilds a complete bag from it.  At most ``flush_period`` s of messages plus
-those still queued in the subscriptions are lost.  SIGINT and SIGTERM close
-the bag normally.
+rebuilds a complete bag from it.  Each chunk carries the CRC-32 of its
+records (rosbags writes none; see
+:func:`tdectl_ros.analysis._mcap.enable_chunk_crcs`), so a damaged chunk is
+reported, and skipped by the recovery, instead of read as wrong numbers.
+At most ``flush_period`` s of messages plus those still queued in the
+subscriptions are lost.  SIGINT and SIGTERM close the bag normally.
 """
 
 import importlib
@@ -55,6 +58,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from tdectl_ros.analysis._mcap import enable_chunk_crcs
 
 __all__ = ['BagWriter', 'DEFAULT_TOPICS', 'RecorderError', 'RecorderNode', 'main',
            'unique_bag_path']
@@ -126,6 +131,8 @@ class BagWriter:
         # has no public API for that (it only closes chunks at 1 MiB).
         self._storage = st if all(hasattr(st, a) for a in ('close_chunk', 'chunk', 'bio')) \
             else None
+        # Every chunk carries its CRC-32, so damage to the file is detected on reading.
+        enable_chunk_crcs(st)
 
     @property
     def chunk_control(self) -> bool:

@@ -122,6 +122,13 @@ def test_round_trip_1khz_no_drops(context, tmp_path):
         for _, channel, _, msg in reader.iter_decoded_messages(log_time_order=False):
             got[channel.topic].append(msg)
     assert [len(v) for v in got.values()] == [N_MSG, N_MSG]
+    # every chunk carries a CRC-32 (mcap's reader validates them when asked)
+    from tdectl_ros.analysis._mcap import McapScan
+    scan = McapScan(mcap_file(path))
+    assert sum(1 for _ in scan) == 2 * N_MSG
+    assert scan.report.chunks > 1 and scan.report.chunks_with_crc == scan.report.chunks
+    with mcap_file(path).open('rb') as fh:
+        assert sum(1 for _ in make_reader(fh, validate_crcs=True).iter_messages()) == 2 * N_MSG
     for k, msg in enumerate(got['/joint_states']):
         ref = _joint_state(k)
         assert list(msg.name) == JOINTS
