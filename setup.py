@@ -117,10 +117,11 @@ setup(
     cmdclass={'build_py': BuildPyWithConfig},
     entry_points={
         'console_scripts': [
-            'controller = tdectl_ros.ros.controller_node:main',
-            'sim_robot = tdectl_ros.ros.sim_node:main',
-            'recorder = tdectl_ros.ros.recorder_node:main',
-            'player = tdectl_ros.ros.player_node:main',
+            # thin wrappers: check the extras, then import the node module
+            'controller = tdectl_ros.entry:controller',
+            'sim_robot = tdectl_ros.entry:sim_robot',
+            'recorder = tdectl_ros.entry:recorder',
+            'player = tdectl_ros.entry:player',
             'tdectl = tdectl_ros.cli:main',
         ],
     },

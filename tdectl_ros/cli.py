@@ -15,6 +15,8 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
+from .extras import MissingExtraError, require
+
 __all__ = ['main']
 
 DEFAULT_CONFIG = 'recommended'
@@ -148,12 +150,15 @@ def cmd_params(args) -> int:
 
 def cmd_demo(args) -> int:
     """Run the simulated arm, the controller and the recorder, then analyse the bag."""
+    require(('ros', 'bag', 'plot'), 'the demo')
     from .demo import run_demo
     return run_demo(args)
 
 
 def cmd_reproduce(args) -> int:
     """Reproduce the paper's simulation study."""
+    if not args.no_figures:
+        require('plot', 'the figures (skip them with --no-figures)')
     from .analysis.reproduce import run_reproduction
     return run_reproduction(args)
 
@@ -233,7 +238,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     from .core.errors import CoreError
     try:
         return int(args.func(args) or 0)
-    except (CoreError, ValueError, FileNotFoundError) as err:
+    except (CoreError, ValueError, FileNotFoundError, MissingExtraError) as err:
         print(f'tdectl {args.command}: error: {err}', file=sys.stderr)
         return 2
 

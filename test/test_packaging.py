@@ -25,12 +25,14 @@ import pytest
 import tdectl_ros
 
 ROOT = Path(__file__).resolve().parent.parent
+# executable: (module, function); the node executables go through the
+# extras-checking wrappers of tdectl_ros/entry.py
 EXECUTABLES = {
-    'controller': 'tdectl_ros.ros.controller_node',
-    'sim_robot': 'tdectl_ros.ros.sim_node',
-    'recorder': 'tdectl_ros.ros.recorder_node',
-    'player': 'tdectl_ros.ros.player_node',
-    'tdectl': 'tdectl_ros.cli',
+    'controller': ('tdectl_ros.entry', 'controller'),
+    'sim_robot': ('tdectl_ros.entry', 'sim_robot'),
+    'recorder': ('tdectl_ros.entry', 'recorder'),
+    'player': ('tdectl_ros.entry', 'player'),
+    'tdectl': ('tdectl_ros.cli', 'main'),
 }
 PROBE = 'zz_packaging_probe.yaml'
 PROBE_TEXT = 'probe: 1.0\n'
@@ -88,11 +90,26 @@ def _site_packages(prefix):
 
 
 def test_pip_console_scripts(pip_prefix):
-    for exe, module in EXECUTABLES.items():
+    for exe, (module, function) in EXECUTABLES.items():
         script = pip_prefix / 'bin' / exe
         assert script.is_file(), f'{exe} not installed in {pip_prefix / "bin"}'
         assert os.access(script, os.X_OK)
-        assert f'from {module} import main' in script.read_text(encoding='utf-8')
+        assert f'from {module} import {function}' in script.read_text(encoding='utf-8')
+
+
+def test_pip_node_scripts_without_extras_say_what_to_install(pip_prefix, tmp_path):
+    # The venv has tdectl_ros only (no extras, not even numpy): each node
+    # executable ends with one line naming the pip command, exit code 2.
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('AMENT_PREFIX_PATH', 'PYTHONPATH', 'ROS_DISTRO')}
+    for exe, extras in (('controller', 'ros'), ('sim_robot', 'ros'), ('recorder', 'ros,bag'),
+                        ('player', 'ros,bag')):
+        out = subprocess.run([str(pip_prefix / 'bin' / exe)], capture_output=True, text=True,
+                             timeout=60, cwd=tmp_path, env=env)
+        assert out.returncode == 2, (exe, out.stdout, out.stderr)
+        assert out.stderr.count('\n') == 1 and 'Traceback' not in out.stderr, out.stderr
+        assert out.stderr.startswith(f'{exe}: error: ')
+        assert f'pip install "tdectl_ros[{extras}]"' in out.stderr, out.stderr
 
 
 def test_pip_data_files_under_prefix(pip_prefix):
@@ -145,7 +162,7 @@ def test_pip_metadata(pip_prefix):
     dist = importlib.metadata.Distribution.at(dists[0])
     assert dist.version == _package_xml_version() == tdectl_ros.__version__
     scripts = {ep.name: ep.value for ep in dist.entry_points if ep.group == 'console_scripts'}
-    assert scripts == {exe: f'{mod}:main' for exe, mod in EXECUTABLES.items()}
+    assert scripts == {exe: f'{mod}:{fn}' for exe, (mod, fn) in EXECUTABLES.items()}
     requires = dist.requires or []
     core = sorted(r for r in requires if 'extra ==' not in r)
     assert [r.split('>')[0].split('=')[0].lower() for r in core] == ['numpy', 'pyyaml']

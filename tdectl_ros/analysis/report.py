@@ -29,6 +29,7 @@ import numpy as np
 
 from .bag import Bag, BagDamagedError, BagError, JOINT_STATE_TOPIC, read_bag, recover, STATE_TOPIC
 from ..core.metrics import compute_metrics, format_table, Metrics
+from ..extras import MissingExtraError, require
 
 __all__ = ['Series', 'add_analyze_parser', 'aligned_series', 'analyze_main', 'bag_metrics',
            'infer_limits', 'series_columns', 'write_series_csv']
@@ -217,6 +218,9 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
     """Run ``tdectl analyze`` with parsed ``args``; return the exit code."""
     out = sys.stdout if out is None else out
     try:
+        require(('bag',) if args.no_plots else ('bag', 'plot'),
+                'reading bags' if args.no_plots else
+                'reading bags and drawing figures (skip them with --no-plots)')
         if args.mape_guard < 0.0:
             raise BagError(f'--mape-guard: expected a value >= 0 rad, got {args.mape_guard}')
         runs: List[Tuple[str, Series]] = []
@@ -249,7 +253,7 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
         if args.csv:
             path = write_series_csv(args.csv, runs[0][1])
             print(f'csv: {path} ({runs[0][1].t.size} rows)', file=out)
-    except (BagError, OSError) as err:
+    except (BagError, OSError, MissingExtraError) as err:
         text = ' '.join(str(err).split())       # one line, whatever the source said
         print(f'tdectl analyze: error: {text}', file=sys.stderr)
         return 2
