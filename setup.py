@@ -97,12 +97,15 @@ setup(
     maintainer_email='maintainer@example.com',
     python_requires='>=3.10',
     packages=find_packages(include=[PACKAGE, PACKAGE + '.*']),
-    package_data={PACKAGE: ['py.typed']},
+    # the Foxglove/PlotJuggler layouts: in the package (pip) and in share/ (ROS)
+    package_data={PACKAGE: ['py.typed'], PACKAGE + '.layouts': ['*.json', '*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', _rel('config/*.yaml')),
         ('share/' + PACKAGE + '/launch', _rel('launch/*.py')),
+        ('share/' + PACKAGE + '/layouts',
+         _rel(PACKAGE + '/layouts/*.json') + _rel(PACKAGE + '/layouts/*.xml')),
     ],
     install_requires=['numpy>=1.26', 'pyyaml'],
     extras_require={

@@ -35,6 +35,7 @@ EXECUTABLES = {
     'tdectl': ('tdectl_ros.cli', 'main'),
 }
 PROBE = 'zz_packaging_probe.yaml'
+_LAYOUTS = ('tdectl.foxglove.json', 'tdectl.plotjuggler.xml')
 PROBE_TEXT = 'probe: 1.0\n'
 COPIED = ['setup.py', 'setup.cfg', 'package.xml', 'MANIFEST.in', 'README.md',
           'resource', 'config', 'launch', 'tdectl_ros']
@@ -122,6 +123,9 @@ def test_pip_data_files_under_prefix(pip_prefix):
     assert launched == sorted(p.name for p in (ROOT / 'launch').glob('*.py'))
     shared = sorted(p.name for p in (share / 'tdectl_ros' / 'config').glob('*.yaml'))
     assert shared == sorted(_source_configs() + [PROBE])
+    for name in _LAYOUTS:
+        assert (share / 'tdectl_ros' / 'layouts' / name).read_bytes() == \
+            (ROOT / 'tdectl_ros' / 'layouts' / name).read_bytes()
 
 
 def test_pip_config_copied_into_package(pip_prefix):
@@ -130,6 +134,9 @@ def test_pip_config_copied_into_package(pip_prefix):
     for name in _source_configs():
         assert (packaged / name).read_bytes() == (ROOT / 'config' / name).read_bytes()
     assert (_site_packages(pip_prefix) / 'tdectl_ros' / 'py.typed').is_file()
+    for name in _LAYOUTS:          # the Foxglove and PlotJuggler layouts
+        assert (_site_packages(pip_prefix) / 'tdectl_ros' / 'layouts' / name).read_bytes() == \
+            (ROOT / 'tdectl_ros' / 'layouts' / name).read_bytes()
 
 
 def test_pip_config_path_without_ament(pip_prefix, tmp_path):
@@ -183,6 +190,8 @@ def test_colcon_style_install_puts_scripts_in_lib(project_copy, tmp_path):
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'tdectl_ros').is_file()
     assert (share / 'tdectl_ros' / 'package.xml').is_file()
     assert (share / 'tdectl_ros' / 'config' / PROBE).is_file()
+    for name in _LAYOUTS:
+        assert (share / 'tdectl_ros' / 'layouts' / name).is_file(), name
 
 
 def _package_xml():
