@@ -158,6 +158,8 @@ class McapScan:
         self._chunk: Optional[_Chunk] = None
         self._chunk_offsets: List[int] = []
         self._errors = record_errors()
+        #: Whether the message just yielded comes from a chunk whose CRC matched.
+        self.verified = False
 
     # -------------------------------------------------------------- helpers
     def _damage(self, offset: int, what: str, **kwargs) -> Damage:
@@ -264,12 +266,14 @@ class McapScan:
 
         self.report.chunks += 1
         yielded: Dict[int, int] = {}
+        self.verified = False
         try:
             chunk = Chunk.read(ReadDataStream(BytesIO(body)))
             span = (chunk.message_start_time, chunk.message_end_time)
             if chunk.uncompressed_crc:
                 self.report.chunks_with_crc += 1
             stream, size = get_chunk_data_stream(chunk, validate_crc=self.check_crc)
+            self.verified = bool(chunk.uncompressed_crc) and self.check_crc
         except CRCValidationError as err:
             d = self._damage(offset, f'chunk CRC mismatch (stored {err.expected:#010x}, '
                              f'computed {err.actual:#010x}): chunk skipped',
@@ -376,6 +380,7 @@ class McapScan:
                     except self._errors as err:
                         self._damage(start, f'corrupt schema/channel record ({_why(err)})')
                 elif opcode == _OP_MESSAGE:
+                    self.verified = False
                     try:
                         item = self._message(Message.read(ReadDataStream(BytesIO(body)),
                                                           length))

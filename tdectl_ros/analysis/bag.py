@@ -465,7 +465,8 @@ def _diagnosis(path: Path) -> str:
     for file in sorted(path.glob('*.mcap')):
         scan = McapScan(file)
         for _ in scan:
-            pass
+            if scan.report.damage:
+                break           # the first damaged place is enough for the message
         if scan.report.damage:
             return (f'; {file.name} {scan.report.damage[0].describe()}'
                     f'; rebuild what is readable with tdectl analyze --recover')
@@ -642,8 +643,8 @@ def recover(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Re
     the file is complete and self-contained (it carries the schemas and
     channels first used in it), so :func:`scan_mcap` finds every message up
     to the last flushed chunk.  A damaged file is scanned the same way:
-    chunks whose CRC does not match are skipped, and so is every message the
-    typestore cannot decode.  What was found is written into a new bag
+    chunks whose CRC does not match are skipped, and so is every message of a
+    chunk without a CRC that the typestore cannot decode.  What was found is written into a new bag
     ``dst`` (default ``<src>_recovered``), with the ``custom_data`` of
     ``src/metadata.yaml`` when that is readable.  ``metadata.yaml`` itself is
     not needed.
@@ -681,7 +682,9 @@ def recover(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Re
         for key, value in _custom_data(src).items():
             writer.set_custom_data(key, value)
         for file in files:
-            for topic, msgtype, msgdef, log_time, data in scan_mcap(file, report=scans):
+            scan = McapScan(file)
+            scans.append(scan.report)
+            for topic, msgtype, msgdef, log_time, data in scan:
                 if topic in types and types[topic] != msgtype:
                     undecodable[topic] = undecodable.get(topic, 0) + 1
                     continue
@@ -695,11 +698,14 @@ def recover(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Re
                     except errors:
                         undecodable[topic] = undecodable.get(topic, 0) + 1
                         continue
-                try:
-                    store.deserialize_cdr(data, msgtype)
-                except errors:
-                    undecodable[topic] = undecodable.get(topic, 0) + 1
-                    continue
+                # A chunk whose CRC matched holds the bytes the writer wrote;
+                # the others are decoded once to drop what does not decode.
+                if not scan.verified:
+                    try:
+                        store.deserialize_cdr(data, msgtype)
+                    except errors:
+                        undecodable[topic] = undecodable.get(topic, 0) + 1
+                        continue
                 conn = conns.get(topic)
                 if conn is None:
                     conn = conns[topic] = writer.add_connection(topic, msgtype, typestore=store)

@@ -88,6 +88,8 @@ def test_scan_of_an_intact_file_equals_the_mcap_reader(files):
         assert got == want
         assert report.complete and not report.damage and report.chunks == 3
         assert report.chunks_with_crc == (3 if crc else 0)
+        scan = McapScan(path)
+        assert {scan.verified for _ in scan} == {crc}      # per message: CRC matched
 
 
 def _flip(path, tmp_path, offset, mask=0x01):
