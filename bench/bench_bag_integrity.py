@@ -5,7 +5,8 @@ One synthetic closed-loop bag (:func:`tdectl_ros.analysis.synth.write_sim_bag`,
 a 60 s simulation of ``config/recommended.yaml`` repeated ``--minutes``
 times, four topics at 1 kHz) is written twice, with chunk CRCs (as the
 recorder and the writer now do) and without (rosbags' default).  Timed side
-by side, each the best of ``--repeat`` runs, alternating the two bags:
+by side, each the best of ``--repeat`` runs, alternating the two bags (and
+which of them goes first):
 
 * writing the bag (the CRC costs one ``zlib.crc32`` per chunk);
 * ``read_bag()`` (rosbags verifies each chunk's CRC when there is one);
@@ -62,7 +63,7 @@ def main(argv=None) -> int:
     bags = {}
     try:
         for r in range(args.repeat):
-            for crc in (True, False):
+            for crc in ((True, False) if r % 2 == 0 else (False, True)):
                 bag = tmp / f'{"crc" if crc else "nocrc"}{r}'
                 times['write'][crc].append(_time(lambda: write_sim_bag(big, bag,
                                                                        chunk_crcs=crc)))
