@@ -25,15 +25,18 @@ import pytest
 import tdectl_ros
 
 ROOT = Path(__file__).resolve().parent.parent
+# executable: (module, function); the node executables go through the
+# extras-checking wrappers of tdectl_ros/entry.py
 EXECUTABLES = {
-    'controller': 'tdectl_ros.ros.controller_node',
-    'sim_robot': 'tdectl_ros.ros.sim_node',
-    'recorder': 'tdectl_ros.ros.recorder_node',
-    'player': 'tdectl_ros.ros.player_node',
-    'command_guard': 'tdectl_ros.ros.guard_node',
-    'tdectl': 'tdectl_ros.cli',
+    'controller': ('tdectl_ros.entry', 'controller'),
+    'sim_robot': ('tdectl_ros.entry', 'sim_robot'),
+    'recorder': ('tdectl_ros.entry', 'recorder'),
+    'player': ('tdectl_ros.entry', 'player'),
+    'command_guard': ('tdectl_ros.entry', 'command_guard'),
+    'tdectl': ('tdectl_ros.cli', 'main'),
 }
 PROBE = 'zz_packaging_probe.yaml'
+_LAYOUTS = ('tdectl.foxglove.json', 'tdectl.plotjuggler.xml')
 PROBE_TEXT = 'probe: 1.0\n'
 COPIED = ['setup.py', 'setup.cfg', 'package.xml', 'MANIFEST.in', 'README.md',
           'resource', 'config', 'launch', 'tdectl_ros']
@@ -89,11 +92,26 @@ def _site_packages(prefix):
 
 
 def test_pip_console_scripts(pip_prefix):
-    for exe, module in EXECUTABLES.items():
+    for exe, (module, function) in EXECUTABLES.items():
         script = pip_prefix / 'bin' / exe
         assert script.is_file(), f'{exe} not installed in {pip_prefix / "bin"}'
         assert os.access(script, os.X_OK)
-        assert f'from {module} import main' in script.read_text(encoding='utf-8')
+        assert f'from {module} import {function}' in script.read_text(encoding='utf-8')
+
+
+def test_pip_node_scripts_without_extras_say_what_to_install(pip_prefix, tmp_path):
+    # The venv has tdectl_ros only (no extras, not even numpy): each node
+    # executable ends with one line naming the pip command, exit code 2.
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('AMENT_PREFIX_PATH', 'PYTHONPATH', 'ROS_DISTRO')}
+    for exe, extras in (('controller', 'ros'), ('sim_robot', 'ros'), ('recorder', 'ros,bag'),
+                        ('player', 'ros,bag')):
+        out = subprocess.run([str(pip_prefix / 'bin' / exe)], capture_output=True, text=True,
+                             timeout=60, cwd=tmp_path, env=env)
+        assert out.returncode == 2, (exe, out.stdout, out.stderr)
+        assert out.stderr.count('\n') == 1 and 'Traceback' not in out.stderr, out.stderr
+        assert out.stderr.startswith(f'{exe}: error: ')
+        assert f'pip install "tdectl_ros[{extras}]"' in out.stderr, out.stderr
 
 
 def test_pip_data_files_under_prefix(pip_prefix):
@@ -106,6 +124,9 @@ def test_pip_data_files_under_prefix(pip_prefix):
     assert launched == sorted(p.name for p in (ROOT / 'launch').glob('*.py'))
     shared = sorted(p.name for p in (share / 'tdectl_ros' / 'config').glob('*.yaml'))
     assert shared == sorted(_source_configs() + [PROBE])
+    for name in _LAYOUTS:
+        assert (share / 'tdectl_ros' / 'layouts' / name).read_bytes() == \
+            (ROOT / 'tdectl_ros' / 'layouts' / name).read_bytes()
 
 
 def test_pip_config_copied_into_package(pip_prefix):
@@ -114,6 +135,9 @@ def test_pip_config_copied_into_package(pip_prefix):
     for name in _source_configs():
         assert (packaged / name).read_bytes() == (ROOT / 'config' / name).read_bytes()
     assert (_site_packages(pip_prefix) / 'tdectl_ros' / 'py.typed').is_file()
+    for name in _LAYOUTS:          # the Foxglove and PlotJuggler layouts
+        assert (_site_packages(pip_prefix) / 'tdectl_ros' / 'layouts' / name).read_bytes() == \
+            (ROOT / 'tdectl_ros' / 'layouts' / name).read_bytes()
 
 
 def test_pip_config_path_without_ament(pip_prefix, tmp_path):
@@ -146,7 +170,7 @@ def test_pip_metadata(pip_prefix):
     dist = importlib.metadata.Distribution.at(dists[0])
     assert dist.version == _package_xml_version() == tdectl_ros.__version__
     scripts = {ep.name: ep.value for ep in dist.entry_points if ep.group == 'console_scripts'}
-    assert scripts == {exe: f'{mod}:main' for exe, mod in EXECUTABLES.items()}
+    assert scripts == {exe: f'{mod}:{fn}' for exe, (mod, fn) in EXECUTABLES.items()}
     requires = dist.requires or []
     core = sorted(r for r in requires if 'extra ==' not in r)
     assert [r.split('>')[0].split('=')[0].lower() for r in core] == ['numpy', 'pyyaml']
@@ -167,6 +191,8 @@ def test_colcon_style_install_puts_scripts_in_lib(project_copy, tmp_path):
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'tdectl_ros').is_file()
     assert (share / 'tdectl_ros' / 'package.xml').is_file()
     assert (share / 'tdectl_ros' / 'config' / PROBE).is_file()
+    for name in _LAYOUTS:
+        assert (share / 'tdectl_ros' / 'layouts' / name).is_file(), name
 
 
 def _package_xml():
@@ -207,7 +233,10 @@ def test_exec_depends_cover_ros_imports():
                   'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip'}
     declared = {e.text for e in _package_xml().iter('exec_depend')}
     imported = _imported_top_level(ROOT / 'tdectl_ros' / 'ros')
-    third_party = imported - set(sys.stdlib_module_names) - {'tdectl_ros'}
+    # omni_msgs is imported only when the guard relays into OmniFeedback (a package of
+    # the Omni driver's workspace, no pip wheel); the guard says so when it is missing.
+    optional = {'omni_msgs'}
+    third_party = imported - set(sys.stdlib_module_names) - {'tdectl_ros'} - optional
     needed = {rosdep_key.get(m, m) for m in third_party}
     assert 'numpy' in imported  # convert.py; keeps this test from passing vacuously
     assert needed <= declared, f'imported but not in package.xml: {sorted(needed - declared)}'

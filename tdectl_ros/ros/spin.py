@@ -6,6 +6,8 @@ an effort controller or a driver holds the last command forever, so the safe
 one is published before the node goes away.
 """
 
+import io
+import sys
 from typing import Any, List
 
 import rclpy
@@ -22,12 +24,23 @@ def make_executor(context: Any = None) -> Any:
     every one (the single-threaded executor's cost grows with every timer,
     subscription and service of every node it spins).
     """
+    from rclpy.executors import SingleThreadedExecutor
+
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:       # pragma: no cover - older rclpy
-        from rclpy.executors import SingleThreadedExecutor
         return SingleThreadedExecutor(context=context)
-    return EventsExecutor(context=context)
+    # It calls faulthandler.enable(), which needs a stderr with a file descriptor;
+    # under a capturing runner (pytest's capsys) hand it the process's own.
+    saved = sys.stderr
+    try:
+        if sys.__stderr__ is not None:
+            sys.stderr = sys.__stderr__
+        return EventsExecutor(context=context)
+    except (io.UnsupportedOperation, ValueError):
+        return SingleThreadedExecutor(context=context)
+    finally:
+        sys.stderr = saved
 
 
 def spin_until_signal(node: Any, executor: Any) -> None:
