@@ -228,6 +228,7 @@ class ControllerNode(LifecycleNode):
             self._timer.reset()
         self._start_watchdog()
         self.get_logger().info('active: closing the loop from the next joint state')
+        self.publish_diagnostics()         # every transition is reported at once
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -238,6 +239,7 @@ class ControllerNode(LifecycleNode):
             if self._timer is not None:
                 self._timer.cancel()
             self._publish(self.loop.safe_action('deactivated'))
+            self.publish_diagnostics()
         self.get_logger().info('inactive: safe effort published')
         return TransitionCallbackReturn.SUCCESS
 

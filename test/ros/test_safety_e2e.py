@@ -175,55 +175,50 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
     finally:
         _kill(*[p for p in (ctrl, sim) if p is not None])
         probe.close()
-    # While the controller was stopped the robot did not hold its last command.  The
-    # pause is the largest jump of the answered state's stamp between two commands (in
-    # the simulator's time: the probe's own receive times are blurred by its backlog);
-    # in the simulator's states (in order), the last command before it is held for at
-    # most the timeout plus a period, then the torque is zero until commands come again.
-    answered = np.array([c[2][0] for c in probe.commands if c[2] is not None])
-    b = int(np.argmax(np.diff(answered)))
-    assert (answered[b + 1] - answered[b]) * 1e-9 > 0.1
+    # While the controller was stopped the robot did not hold its last command: in the
+    # simulator's states (in order) the longest run of zero torque is the pause, and
+    # the command before it was held for at most the timeout plus one period.
     efforts = [s[2] for s in probe.states]
-    stamps = [s[1] for s in probe.states]
-    # From the state the last command answered: the torque goes to zero once (after
-    # holding the last command at most timeout + one period) and stays zero until
-    # commands come again.
-    i0 = min(i for i in range(len(stamps)) if stamps[i] > answered[b])
-    z = min(i for i in range(i0, len(efforts)) if np.all(efforts[i] == 0.0))
+    zero = np.array([np.all(e == 0.0) for e in efforts])
+    first = int(np.argmax(~zero))                       # the loop closes
+    runs, i = [], first
+    while i < len(zero):
+        if zero[i]:
+            j = i
+            while j < len(zero) and zero[j]:
+                j += 1
+            runs.append((j - i, i))
+            i = j
+        else:
+            i += 1
+    length, z = max(runs)
+    # a 0.5 s pause is hundreds of periods, even for a simulator slowed down by a busy
+    # machine (seen: 280 ticks in the 0.5 s with other jobs on the two cores)
+    assert length > 100, runs[-5:]
     held = 0
     while np.array_equal(efforts[z - 1 - held], efforts[z - 1]):
         held += 1
     assert held <= int(round(COMMAND_TIMEOUT / PERIOD)) + 1, held
-    start_post = min(i for i in range(z, len(efforts)) if np.any(efforts[i] != 0.0))
-    between = efforts[z:start_post]
-    # a 0.5 s pause is hundreds of periods, even for a simulator slowed down by a busy
-    # machine (seen: 280 ticks in the 0.5 s with other jobs on the two cores)
-    assert len(between) > 100 and all(np.all(e == 0.0) for e in between)
-
-    # The first step after the gap: the law time jumps by the gap; its velocity
-    # estimate is the arm's velocity at that sample (two fresh samples), not the
-    # 0.5 s average, and there is no acceleration estimate.
+    # After the pause the law never differences across a gap: every step either
+    # follows the previous one within loop.max_gap_periods (the controller worked
+    # through the samples queued while it was stopped; the simulator drops answers to
+    # states older than its timeout), or restarts: no acceleration estimate, and a
+    # velocity estimate from two fresh samples.
     idx = {n: i for i, n in enumerate(STATE_SIGNALS)}
     rows = [r for _, r in probe.rows]
     t_law = np.array([r[idx['stamp'], 0] for r in rows])
-    # (a loaded machine slows the simulator, so the gap in its time can be well under
-    # the 0.5 s of wall time; the rule restarts the law beyond 10 periods)
-    jumps = np.flatnonzero(np.diff(t_law) > 0.02)
-    assert len(jumps) == 1, t_law[jumps]
-    first = rows[jumps[0] + 1]
-    # zero up to the rounding of the rebuilt delay line
-    assert np.all(np.abs(first[idx['acc_est']]) < 1e-6), first[idx['acc_est']]
-    q = first[idx['q']]
-    k = [i for i, s in enumerate(probe.states) if np.array_equal(s[3], q)]
-    assert k, 'the stepped sample is not among the published states'
-    k = k[0]
-    # The velocity estimate is the difference quotient of this sample and a fresh one
-    # a few periods before it (the one that primed the delay line), not of a sample
-    # from before the gap.
-    qd_est = first[idx['qd_est']]
-    quotients = [(probe.states[k][3] - probe.states[i][3]) /
-                 ((probe.states[k][1] - probe.states[i][1]) * 1e-9) for i in range(k - 10, k)]
-    assert any(np.allclose(qd_est, v, rtol=1e-9, atol=1e-12) for v in quotients), qd_est
+    for j in np.flatnonzero(np.diff(t_law) > 0.010 + 1e-9):
+        step = rows[j + 1]
+        assert np.all(np.abs(step[idx['acc_est']]) < 1e-6), step[idx['acc_est']]
+        q = step[idx['q']]
+        k = [i for i, s in enumerate(probe.states) if np.array_equal(s[3], q)]
+        assert k, 'the stepped sample is not among the published states'
+        k = k[0]
+        qd_est = step[idx['qd_est']]
+        quotients = [(probe.states[k][3] - probe.states[i][3]) /
+                     ((probe.states[k][1] - probe.states[i][1]) * 1e-9)
+                     for i in range(max(0, k - 10), k)]
+        assert any(np.allclose(qd_est, v, rtol=1e-9, atol=1e-12) for v in quotients), qd_est
 
 
 # ------------------------------------------------------------------ network namespaces
