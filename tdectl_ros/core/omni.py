@@ -519,11 +519,6 @@ class PhantomOmni(RobotModel):
         p = self.params
         return forward_kinematics(self.full_q(q), p.l1, p.l2)
 
-    def jacobian_full(self, q) -> np.ndarray:
-        """Return the 3x3 base Jacobian at the active-joint configuration ``q``, m/rad."""
-        p = self.params
-        return jacobian(self.full_q(q), p.l1, p.l2)
-
 
 #: Defaults of the ``omni.*`` parameters :func:`omni_model_from_config` reads.
 OMNI_PARAM_DEFAULTS = {
