@@ -99,7 +99,8 @@ setup(
     maintainer_email='maintainer@example.com',
     python_requires='>=3.10',
     packages=find_packages(include=[PACKAGE, PACKAGE + '.*']),
-    package_data={PACKAGE: ['py.typed']},
+    # reproduce/template.md: the text of docs/reproduction.md (tdectl reproduce)
+    package_data={PACKAGE: ['py.typed', 'reproduce/template.md']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

@@ -154,8 +154,10 @@ def cmd_demo(args) -> int:
 
 def cmd_reproduce(args) -> int:
     """Reproduce the paper's simulation study."""
-    from .analysis.reproduce import run_reproduction
-    return run_reproduction(args)
+    from .reproduce import run_reproduction
+    run_reproduction(args.output, quick=args.quick, doc=args.doc,
+                     ablations=not args.no_ablations, figures=not args.no_figures)
+    return 0
 
 
 def _add_config_args(p: argparse.ArgumentParser, positional: bool = False) -> None:

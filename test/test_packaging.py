@@ -113,6 +113,9 @@ def test_pip_config_copied_into_package(pip_prefix):
     for name in _source_configs():
         assert (packaged / name).read_bytes() == (ROOT / 'config' / name).read_bytes()
     assert (_site_packages(pip_prefix) / 'tdectl_ros' / 'py.typed').is_file()
+    # the template of docs/reproduction.md ships with tdectl reproduce
+    template = Path('tdectl_ros') / 'reproduce' / 'template.md'
+    assert (_site_packages(pip_prefix) / template).read_bytes() == (ROOT / template).read_bytes()
 
 
 def test_pip_config_path_without_ament(pip_prefix, tmp_path):

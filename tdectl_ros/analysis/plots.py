@@ -17,11 +17,12 @@ run does not have (NaN, e.g. ``D_hat`` of a baseline law) are left out.
 """
 
 from pathlib import Path
-from typing import List, Optional, Sequence, Tuple
+from typing import Any, List, Mapping, Optional, Protocol, Sequence, Tuple, Union
 
 import numpy as np
 
-__all__ = ['FIGURES', 'plot_runs']
+__all__ = ['FIGURES', 'MatplotlibMissing', 'PlotSeries', 'plot_runs', 'pyplot',
+           'require_matplotlib', 'save_figure']
 
 #: File name, title, y label of each figure.
 FIGURES = (
@@ -33,18 +34,91 @@ FIGURES = (
 )
 
 
-def _pyplot():
+class PlotSeries(Protocol):
+    """What :func:`plot_runs` reads of a run (e.g. :class:`tdectl_ros.analysis.report.Series`)."""
+
+    @property
+    def joints(self) -> Sequence[str]:
+        """Return the joint names."""
+
+    @property
+    def t(self) -> np.ndarray:
+        """Return the sample times ``(K,)``, s."""
+
+    @property
+    def q(self) -> np.ndarray:
+        """Return the positions ``(K, n)``, rad."""
+
+    @property
+    def yd(self) -> np.ndarray:
+        """Return the reference ``(K, n)``, rad."""
+
+    @property
+    def u(self) -> np.ndarray:
+        """Return the applied torque ``(K, n)``, N m."""
+
+    @property
+    def tau_cmd(self) -> np.ndarray:
+        """Return the commanded torque ``(K, n)``, N m."""
+
+    @property
+    def effort(self) -> Optional[np.ndarray]:
+        """Return the effort the robot reported ``(K, n)``, N m, or None."""
+
+    @property
+    def extra(self) -> Mapping[str, np.ndarray]:
+        """Return the diagnostics by name (``D_hat``, ``theta_hat``), ``(K, n)``."""
+
+
+class MatplotlibMissing(ImportError, ValueError):
+    """matplotlib, the ``plot`` extra, is not installed."""
+
+
+def require_matplotlib() -> None:
+    """
+    Check that matplotlib can be imported, before any work that ends in a figure.
+
+    Raises
+    ------
+    MatplotlibMissing
+        Naming the install command (a ``ValueError`` too, so a command prints
+        it as one line).
+
+    """
+    import importlib.util
+    if importlib.util.find_spec('matplotlib') is None:
+        raise MatplotlibMissing('figures: expected matplotlib, got none installed; '
+                                'pip install "tdectl_ros[plot]"')
+
+
+def pyplot() -> Any:
+    """
+    Return ``matplotlib.pyplot`` on the non-interactive Agg backend.
+
+    Every figure of the package is drawn through it, so no window opens and
+    no display is needed.
+    """
+    require_matplotlib()
     import matplotlib
     matplotlib.use('Agg', force=True)
     import matplotlib.pyplot as plt
     return plt
 
 
+def save_figure(fig: Any, path: Union[str, Path], dpi: int) -> Path:
+    """Lay out ``fig``, write it to ``path`` (PNG by suffix) and close it; return the path."""
+    path = Path(path)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
+    return path
+
+
 def _has(values: np.ndarray) -> bool:
     return bool(np.any(np.isfinite(values)))
 
 
-def plot_runs(runs: Sequence[Tuple[str, object]], out_dir, *,
+def plot_runs(runs: Sequence[Tuple[str, PlotSeries]], out_dir: Union[str, Path], *,
               limits: Optional[Tuple[np.ndarray, np.ndarray]] = None, dpi: int = 110
               ) -> List[Path]:
     """
@@ -70,7 +144,7 @@ def plot_runs(runs: Sequence[Tuple[str, object]], out_dir, *,
         The files written, in the order of :data:`FIGURES`.
 
     """
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     joints = runs[0][1].joints
@@ -81,7 +155,7 @@ def plot_runs(runs: Sequence[Tuple[str, object]], out_dir, *,
     n = len(joints)
     single = len(runs) == 1
     colours = plt.rcParams['axes.prop_cycle'].by_key()['color']
-    written = []
+    written: List[Path] = []
     for name, title, ylabel in FIGURES:
         fig, axes = plt.subplots(n, 1, figsize=(11.5, 2.6 * n + 0.8), sharex=True,
                                  squeeze=False)
@@ -125,9 +199,5 @@ def plot_runs(runs: Sequence[Tuple[str, object]], out_dir, *,
         axes[-1, 0].set_xlabel('time [s]')
         runs_label = runs[0][0] if single else ', '.join(label for label, _ in runs)
         fig.suptitle(f'{title} ({runs_label})')
-        fig.tight_layout()
-        path = out / name
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out / name, dpi))
     return written

@@ -10,13 +10,17 @@ the configuration where each is worst.
 """
 
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple
+from typing import Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from .model import RobotModel
 
-__all__ = ['Lemma1Report', 'check_lemma1', 'workspace_grid']
+#: A diagonal of Mbar: a sequence or a ``(n,)`` array.
+Diagonal = Union[Sequence[float], np.ndarray]
+
+__all__ = ['Lemma1Report', 'check_lemma1', 'lemma1_matrix', 'spectral_radius',
+           'workspace_grid']
 
 
 @dataclass(frozen=True)
@@ -58,7 +62,47 @@ def workspace_grid(lower: Sequence[float], upper: Sequence[float], points: int =
     return np.stack([m.ravel() for m in mesh], axis=-1)
 
 
-def check_lemma1(model: RobotModel, mbar: Sequence[float], q: np.ndarray, *,
+def lemma1_matrix(model: RobotModel, mbar: Diagonal, q: np.ndarray) -> np.ndarray:
+    """
+    Return ``A(q) = I - M(q)^-1 Mbar`` at every row of ``q``.
+
+    Parameters
+    ----------
+    model:
+        The robot model (its :meth:`~RobotModel.mass_matrix`).
+    mbar:
+        The diagonal of the constant inertia estimate Mbar, ``(n,)``.
+    q:
+        Joint positions, ``(P, n)`` (a single ``(n,)`` row is accepted), rad.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(P, n, n)``; ``M^-1 Mbar`` is computed with a linear solve.
+
+    """
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    mm = model.mass_matrix(q)
+    mb = np.diag(np.asarray(mbar, dtype=float))
+    return np.eye(mb.shape[0]) - np.linalg.solve(mm, np.broadcast_to(mb, mm.shape))
+
+
+def spectral_radius(model: RobotModel, mbar: Diagonal, q: np.ndarray) -> np.ndarray:
+    """
+    Return the spectral radius of ``I - M(q)^-1 Mbar`` at every row of ``q`` (Lemma 1).
+
+    Above 1 the time-delay estimate amplifies its own error from one sample to
+    the next.  ``q`` is ``(P, n)``; the result is ``(P,)``.
+    """
+    return _radius(lemma1_matrix(model, mbar, q))
+
+
+def _radius(a: np.ndarray) -> np.ndarray:
+    """Spectral radius of each matrix of a ``(..., n, n)`` stack."""
+    return np.max(np.abs(np.linalg.eigvals(a)), axis=-1)
+
+
+def check_lemma1(model: RobotModel, mbar: Diagonal, q: np.ndarray, *,
                  criterion: str = 'spectral_radius',
                  mbar_scale: Optional[float] = None) -> Lemma1Report:
     """
@@ -71,11 +115,9 @@ def check_lemma1(model: RobotModel, mbar: Sequence[float], q: np.ndarray, *,
     if criterion not in ('spectral_radius', 'norm'):
         raise ValueError(f"criterion: expected 'spectral_radius' or 'norm', got {criterion!r}")
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    mb = np.diag(np.asarray(mbar, dtype=float) * (1.0 if mbar_scale is None else mbar_scale))
-    mm = model.mass_matrix(q)
-    n = mb.shape[0]
-    a = np.eye(n) - np.linalg.solve(mm, np.broadcast_to(mb, mm.shape))
-    rho = np.max(np.abs(np.linalg.eigvals(a)), axis=-1)
+    mb = np.asarray(mbar, dtype=float) * (1.0 if mbar_scale is None else mbar_scale)
+    a = lemma1_matrix(model, mb, q)
+    rho = _radius(a)
     norm = np.linalg.norm(a, ord=2, axis=(-2, -1))
     i_r, i_n = int(np.argmax(rho)), int(np.argmax(norm))
     return Lemma1Report(float(rho[i_r]), tuple(q[i_r].tolist()), float(norm[i_n]),
