@@ -58,3 +58,14 @@ def test_mypy_core(monkeypatch):
     monkeypatch.chdir(ROOT)
     stdout, stderr, rc = api.run(['--config-file', str(ROOT / 'setup.cfg'), str(core)])
     assert rc == 0, f'mypy failed (exit {rc}):\n{stdout}{stderr}'
+
+
+def test_mypy_reproduce_and_plots(monkeypatch):
+    # tdectl reproduce and the figure writer it shares with tdectl analyze
+    from mypy import api
+
+    monkeypatch.chdir(ROOT)
+    targets = [str(ROOT / 'tdectl_ros' / 'reproduce'),
+               str(ROOT / 'tdectl_ros' / 'analysis' / 'plots.py')]
+    stdout, stderr, rc = api.run(['--config-file', str(ROOT / 'setup.cfg'), *targets])
+    assert rc == 0, f'mypy failed (exit {rc}):\n{stdout}{stderr}'

@@ -57,6 +57,7 @@ def run_reproduction(output: PathLike = 'reproduction', *, quick: bool = False,
 
     """
     t0 = time.perf_counter()
+    load = os.getloadavg()[0]
     if figures:
         require_matplotlib()        # before minutes of simulation, not after
     s = Settings.quick_settings() if quick else Settings()
@@ -78,7 +79,7 @@ def run_reproduction(output: PathLike = 'reproduction', *, quick: bool = False,
         + ([] if figures else ['--no-figures'])
     study = replace(study, info=RunInfo(command=' '.join(argv),
                                         wall_time=time.perf_counter() - t0, figures=figures,
-                                        jobs=jobs))
+                                        jobs=jobs, load=load))
     doc_path.parent.mkdir(parents=True, exist_ok=True)
     rel = os.path.relpath(out.resolve(), doc_path.resolve().parent)
     doc_path.write_text(render_doc(study, figures_rel=Path(rel).as_posix()))

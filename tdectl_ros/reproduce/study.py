@@ -19,7 +19,6 @@ groups could be merged.
 """
 
 from dataclasses import dataclass, field
-from enum import Enum
 import math
 import os
 import platform
@@ -32,25 +31,22 @@ from .evidence import (chatter_split, ChatterSplit, config_facts, ConfigFacts, l
                        Lemma1Evidence, rho_along, theta_spans, torque_demand, TorqueDemand)
 from .paper import Case
 from ..core import compute_metrics, Config, get_law, load_params_file, Metrics, simulate_batch
-from ..core.modes import AuxSystem, Compensation, DisturbanceType, Gravity
+from ..core.modes import AuxSystem, Compensation, DisturbanceType, Gravity, Mode
 from ..resources import config_path
 
 __all__ = ['Law', 'Reading', 'Variant', 'GroupId', 'MemberId', 'RunKey', 'MissingRunError',
            'Settings', 'Group', 'ShippedConfigs', 'RunRecord', 'GroupTiming', 'Evidence',
-           'RunInfo', 'Study', 'study_groups', 'member_config', 'run_study']
+           'RunInfo', 'Study', 'ABLATIONS', 'CASES', 'GRAVITY_PRINTED_LAWS', 'study_groups',
+           'member_config', 'run_study']
 
 
-class Law(str, Enum):
-    """The laws of the study, in the order of Table II."""
+class Law(Mode):
+    """The laws of the study (values: the ``law`` parameter), in the order of Table II."""
 
     TDE = 'tde_backstepping'        # ref. [23] reconstruction
     AUX = 'aux_backstepping'        # ref. [37] stand-in B1
     MODEL = 'model_backstepping'    # ref. [37] stand-in B2
     PROPOSED = 'proposed'
-
-    def __str__(self) -> str:
-        """Return the law's name (the ``law`` parameter)."""
-        return str(self.value)
 
     @property
     def label(self) -> str:
@@ -63,7 +59,7 @@ class Law(str, Enum):
         return get_law(self.value).backstepping
 
 
-class Reading(str, Enum):
+class Reading(Mode):
     """A reading of the paper: what a batch changes with respect to the default."""
 
     MAIN = 'main'                                   # the default reading
@@ -77,12 +73,8 @@ class Reading(str, Enum):
     COARSE = 'coarse'                               # the coarse control period
     RECOMMENDED = 'recommended'                     # recommended.yaml, coarse period
 
-    def __str__(self) -> str:
-        """Return the value."""
-        return str(self.value)
 
-
-class Variant(str, Enum):
+class Variant(Mode):
     """What a member changes in its case's configuration (numbers only)."""
 
     PAPER = 'paper'                             # the case as shipped
@@ -91,10 +83,6 @@ class Variant(str, Enum):
     J_ALT = 'j_alt'                             # Settings.j_alt
     MBAR_LEMMA1_J_ALT = 'mbar_lemma1_j_alt'     # both
     RECOMMENDED = 'recommended'                 # recommended.yaml with the case's K2
-
-    def __str__(self) -> str:
-        """Return the value."""
-        return str(self.value)
 
 
 @dataclass(frozen=True)
@@ -419,6 +407,7 @@ class RunInfo:
     wall_time: float = math.nan
     figures: bool = True
     jobs: int = 1
+    load: float = math.nan          # 1-minute load average at the start
     machine: str = field(default_factory=platform.machine)
     cpu_count: int = field(default_factory=lambda: os.cpu_count() or 0)
     python: str = field(default_factory=platform.python_version)
@@ -469,8 +458,11 @@ def _reduce(group: Group, member: MemberId, cfg: Config, res: Any, b: int,
                                      mape_guard=s.mape_guard)
     mape_g, excl_g = {}, {}
     for g in s.mape_guards:
-        with np.errstate(divide='ignore', invalid='ignore'):
-            m = compute_metrics(t, q, yd, u, tau, limits=res.limits, mape_guard=g)
+        if g == s.mape_guard:           # the metrics over the whole run have it already
+            m = metrics[group.duration]
+        else:
+            with np.errstate(divide='ignore', invalid='ignore'):
+                m = compute_metrics(t, q, yd, u, tau, limits=res.limits, mape_guard=g)
         mape_g[g], excl_g[g] = m.mape, m.mape_excluded
     theta = res.diagnostics['theta_hat'][:, b]
     nan = np.full(q.shape[-1], np.nan)
