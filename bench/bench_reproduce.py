@@ -6,16 +6,14 @@ output into a temporary folder); the baseline is the tree of ``--baseline``
 exported with ``git archive`` and run from there.  Reported per variant: the
 wall-clock time, the CPU time of the process (``getrusage`` of the child,
 robust to other jobs sharing the cores) and the wall time of every batch, as
-the command logs it.  With ``--jobs N`` the current tree also runs with N
-worker processes (the baseline has no such option).
+the command logs it (the code before the package timed ``simulate_batch``
+only; this tree also counts the reduction of the batch's members).
 
     python bench/bench_reproduce.py --baseline f45d9ae            # full (~5 min each)
     python bench/bench_reproduce.py --baseline f45d9ae --quick
 """
 
 import argparse
-import contextlib
-import io
 import os
 from pathlib import Path
 import re
@@ -98,8 +96,6 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--baseline', help='git revision to compare with (e.g. f45d9ae)')
     parser.add_argument('--quick', action='store_true', help='tdectl reproduce --quick')
-    parser.add_argument('--jobs', type=int, default=1,
-                        help='also run this tree with N worker processes')
     args = parser.parse_args(argv)
 
     tmp = Path(tempfile.mkdtemp(prefix='bench_repro_'))
@@ -116,22 +112,6 @@ def main(argv=None) -> int:
         cmd += (['--quick'] if args.quick else []) + extra
         print(f'running {label} ...', file=sys.stderr, flush=True)
         results.append((label, *_run(tree, cmd)))
-    if args.jobs > 1:
-        from tdectl_ros.reproduce import run_reproduction   # no CLI flag: call it directly
-        out = tmp / 'jobs'
-        before = resource.getrusage(resource.RUSAGE_SELF)
-        kids_before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        lines: List[str] = []
-        with contextlib.redirect_stdout(io.StringIO()):
-            run_reproduction(out, quick=args.quick, doc=out / 'reproduction.md',
-                             jobs=args.jobs, log=lines.append)
-        wall = time.perf_counter() - t0
-        after = resource.getrusage(resource.RUSAGE_SELF)
-        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime) \
-            + (kids.ru_utime - kids_before.ru_utime) + (kids.ru_stime - kids_before.ru_stime)
-        results.append((f'this tree, jobs={args.jobs}', wall, cpu, _groups('\n'.join(lines))))
     print()
     print('| variant | wall [s] | CPU [s] | batches [s, wall] |')
     print('|---|---|---|---|')

@@ -290,6 +290,7 @@ def render_doc(study: Study, *, figures_rel: str = 'reproduction', paper: Paper 
         n_reference_periods=fmt(s.duration / f.reference_period, 'g'),
         gravity_printed=paper.gravity_printed, gravity_corrected=paper.gravity_corrected,
         disturbance_printed=paper.disturbance_printed, compensation=f.paper_compensation,
+        integration=f.integration,
         reference_zeros=_words([fmt(z, 'g') for z in f.reference_zeros]),
         zeros_coarse=(fill('zeros_coarse', coarse_period_ms=to_ms(s.coarse_period))
                       if f.zeros_on_coarse_grid and s.coarse_period != s.period else ''),
@@ -297,7 +298,7 @@ def render_doc(study: Study, *, figures_rel: str = 'reproduction', paper: Paper 
         law_tde=Law.TDE.value, law_aux=Law.AUX.value, law_model=Law.MODEL.value,
         friction=friction, q0=_list(f.q0), theta0=_list(f.theta0),
         command=info.command, wall_time=fmt(info.wall_time, '.0f'),
-        n_batches=str(len(timings)), jobs=str(info.jobs),
+        n_batches=str(len(timings)),
         longest_batch=fmt(max((t.wall for t in timings), default=float('nan')), '.0f'),
         cpu_time=fmt(sum(t.cpu for t in timings), '.0f'),
         machine=info.machine, cpu_count=str(info.cpu_count), python=info.python,

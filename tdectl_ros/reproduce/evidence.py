@@ -219,8 +219,8 @@ class ConfigFacts:
         The same times are samples of the coarse grid too.
     friction, friction_coeff, gravity : str, float, str
         The plant's friction mode and coefficient, and its gravity mode.
-    paper_compensation : str
-        The compensation option of the paper configurations.
+    paper_compensation, integration : str
+        The compensation and integration options of the paper configurations.
     q0, theta0 : tuple of float
         Initial position (rad) and initial adaptive bound.
     recommended_mbar, recommended_j : tuple of float
@@ -244,6 +244,7 @@ class ConfigFacts:
     friction_coeff: float
     gravity: str
     paper_compensation: str
+    integration: str
     q0: Tuple[float, ...]
     theta0: Tuple[float, ...]
     recommended_mbar: Tuple[float, ...]
@@ -275,7 +276,8 @@ def config_facts(cases: Mapping[Case, Config], recommended: Config, *, period: f
         zeros_on_coarse_grid=bool(zeros) and on_coarse,
         friction=str(c1.plant.friction), friction_coeff=float(c1.plant.friction_coeff),
         gravity=str(c1.plant.gravity), paper_compensation=str(c1.options.compensation),
-        q0=_floats(c1.simulation.q0), theta0=_floats(g.theta0),
+        integration=str(c1.options.integration), q0=_floats(c1.simulation.q0),
+        theta0=_floats(g.theta0),
         recommended_mbar=_floats(r.gains.mbar), recommended_j=_floats(r.gains.j),
         recommended_compensation=str(r.options.compensation),
         recommended_u_prev=str(r.options.u_prev), recommended_period=float(r.control_period))

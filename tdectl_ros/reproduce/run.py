@@ -24,8 +24,8 @@ def _stderr(msg: str) -> None:
 
 def run_reproduction(output: PathLike = 'reproduction', *, quick: bool = False,
                      doc: Optional[PathLike] = None, ablations: bool = True,
-                     figures: bool = True, jobs: int = 1,
-                     log: Callable[[str], None] = _stderr) -> List[Path]:
+                     figures: bool = True, log: Callable[[str], None] = _stderr
+                     ) -> List[Path]:
     """
     Run the study and write its results; print Table II and the files written.
 
@@ -45,8 +45,6 @@ def run_reproduction(output: PathLike = 'reproduction', *, quick: bool = False,
         Write the PNG figures (needs matplotlib: without it
         :class:`~tdectl_ros.analysis.plots.MatplotlibMissing` is raised before
         the study runs).
-    jobs:
-        Worker processes for the batches (see :func:`run_study`).
     log:
         Receives the progress lines (default: standard error).
 
@@ -65,7 +63,7 @@ def run_reproduction(output: PathLike = 'reproduction', *, quick: bool = False,
         s = replace(s, ablations=False)
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
-    study = run_study(s, jobs=jobs, log=log)
+    study = run_study(s, log=log)
     note = (f'L = {to_ms(s.period)} ms, T = {s.duration:g} s' + (' (QUICK RUN)' if quick else '')
             + f'; MAPE guard {s.mape_guard:g} rad. See docs/reproduction.md.')
     paths = write_table2(table2_rows(study), out, note=note)
@@ -79,7 +77,7 @@ def run_reproduction(output: PathLike = 'reproduction', *, quick: bool = False,
         + ([] if figures else ['--no-figures'])
     study = replace(study, info=RunInfo(command=' '.join(argv),
                                         wall_time=time.perf_counter() - t0, figures=figures,
-                                        jobs=jobs, load=load))
+                                        load=load))
     doc_path.parent.mkdir(parents=True, exist_ok=True)
     rel = os.path.relpath(out.resolve(), doc_path.resolve().parent)
     doc_path.write_text(render_doc(study, figures_rel=Path(rel).as_posix()))

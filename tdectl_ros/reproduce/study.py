@@ -406,7 +406,6 @@ class RunInfo:
     command: str = 'tdectl reproduce'
     wall_time: float = math.nan
     figures: bool = True
-    jobs: int = 1
     load: float = math.nan          # 1-minute load average at the start
     machine: str = field(default_factory=platform.machine)
     cpu_count: int = field(default_factory=lambda: os.cpu_count() or 0)
@@ -481,7 +480,7 @@ def _reduce(group: Group, member: MemberId, cfg: Config, res: Any, b: int,
 
 def _run_group(g: Group, s: Settings, shipped: ShippedConfigs
                ) -> Tuple[List[Tuple[RunRecord, Config]], GroupTiming]:
-    """Run one batch and reduce its members (a top-level function: it runs in workers too)."""
+    """Run one batch and reduce its members."""
     t0, c0 = time.perf_counter(), time.process_time()
     cfgs = [member_config(g, m, s, shipped) for m in g.members]
     res = simulate_batch(cfgs, duration=g.duration)
@@ -489,57 +488,30 @@ def _run_group(g: Group, s: Settings, shipped: ShippedConfigs
     return out, GroupTiming(time.perf_counter() - t0, time.process_time() - c0)
 
 
-def _cost(g: Group) -> float:
-    """Relative cost of a batch: steps times (a little more than one) members."""
-    return g.duration / g.period * (1.0 + 0.1 * len(g.members))
-
-
-def run_study(s: Settings, *, jobs: int = 1, log: Callable[[str], None] = lambda msg: None
-              ) -> Study:
+def run_study(s: Settings, *, log: Callable[[str], None] = lambda msg: None) -> Study:
     """
     Run every group of :func:`study_groups`, reduce each member, collect the evidence.
 
     Each group is one :func:`~tdectl_ros.core.simulate_batch` call; the shipped
-    configurations are read once.  ``jobs > 1`` runs the groups in that many
-    worker processes, the longest first; every group is computed by the same
-    code either way, so the records are the same.  ``log`` receives one line
-    per group.
+    configurations are read once.  ``log`` receives a line per group.
     """
-    if jobs < 1:
-        raise ValueError(f'jobs: expected at least 1, got {jobs}')
     groups = study_groups(s)
     shipped = ShippedConfigs.load()
-    results: Dict[int, Tuple[List[Tuple[RunRecord, Config]], GroupTiming]] = {}
-    t_all = time.perf_counter()
-
-    def done(i: int) -> None:
-        g, (out, timing) = groups[i], results[i]
-        log(f'[{len(results)}/{len(groups)}] {g.key}: {len(out)} loops x '
-            f'{int(round(g.duration / g.period))} steps (L = {g.period * 1e3:g} ms, '
-            f'T = {g.duration:g} s) in {timing.wall:.1f} s (CPU {timing.cpu:.1f} s; total '
-            f'{time.perf_counter() - t_all:.0f} s)')
-
-    if jobs == 1:
-        for i, g in enumerate(groups):
-            log(f'running {g.key} ({len(g.members)} loops)')
-            results[i] = _run_group(g, s, shipped)
-            done(i)
-    else:
-        from concurrent.futures import as_completed, ProcessPoolExecutor
-        order = sorted(range(len(groups)), key=lambda i: -_cost(groups[i]))
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(_run_group, groups[i], s, shipped): i for i in order}
-            for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
-                done(futures[fut])
     records: Dict[RunKey, RunRecord] = {}
     configs: Dict[RunKey, Config] = {}
     timings: Dict[GroupId, GroupTiming] = {}
+    t_all = time.perf_counter()
     for i, g in enumerate(groups):
-        out, timings[g.key] = results[i]
+        log(f'running {g.key} ({len(g.members)} loops)')
+        out, timing = _run_group(g, s, shipped)
         for rec, cfg in out:
             records[rec.key] = rec
             configs[rec.key] = cfg
+        timings[g.key] = timing
+        log(f'[{i + 1}/{len(groups)}] {g.key}: {len(out)} loops x '
+            f'{int(round(g.duration / g.period))} steps (L = {g.period * 1e3:g} ms, '
+            f'T = {g.duration:g} s) in {timing.wall:.1f} s (CPU {timing.cpu:.1f} s; total '
+            f'{time.perf_counter() - t_all:.0f} s)')
     return Study(s, records, timings, _evidence(s, shipped, records, configs))
 
 

@@ -85,8 +85,7 @@ def nan_paper() -> Paper:
 
 
 SENTINEL_INFO = RunInfo(command='COMMAND', wall_time=NAN, figures=True, machine='MACHINE',
-                        cpu_count=SENTINEL_INT, python='PYTHON', numpy='NUMPY', system='SYSTEM',
-                        jobs=SENTINEL_INT)
+                        cpu_count=SENTINEL_INT, python='PYTHON', numpy='NUMPY', system='SYSTEM')
 
 
 def full_sentinel_study(quick_study) -> Study:

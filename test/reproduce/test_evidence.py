@@ -107,6 +107,6 @@ def test_config_facts(quick_study):
     assert f.reference_zeros == pytest.approx((0.75, 1.75)) and f.zeros_on_coarse_grid
     assert f.friction == 'position' and f.friction_coeff == 0.02 and f.gravity == 'corrected'
     assert f.q0 == (0.55, 0.55) and f.theta0 == (0.01, 0.01)
-    assert f.paper_compensation == 'paper'
+    assert f.paper_compensation == 'paper' and f.integration == 'exact'
     assert f.recommended_mbar == (0.25, 0.035) and f.recommended_j == (50.0, 50.0)
     assert f.recommended_period == 1e-3 and f.recommended_u_prev == 'measured'

@@ -17,7 +17,7 @@ from tdectl_ros.core import build_controller, build_model, ConfigError, LAWS
 from tdectl_ros.core.laws import get_law
 from tdectl_ros.core.simulate import _batched_model
 from tdectl_ros.reproduce import (Case, GroupId, Law, member_config, MemberId, MissingRunError,
-                                  Reading, run_study, RunKey, Settings, ShippedConfigs,
+                                  Reading, RunKey, Settings, ShippedConfigs,
                                   study_groups, TABLE2_METHODS, Variant)
 
 
@@ -197,17 +197,3 @@ def test_member_configs():
     assert tuple(r1.gains.k2) == (20.0, 20.0) and tuple(r2.gains.k2) == (10.0, 10.0)
     assert r1.control_period == s.coarse_period
     assert r2.changed(r1) == ('gains.k2',)
-
-
-def test_parallel_study_equals_serial(quick_study):
-    # The same code runs each group in a worker process: bit-identical records.
-    par = run_study(Settings.quick_settings(), jobs=2)
-    assert list(par.records) == list(quick_study.records)
-    for key, rec in quick_study.records.items():
-        other = par[key]
-        for h, m in rec.metrics.items():
-            for name, value in m.as_dict().items():
-                np.testing.assert_array_equal(getattr(other.at(h), name), value,
-                                              err_msg=f'{key} {name}')
-    with pytest.raises(ValueError, match='jobs'):
-        run_study(Settings.quick_settings(), jobs=0)
