@@ -15,7 +15,6 @@ import pytest
 
 from tdectl_ros.core import build_controller, build_model, ConfigError, LAWS
 from tdectl_ros.core.laws import get_law
-from tdectl_ros.core.simulate import _batched_model
 from tdectl_ros.reproduce import (Case, GroupId, Law, member_config, MemberId, MissingRunError,
                                   Reading, RunKey, Settings, ShippedConfigs,
                                   study_groups, TABLE2_METHODS, Variant)
@@ -144,8 +143,7 @@ def test_every_group_of_the_full_study_forms_a_batch():
     shipped = ShippedConfigs.load()
     for g in study_groups(s):
         configs = [member_config(g, m, s, shipped) for m in g.members]
-        model = _batched_model(configs)
-        build_controller(configs[0], model=model, batch=configs)
+        build_controller(configs[0], model=build_model(configs[0]), batch=configs)
         assert {c.law for c in configs} == {g.key.law.value}
         assert {c.control_period for c in configs} == {g.period}
         assert len({_signature(c) for c in configs}) == 1
