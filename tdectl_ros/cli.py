@@ -159,8 +159,10 @@ def cmd_reproduce(args) -> int:
     """Reproduce the paper's simulation study."""
     if not args.no_figures:
         require('plot', 'the figures (skip them with --no-figures)')
-    from .analysis.reproduce import run_reproduction
-    return run_reproduction(args)
+    from .reproduce import run_reproduction
+    run_reproduction(args.output, quick=args.quick, doc=args.doc,
+                     ablations=not args.no_ablations, figures=not args.no_figures)
+    return 0
 
 
 def _add_config_args(p: argparse.ArgumentParser, positional: bool = False) -> None:
