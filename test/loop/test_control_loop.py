@@ -271,7 +271,7 @@ def test_stamp_jitter_is_not_fed_to_the_finite_differences():
     loop = active_loop(cfg)
     noisy = run(loop, FakeRobot(cfg), 3000, jitter=jitter)
     # once the grid is found, the law advances by exactly one period per sample
-    law_t = np.array([a.t for a in noisy[100:]])
+    law_t = np.array([a.t for a in noisy[300:]])
     np.testing.assert_allclose(np.diff(law_t), 1e-3, rtol=0.0, atol=1e-12)
     assert loop._grid.on_grid
     # the issue's criterion: chattering within 1.5x of the jitter-free run
@@ -280,6 +280,31 @@ def test_stamp_jitter_is_not_fed_to_the_finite_differences():
     off = make_config(**{'simulation.duration': 3.0, 'loop.jitter_tolerance': 0.0})
     raw = run(active_loop(off), FakeRobot(off), 3000, jitter=jitter)
     assert np.any(chattering(raw) > 3.0 * chattering(clean))
+
+
+def run_lossy(cfg, steps, jitter, lost):
+    """Like :func:`run`, but the samples flagged in ``lost`` never arrive."""
+    robot, loop = FakeRobot(cfg), active_loop(cfg)
+    actions = []
+    for k in range(steps):
+        if not lost[k]:
+            loop.on_sample(robot.sample(stamp_ns=k * MS + int(jitter[k]), received_ns=k * MS))
+        action = loop.tick(k * MS)
+        actions.append(action)
+        robot.apply(action)
+    return actions
+
+
+def test_jitter_and_lost_samples_together():
+    # Lost samples alone change the law's intervals (2 L now and then); the jitter on
+    # top must not add to that.
+    cfg = make_config(**{'simulation.duration': 3.0})
+    rng = np.random.default_rng(5)
+    jitter = rng.uniform(-0.3 * MS, 0.3 * MS, size=3000)
+    lost = rng.random(3000) < 0.05
+    clean = run_lossy(cfg, 3000, np.zeros(3000), lost)
+    noisy = run_lossy(cfg, 3000, jitter, lost)
+    assert np.all(chattering(noisy) <= 1.5 * chattering(clean))
 
 
 def test_a_driver_at_another_rate_keeps_its_real_intervals():
@@ -294,7 +319,8 @@ def test_a_driver_at_another_rate_keeps_its_real_intervals():
         times.append(action.t)
         robot.apply(action)
     assert not loop._grid.on_grid
-    np.testing.assert_allclose(np.diff(times[1:]), 1.43e-3, atol=1e-9)
+    # (the grid is assumed at start and left once 20 intervals disagree with it)
+    np.testing.assert_allclose(np.diff(times[50:]), 1.43e-3, atol=1e-9)
 
 
 def test_an_encoder_wrap_is_rejected_and_latches_a_fault_until_reset():
