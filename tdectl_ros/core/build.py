@@ -1,16 +1,19 @@
 """Construct core objects (model, reference, disturbance, controller) from a :class:`Config`."""
 
+from dataclasses import fields
 from typing import Optional, Sequence
 
 import numpy as np
 
 from .config import Config
+from .controllers.anticipating import AnticipatingParams, AnticipatingTDE
 from .controllers.base import Controller
 from .controllers.baselines import (ClassicTDC, ModelBackstepping, ModelBacksteppingParams,
                                     PDController, PDParams, TDCParams)
 from .controllers.proposed import BacksteppingParams, BacksteppingTDE, baseline_params
 from .errors import ConfigError
 from .model import RobotModel, TwoLinkArm
+from .planning.planner import PlannerSettings
 from .reference import (ConstantReference, Disturbance, NoDisturbance,
                         paper_experiment_disturbance, paper_simulation_disturbance, Reference,
                         SinusoidReference, StepReference)
@@ -61,16 +64,24 @@ def build_disturbance(cfg: Config) -> Disturbance:
     return paper_simulation_disturbance(as_printed=d.type.endswith('as_printed'), scale=d.scale)
 
 
+def planner_settings(cfg: Config) -> PlannerSettings:
+    """Build the planner settings of law ``anticipating`` from ``anticipation.*``."""
+    a = cfg.anticipation
+    return PlannerSettings(**{f.name: getattr(a, f.name) for f in fields(a)})
+
+
 def law_params(cfg: Config):
     """Build the parameter dataclass of ``cfg.law`` (per-joint values as ``(n,)`` arrays)."""
     g, o = cfg.gains, cfg.options
-    if cfg.law in ('proposed', 'tde_backstepping', 'aux_backstepping'):
+    if cfg.law in ('proposed', 'tde_backstepping', 'aux_backstepping', 'anticipating'):
         p = BacksteppingParams(
             mbar=g.mbar, k1=g.k1, k2=g.k2, p1=g.p1, p2=g.p2, j=g.j, beta=g.beta, mu=g.mu,
             sigma=g.sigma, theta0=g.theta0, compensation=o.compensation, observer=o.observer,
             aux_system=o.aux_system, adaptive=o.adaptive, velocity_source=o.velocity_source,
             accel_filter_hz=o.accel_filter_hz, integration=o.integration,
             u_prev_source=o.u_prev)
+        if cfg.law == 'anticipating':
+            return AnticipatingParams(p, planner_settings(cfg))
         return baseline_params(p, cfg.law)
     if cfg.law == 'tdc':
         return TDCParams(mbar=g.mbar, kp=g.kp, kd=g.kd, velocity_source=o.velocity_source,
@@ -86,6 +97,11 @@ def law_params(cfg: Config):
 def _stack_params(params: Sequence):
     """Stack parameter dataclasses of one law into ``(B, n)`` / ``(B, 1)`` arrays."""
     first = params[0]
+    if isinstance(first, AnticipatingParams):
+        planners = {p.planner for p in params}
+        if len(planners) != 1:
+            raise ConfigError('anticipation: a batch must share the planner settings')
+        return AnticipatingParams(_stack_params([p.tracker for p in params]), first.planner)
     out = {}
     for name, value in vars(first).items():
         if isinstance(value, np.ndarray):
@@ -122,6 +138,11 @@ def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
             raise ConfigError('law: every member of a batch must use the same law')
         params = _stack_params([law_params(c) for c in batch])
         b = len(batch)
+    if cfg.law == 'anticipating':
+        if batch is None:
+            return AnticipatingTDE(params, ref, limits, cfg.control_period)
+        return AnticipatingTDE(params, None, limits, cfg.control_period, batch=b,
+                               member_references=[build_reference(c) for c in batch])
     if cfg.law in ('proposed', 'tde_backstepping', 'aux_backstepping'):
         ctrl: Controller = BacksteppingTDE(params, ref, limits, cfg.control_period, batch=b)
         ctrl.name = cfg.law

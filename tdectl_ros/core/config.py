@@ -26,7 +26,8 @@ from .saturation import TorqueLimits
 __all__ = ['Config', 'ParamSpec', 'param_table', 'load_config', 'load_params_file',
            'LAWS', 'NODE_NAMESPACES']
 
-LAWS = ('proposed', 'tde_backstepping', 'aux_backstepping', 'model_backstepping', 'tdc', 'pd')
+LAWS = ('proposed', 'tde_backstepping', 'aux_backstepping', 'model_backstepping', 'tdc', 'pd',
+        'anticipating')
 
 #: Parameter namespaces owned by the ROS nodes (validated there, not here).
 NODE_NAMESPACES = ('io', 'safety', 'sim', 'recorder', 'player', 'diagnostics', 'input',
@@ -98,6 +99,53 @@ class Options:
                      "effort the robot reports (JointState effort; else 'applied')",
                      choices=('applied', 'commanded', 'measured'))
     gravity_compensation: bool = _p(False, 'pd: add the model gravity torque')
+
+
+@dataclass(frozen=True)
+class AnticipationConfig:
+    """Settings of law ``anticipating`` (planner of a feasible reference; see its module)."""
+
+    grid: float = _p(0.01, 'plan grid: length of a plan cell and of a logged-data cell', 's',
+                     lo=0.0, min_open=True)
+    horizon: float = _p(0.8, 'length of each plan', 's', lo=0.0, min_open=True)
+    replan_period: float = _p(0.05, 'time between plan requests (> install_delay)', 's',
+                              lo=0.0, min_open=True)
+    install_delay: float = _p(0.02, 'a plan requested at step k is installed at '
+                              'k + install_delay / L (a worker has this long)', 's', lo=0.0,
+                              min_open=True)
+    first_plan: float = _p(0.5, 'time after a reset of the first plan request', 's', lo=0.0)
+    min_data: float = _p(0.3, 'logged data needed before a demand model is fitted', 's',
+                         lo=0.0)
+    memory_periods: float = _p(2.0, 'fit window, in reference periods', '', lo=0.0,
+                               min_open=True)
+    max_memory: float = _p(20.0, 'longest fit window', 's', lo=0.0, min_open=True)
+    max_harmonics: int = _p(8, 'largest number of Fourier harmonics tried per joint', '',
+                            lo=0)
+    lead: float = _p(0.3, 'forward-validation window, and how far from logged phases the '
+                     'model is trusted', 's', lo=0.0, min_open=True)
+    max_model_error: float = _p(0.03, 'largest validation RMS error of a usable model, as a '
+                                'fraction of the torque range of the joint', '', lo=0.0)
+    deadband: float = _p(3.0, 'the plan ignores predicted limit violations smaller than '
+                         'this many validation RMS errors', '', lo=0.0)
+    margin: float = _p(0.005, 'torque left free for feedback while following a plan, as a '
+                       'fraction of the torque range', '', lo=0.0, hi=0.49)
+    max_deviation: float = _p(0.25, 'a plan deviating more than this from the reference is '
+                              'not used (fallback)', 'rad', lo=0.0, min_open=True)
+    hold_time: float = _p(0.3, 'how long the last credible model is kept when a new fit is '
+                          'not credible', 's', lo=0.0)
+    accel_weight: float = _p(1e-8, 'plan cost weight of the squared deviation acceleration',
+                             's^4', lo=0.0)
+    jerk_weight: float = _p(1e-9, 'plan cost weight of the squared deviation jerk', 's^6',
+                            lo=0.0)
+    terminal_weight: float = _p(0.0, 'plan cost weight of the final deviation', 's', lo=0.0)
+    terminal_time: float = _p(0.3, 'time scale of the final deviation velocity in that cost',
+                              's', lo=0.0)
+    inertia_weight: float = _p(1e-3, 'pull of the inertia estimate towards its previous '
+                               'value, per logged cell', '(N m)^2/(kg m^2)^2', lo=0.0)
+    extrapolate: bool = _p(True, 'plan before a whole period has been logged (false: '
+                           'ablation)')
+    learn_inertia: bool = _p(True, 'identify the effective inertia (false: use Mbar; '
+                             'ablation)')
 
 
 @dataclass(frozen=True)
@@ -177,6 +225,7 @@ class Config:
     limits: 'LimitsConfig' = field(default_factory=lambda: LimitsConfig())
     gains: Gains = field(default_factory=Gains)
     options: Options = field(default_factory=Options)
+    anticipation: AnticipationConfig = field(default_factory=AnticipationConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
@@ -226,7 +275,8 @@ class LimitsConfig:
 
 
 _SECTIONS = {'limits': LimitsConfig, 'gains': Gains, 'options': Options,
-             'reference': ReferenceConfig, 'disturbance': DisturbanceConfig,
+             'anticipation': AnticipationConfig, 'reference': ReferenceConfig,
+             'disturbance': DisturbanceConfig,
              'plant': PlantConfig, 'simulation': SimulationConfig}
 
 

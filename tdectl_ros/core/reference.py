@@ -9,8 +9,9 @@ Both accept a scalar time (result ``(n,)``) or a time grid of shape ``(K,)``
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from fractions import Fraction
 import math
-from typing import Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -21,6 +22,10 @@ __all__ = [
     'Disturbance', 'SinusoidSumDisturbance', 'NoDisturbance',
     'paper_trajectory', 'paper_simulation_disturbance', 'paper_experiment_disturbance',
 ]
+
+
+#: Largest denominator of a frequency ratio for sinusoids to count as commensurate.
+MAX_PERIOD_DENOMINATOR = 12
 
 
 def _vec(value, name: str) -> np.ndarray:
@@ -39,6 +44,16 @@ class Reference(ABC):
     """A desired joint trajectory with analytic first and second derivatives."""
 
     n_joints: int
+
+    @property
+    def period(self) -> Optional[float]:
+        """
+        Return the smallest ``P > 0`` with ``yd(t + P) = yd(t)`` for all ``t``, s.
+
+        ``None`` when the trajectory is not periodic (or its period is not
+        known); a constant has no defined period.
+        """
+        return None
 
     @abstractmethod
     def evaluate(self, t) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -67,6 +82,33 @@ class SinusoidReference(Reference):
     def n_joints(self) -> int:  # type: ignore[override]
         """Return the number of joints."""
         return len(self.offset)
+
+    @property
+    def period(self) -> Optional[float]:
+        """
+        Return the common period of the joints' sinusoids, s (``None``: none).
+
+        Joints with zero amplitude or frequency are constant and do not
+        count.  The moving joints' frequencies must be commensurate: each
+        ``|w_i| / w_min`` equal to a fraction with denominator at most
+        :data:`MAX_PERIOD_DENOMINATOR` to 1e-9 relative; the period is then
+        ``2 pi q / w_min`` with ``q`` the least common multiple of the
+        denominators.
+        """
+        _, a, b, w = self._arrs  # type: ignore[attr-defined]
+        moving = (np.abs(w) > 0.0) & ((a != 0.0) | (b != 0.0))
+        if not moving.any():
+            return None
+        freqs = np.abs(w[moving])
+        w_min = float(freqs.min())
+        lcm = 1
+        for f in freqs:
+            ratio = float(f) / w_min
+            frac = Fraction(ratio).limit_denominator(MAX_PERIOD_DENOMINATOR)
+            if abs(float(frac) - ratio) > 1e-9 * ratio:
+                return None
+            lcm = lcm * frac.denominator // math.gcd(lcm, frac.denominator)
+        return 2.0 * math.pi * lcm / w_min
 
     def evaluate(self, t):
         """Analytic value and derivatives."""

@@ -35,6 +35,13 @@ DIAGNOSTIC_SIGNALS: Tuple[str, ...] = (
     'lambda1',     # auxiliary state lambda1, rad
     'lambda2',     # auxiliary state lambda2, rad/s
     'theta_hat',   # adaptive saturation-deviation bound
+    # law 'anticipating' (controllers/anticipating.py); NaN for the other laws
+    'plan_offset',        # planned reference minus yd, rad
+    'tau_plan',           # torque the plan expects, N m
+    'demand_hat',         # learned torque demand along yd, N m
+    'inertia_hat',        # learned effective inertia M_ii, kg m^2
+    'model_error',        # forward-validation RMS error of the demand model, N m
+    'anticipation_mode',  # 0 reactive, 1 learning, 2 active, 3 fallback
 )
 
 

@@ -1,0 +1,229 @@
+"""
+Evaluation of law ``anticipating`` against the reactive ``proposed`` law.
+
+Runs a list of cases (the configuration it was designed on, and cases it was
+not tuned on: other amplitudes, frequencies, limits, disturbances whose
+periods the reference does not share, non-periodic references, a heavier
+plant), each with both laws at the same gains, and prints one table: RMSE per
+joint over ``t >= 2 s``, over ``4 <= t < T`` and over the whole run, the
+ratio to ``proposed``, the chattering index, whether every applied torque
+stayed within the limits, the share of time the anticipation was active and
+the planner's time per plan.
+
+``python -m tdectl_ros.analysis.anticipation [--cases NAME ...] [--duration S]``
+
+This module is meant to become the generator of ``docs/anticipation.md``
+(with the optimal-control bound of each case once ``tdectl bound`` exists,
+the ablation of the law's parts and a Monte-Carlo study on the batch
+simulator); :func:`evaluate_case` and :data:`CASES` are its building blocks.
+"""
+
+import argparse
+from dataclasses import dataclass
+import math
+from pathlib import Path
+import sys
+import time
+from typing import Dict, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+from ..core import load_config
+from ..core.build import build_controller, build_disturbance, build_model, build_reference
+from ..core.config import Config
+from ..core.simulate import SimResult, simulate
+
+__all__ = ['Case', 'CASES', 'ABLATIONS', 'CaseResult', 'evaluate_case', 'clipped_ideal_torque',
+           'window_rmse', 'format_results', 'main']
+
+PI = math.pi
+CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'anticipating.yaml'
+
+
+@dataclass(frozen=True)
+class Case:
+    """One evaluation case: overrides of ``config/anticipating.yaml``."""
+
+    name: str
+    description: str
+    overrides: Mapping[str, object]
+    tuned: bool = False
+
+
+def _amp(scale: float) -> Dict[str, object]:
+    return {'reference.sin_amplitude': [0.4 * scale, 0.6 * scale],
+            'reference.cos_amplitude': [0.4 * scale, 0.6 * scale]}
+
+
+#: The cases.  Only ``paper`` was used to choose the law's settings.
+CASES: Sequence[Case] = (
+    Case('paper', 'paper case 1 (config/anticipating.yaml)', {}, tuned=True),
+    Case('amp0.8', 'reference amplitude x 0.8', _amp(0.8)),
+    Case('amp1.2', 'reference amplitude x 1.2', _amp(1.2)),
+    Case('offset', 'reference offset (+0.3, -0.2) rad',
+         {'reference.offset': [0.3, -0.2], 'simulation.q0': [0.85, 0.35]}),
+    Case('w1.2', 'reference at 1.2 pi rad/s (disturbance periods not shared)',
+         {'reference.omega': [1.2 * PI, 1.2 * PI]}),
+    Case('w0.8', 'reference at 0.8 pi rad/s (disturbance periods not shared)',
+         {'reference.omega': [0.8 * PI, 0.8 * PI]}),
+    Case('w0.5', 'reference at 0.5 pi rad/s, amplitude x 1.5 (P = 4 s)',
+         {'reference.omega': [0.5 * PI, 0.5 * PI], **_amp(1.5)}),
+    Case('j2at2pi', 'joint 2 at 2 pi rad/s (P = 2 s)',
+         {'reference.omega': [PI, 2.0 * PI], 'reference.sin_amplitude': [0.4, 0.3],
+          'reference.cos_amplitude': [0.4, 0.3]}),
+    Case('lim14', 'upper limits 14 N m', {'limits.effort_max': [14.0, 14.0]}),
+    Case('lim17', 'limits +-17 N m',
+         {'limits.effort_max': [17.0, 17.0], 'limits.effort_min': [-17.0, -17.0]}),
+    Case('dist_sec6', 'disturbance of Sec. 6, 3 sin(2 t + 0.785) (period pi s, not shared)',
+         {'disturbance.type': 'paper_experiment'}),
+    Case('dist0', 'no disturbance', {'disturbance.type': 'none'}),
+    Case('dist0.5', 'disturbance x 0.5', {'disturbance.scale': 0.5}),
+    Case('dist1.5', 'disturbance x 1.5', {'disturbance.scale': 1.5}),
+    Case('mass1.2', 'plant masses x 1.2 (same gains)', {'plant.masses': [2.4, 1.02]}),
+    Case('incommensurate', 'joint 2 at sqrt(2) pi rad/s (no period)',
+         {'reference.omega': [PI, math.sqrt(2.0) * PI]}),
+    Case('step', 'step reference 0.3 -> 0.8, 0.6 -> 0.1 rad at 1 s (no period)',
+         {'reference.type': 'step', 'reference.offset': [0.3, 0.6],
+          'reference.step_height': [0.5, -0.5], 'reference.step_time': 1.0,
+          'simulation.q0': [0.3, 0.6]}),
+)
+
+#: Ablations of the law's parts on the paper case (overrides of anticipation.*).
+ABLATIONS: Sequence[Case] = (
+    Case('full', 'the law as configured', {}),
+    Case('no_first_period', 'no plan before a whole period is logged',
+         {'anticipation.extrapolate': False}),
+    Case('inertia_mbar', 'inertia not learned: the planner uses Mbar',
+         {'anticipation.learn_inertia': False}),
+    Case('no_deadband', 'plan acts on every predicted violation', {'anticipation.deadband': 0.0}),
+    Case('no_jerk_weight', 'no jerk penalty', {'anticipation.jerk_weight': 0.0}),
+    Case('margin_0.02', 'margin 2 % of the torque range', {'anticipation.margin': 0.02}),
+)
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """Numbers of one case (per-joint arrays ``(n,)``)."""
+
+    case: Case
+    rmse_after2: np.ndarray
+    rmse_late: np.ndarray
+    rmse_all: np.ndarray
+    base_after2: np.ndarray
+    base_late: np.ndarray
+    base_all: np.ndarray
+    chattering: np.ndarray
+    base_chattering: np.ndarray
+    ideal_chattering: np.ndarray
+    within_limits: bool
+    active_share: np.ndarray
+    plan_ms_mean: float
+    plan_ms_max: float
+    plans: int
+    late: int
+    seconds: float
+
+    @property
+    def worst_ratio(self) -> float:
+        """Return the largest RMSE ratio to ``proposed`` (any joint, ``t >= 2 s`` or all)."""
+        r = np.concatenate([self.rmse_after2 / self.base_after2, self.rmse_all / self.base_all])
+        return float(np.max(r))
+
+
+def window_rmse(result: SimResult, t0: float, t1: float = math.inf) -> np.ndarray:
+    """Return the RMSE per joint over ``t0 <= t < t1`` (rad)."""
+    m = (result.t >= t0 - 1e-9) & (result.t < t1 - 1e-9)
+    return np.sqrt(np.mean(result.error[m] ** 2, axis=0))
+
+
+def clipped_ideal_torque(cfg: Config, t: np.ndarray) -> np.ndarray:
+    """
+    Return ``clip(M(yd) yd_ddot + C yd_dot + G + F - d)`` along the reference (N m).
+
+    Evaluation only (it uses the plant model); the law never sees it.
+    """
+    model = build_model(cfg)
+    yd, yd_dot, yd_ddot = build_reference(cfg).evaluate(t)
+    u = model.inverse_dynamics(yd, yd_dot, yd_ddot, build_disturbance(cfg)(t))
+    lim = cfg.torque_limits
+    return np.clip(u, lim.lower_array, lim.upper_array)
+
+
+def _chattering(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    return np.abs(np.diff(u, axis=0)).sum(axis=0) / (t[-1] - t[0])
+
+
+def evaluate_case(case: Case, *, base: Optional[Config] = None,
+                  duration: Optional[float] = None) -> CaseResult:
+    """Run ``case`` with ``anticipating`` and ``proposed`` and collect the numbers."""
+    cfg = (load_config(CONFIG) if base is None else base).with_params(dict(case.overrides))
+    T = cfg.simulation.duration if duration is None else float(duration)
+    start = time.perf_counter()
+    ctrl = build_controller(cfg)
+    res = simulate(cfg, duration=T, controller=ctrl)
+    seconds = time.perf_counter() - start
+    ref = simulate(cfg.with_params({'law': 'proposed'}), duration=T)
+    lim = cfg.torque_limits
+    within = bool(np.all((res.u >= lim.lower_array) & (res.u <= lim.upper_array)))
+    mode = res.diagnostics['anticipation_mode']
+    stats = ctrl.stats  # type: ignore[attr-defined]
+    n_plans = max(stats.installed, 1)
+    return CaseResult(
+        case, window_rmse(res, 2.0), window_rmse(res, 4.0, T), window_rmse(res, 0.0),
+        window_rmse(ref, 2.0), window_rmse(ref, 4.0, T), window_rmse(ref, 0.0),
+        _chattering(res.t, res.u), _chattering(ref.t, ref.u),
+        _chattering(res.t, clipped_ideal_torque(cfg, res.t)), within,
+        np.mean(mode == 2, axis=0), 1e3 * stats.seconds_total / n_plans,
+        1e3 * stats.seconds_max, stats.installed, stats.late, seconds)
+
+
+def _pair(a: np.ndarray, fmt: str = '.4f') -> str:
+    return ', '.join(format(float(v), fmt) for v in a)
+
+
+def format_results(results: Sequence[CaseResult]) -> str:
+    """Return the results as a markdown table."""
+    head = ('| case | RMSE t >= 2 s [rad] | reactive | ratio | RMSE 4 <= t < T | reactive | '
+            'RMSE all | reactive | ratio | chattering [N m/s] | clipped ideal | in limits | '
+            'active | plan ms (mean, max) | late |')
+    lines = [head, '|' + '---|' * 15]
+    for r in results:
+        lines.append(
+            f'| {r.case.name}{" (tuned)" if r.case.tuned else ""} | {_pair(r.rmse_after2)} | '
+            f'{_pair(r.base_after2)} | {_pair(r.rmse_after2 / r.base_after2, ".3f")} | '
+            f'{_pair(r.rmse_late)} | {_pair(r.base_late)} | {_pair(r.rmse_all)} | '
+            f'{_pair(r.base_all)} | {_pair(r.rmse_all / r.base_all, ".3f")} | '
+            f'{_pair(r.chattering, ".0f")} | {_pair(r.ideal_chattering, ".0f")} | '
+            f'{"yes" if r.within_limits else "NO"} | {_pair(r.active_share, ".2f")} | '
+            f'{r.plan_ms_mean:.1f}, {r.plan_ms_max:.1f} | {r.late} |')
+    return '\n'.join(lines)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Print the evaluation table (and the ablation with ``--ablation``)."""
+    parser = argparse.ArgumentParser(prog='python -m tdectl_ros.analysis.anticipation',
+                                     description=__doc__.split('\n\n')[0])
+    parser.add_argument('--cases', nargs='*', help='case names (default: all)')
+    parser.add_argument('--duration', type=float, help='simulated time, s (default: 10)')
+    parser.add_argument('--ablation', action='store_true',
+                        help='run the ablation of the law on the paper case instead')
+    args = parser.parse_args(argv)
+    pool = ABLATIONS if args.ablation else CASES
+    names = {c.name for c in pool}
+    chosen = [c for c in pool if not args.cases or c.name in args.cases]
+    unknown = set(args.cases or ()) - names
+    if unknown:
+        print(f'unknown case(s) {sorted(unknown)}; known: {sorted(names)}', file=sys.stderr)
+        return 2
+    results = []
+    for case in chosen:
+        r = evaluate_case(case, duration=args.duration)
+        results.append(r)
+        print(f'{case.name}: worst ratio to proposed {r.worst_ratio:.3f} ({r.seconds:.1f} s)',
+              file=sys.stderr, flush=True)
+    print(format_results(results))
+    return 0
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,465 @@
+"""
+A model-free law that anticipates the torque limits (law ``anticipating``).
+
+Method
+======
+
+A reactive law (every TDE law, the proposed one included) learns that the
+torque is short only once the actuator saturates; the error then builds up
+during the saturation and is recovered afterwards.  When the reference is
+known in advance and repeats, the shortfall can be seen coming: this law
+plans a reference ``r`` that the actuators can follow, spreading the
+unavoidable error over the time around the saturation, and lets the TDE
+backstepping law (:class:`~.proposed.BacksteppingTDE`, unchanged) track
+``r`` instead of ``yd``.
+
+What it uses.  Only what a model-free user has: the TDE inertia ``Mbar``,
+the torque limits, the measured positions (and the efforts the robot
+reports), the reference (evaluated at future times) and the data it logs
+itself.  No ``M(q)``, ``C``, ``G``, disturbance model or optimal trajectory.
+
+1. *Logging.*  Every step adds the measured acceleration (second difference
+   of the positions, centred at ``t - L``) and the torque applied around it
+   (mean of the two intervals, the reported effort when the tracker uses it)
+   to cells of ``Delta`` seconds (``anticipation.grid``).
+
+2. *Demand model* (:mod:`~tdectl_ros.core.planning.demand`).  Per joint, a
+   linear regression of the applied torque on the accelerations of all joints
+   and a Fourier series in time with the reference period ``P``::
+
+       u_i = sum_j M_ij a_j + c_i0 + sum_{k<=N_i} (c_ik cos k w t + s_ik sin k w t),   w = 2 pi / P
+
+   over the last ``memory_periods`` periods.  ``M`` is the effective inertia
+   (identified from the start-up transient, saturation episodes and changes
+   of plan; pulled weakly towards its previous value where the data do not
+   excite it).  The torque needed to follow the reference, the *demand*, is
+   ``D_i(t) = sum_j M_ij yd_ddot_j + c_i0 + sum_k (...)``.  ``N_i`` is chosen
+   by forward validation (fit on data older than ``lead``, predict the last
+   ``lead`` seconds); the RMS of that prediction, ``sigma_i`` (N m), is the
+   model's credibility.
+
+3. *Plan* (:mod:`~tdectl_ros.core.planning.planner`).  A deviation
+   ``e = r - yd`` with piecewise-constant acceleration ``w`` on the grid over
+   ``horizon`` seconds, starting from the current plan's state (so plans join
+   continuously), minimising ``sum e^2`` plus small acceleration, jerk and
+   terminal terms, subject, in every cell where the model is trusted, to::
+
+       effort_min + m <= D_i(t) + M_ii w <= effort_max - m     (m: margin)
+
+   with ``D_i`` shrunk by ``deadband * sigma_i`` towards feasibility (the
+   plan only acts on violations the model is sure of; the tracker handles
+   the rest as it would without a plan).  A cell is trusted when a logged
+   time with the same phase lies within ``lead`` seconds, so in the first
+   period the plan only acts where the extrapolation has been validated.
+   This is a bound-constrained strictly convex QP per joint, solved exactly
+   (:mod:`~tdectl_ros.core.planning.boxqp`).
+
+4. *Tracking.*  The TDE law tracks ``r``, ``r_dot``, ``r_ddot``.  Because its
+   torque is ``u(t - L)`` plus a correction, errors of the learned demand are
+   corrected like any disturbance; and because the model is refitted on data
+   gathered while following earlier plans, an error ``M - M_hat`` in the
+   inertia is corrected over the periods (the iteration contracts for
+   ``M_hat > M / 2``; the start-up data usually put ``M_hat`` near ``M``).
+
+Timing.  A plan is requested every ``replan_period`` from ``first_plan``
+after a reset, with an immutable snapshot (:class:`PlanRequest`), computed
+by the pure function :func:`compute_plan`, and installed exactly
+``install_delay`` later (at a defined step).  Offline the plan is computed
+inline; in a node a :class:`~tdectl_ros.core.planning.worker.PlannerWorker`
+computes it in a thread and offers it back; a plan that is not there at its
+install step is counted as late and dropped (the last plan stays in force).
+The numbers are identical either way when the worker is on time.
+
+Assumptions and when the law falls back to the reactive tracker.
+
+* The reference has a period (:attr:`Reference.period`); otherwise the law
+  *is* the tracker (mode ``reactive``: bitwise the same torques).
+* The lumped term repeats with ``P`` (plant dynamics along the path, and
+  disturbances whose periods divide ``P``).  If not, the validation error
+  stays large and the law does not anticipate (``learning``, or
+  ``fallback`` once a model had been credible); a plan in progress returns
+  smoothly to ``yd``.
+* The demand along ``r`` is the demand along ``yd`` plus ``M w``: valid for
+  small deviations.  A plan that would need ``|e| > max_deviation`` is not
+  used (``fallback``).
+* First period: the Fourier series is extrapolated; the law acts only where
+  the forward validation says the extrapolation is within
+  ``max_model_error`` of the torque range.
+
+Diagnostics (per joint): ``plan_offset`` (``r - yd``), ``tau_plan`` (torque
+the plan expects), ``demand_hat`` (learned demand along ``yd``),
+``inertia_hat`` (learned ``M_ii``), ``model_error`` (``sigma_i``) and
+``anticipation_mode`` (0 reactive, 1 learning, 2 active, 3 fallback);
+``yd``, ``yd_dot`` and ``error`` refer to the desired trajectory, the other
+signals are the tracker's (relative to ``r``).
+"""
+
+from dataclasses import dataclass, field
+import math
+from typing import Any, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .base import Controller, StepResult
+from .proposed import BacksteppingParams, BacksteppingTDE
+from ..errors import ConfigError
+from ..planning.planner import (compute_plan, evaluate_plan, MODE_LEARNING, MODE_REACTIVE, Plan,
+                                PlannerConstants, PlannerSettings, PlanRequest)
+from ..reference import Reference
+from ..saturation import TorqueLimits
+
+__all__ = ['AnticipatingParams', 'AnticipatingState', 'AnticipatingTDE', 'PlannerStats']
+
+
+@dataclass(frozen=True)
+class AnticipatingParams:
+    """Parameters: the tracker's (the proposed law's) and the planner's."""
+
+    tracker: BacksteppingParams
+    planner: PlannerSettings = field(default_factory=PlannerSettings)
+
+    @property
+    def velocity_source(self) -> str:
+        """Return the tracker's velocity source (read by the simulator)."""
+        return self.tracker.velocity_source
+
+    @property
+    def u_prev_source(self) -> str:
+        """Return the tracker's ``u(t - L)`` source."""
+        return self.tracker.u_prev_source
+
+    @property
+    def mbar(self) -> np.ndarray:
+        """Return the tracker's TDE inertia."""
+        return self.tracker.mbar
+
+
+@dataclass
+class PlannerStats:
+    """Counters of the plan hand-over since the last reset."""
+
+    requests: int = 0
+    installed: int = 0
+    late: int = 0
+    seconds_total: float = 0.0
+    seconds_max: float = 0.0
+
+
+@dataclass
+class AnticipatingState:
+    """Mutable state of :class:`AnticipatingTDE` (the tracker keeps its own)."""
+
+    tracker: Any
+    k: int
+    t_reset: float
+    t_1: float
+    t_2: float
+    q_1: np.ndarray
+    q_2: np.ndarray
+    u_last: np.ndarray          # torque over the last interval (applied or reported), N m
+    u_applied: np.ndarray       # the torque this law returned at the last step, N m
+    cell: int                   # index of the cell being accumulated
+    acc_t: float
+    acc_u: np.ndarray
+    acc_a: np.ndarray
+    acc_n: int
+    log_t: np.ndarray           # ring buffers of completed cells
+    log_u: np.ndarray
+    log_a: np.ndarray
+    log_len: int
+    log_head: int
+    plan: Optional[Plan] = None
+    pending: Optional[Tuple[int, int]] = None        # (request id, install step)
+    queued: Optional[PlanRequest] = None             # for take_plan_request()
+    next_id: int = 1
+    forget: bool = False
+    stats: PlannerStats = field(default_factory=PlannerStats)
+
+
+class AnticipatingTDE(Controller):
+    """The anticipating law: a planned feasible reference tracked by the proposed law."""
+
+    name = 'anticipating'
+
+    def __init__(self, params: AnticipatingParams, reference: Optional[Reference],
+                 limits: TorqueLimits, period: float, *, batch: Optional[int] = None,
+                 member_references: Optional[Sequence[Reference]] = None,
+                 inline_planning: bool = True):
+        self._references: Tuple[Reference, ...] = ()
+        self._periods: Tuple[Optional[float], ...] = ()
+        self._init_done = False
+        if batch is not None:
+            if member_references is None or len(member_references) != batch:
+                got = 0 if member_references is None else len(member_references)
+                raise ConfigError(f'anticipating: expected one reference per batch member '
+                                  f'({batch}), got {got}')
+            self._references = tuple(member_references)
+        self._offered: Optional[Plan] = None
+        self.inline_planning = bool(inline_planning)
+        self.tracker = BacksteppingTDE(params.tracker, reference, limits, period, batch=batch)
+        super().__init__(params, reference, limits, period, batch=batch)
+        if batch is None and reference is not None:
+            self._references = (reference,)
+        self._set_periods()
+        self._init_done = True
+
+    # ----------------------------------------------------------- parameters
+    def _check_params(self, params: Any) -> None:
+        if not isinstance(params, AnticipatingParams):
+            raise ConfigError(f'expected AnticipatingParams, got {type(params).__name__}')
+        s = params.planner
+        L = self.period
+        self._install_steps = max(1, int(round(s.install_delay / L)))
+        self._replan_steps = max(1, int(round(s.replan_period / L)))
+        if self._replan_steps <= self._install_steps:
+            raise ConfigError(f'anticipation.replan_period: expected more than '
+                              f'install_delay ({s.install_delay} s), got {s.replan_period} s')
+        if s.grid < L:
+            raise ConfigError(f'anticipation.grid: expected at least one control period '
+                              f'({L} s), got {s.grid} s')
+        self._first_step = int(math.ceil(s.first_plan / L - 1e-9))
+        self._constants = PlannerConstants(s)
+
+    def set_params(self, params: Any) -> None:
+        """Swap in new parameters (tracker gains and planner settings), keeping the state."""
+        if not isinstance(params, AnticipatingParams):
+            raise ConfigError(f'expected AnticipatingParams, got {type(params).__name__}')
+        self.tracker.set_params(params.tracker)
+        self._check_params(params)
+        self.params = params
+        self._set_periods()
+
+    # ----------------------------------------------------------- reference
+    @property  # type: ignore[override]
+    def reference(self) -> Optional[Reference]:
+        """Return the desired trajectory (single robot)."""
+        return self._reference
+
+    @reference.setter
+    def reference(self, value: Optional[Reference]) -> None:
+        self._reference = value
+        if getattr(self, 'tracker', None) is not None:
+            self.tracker.reference = value
+        if not getattr(self, '_init_done', False):
+            return
+        if self.batch is None:
+            self._references = () if value is None else (value,)
+        self._set_periods()
+        if self.state is not None:
+            # What was learned belongs to the old reference: forget it; the
+            # plan in force returns to the new reference at the next request.
+            self.state.log_len = 0
+            self.state.acc_n = 0
+            self.state.forget = True
+
+    def _set_periods(self) -> None:
+        self._periods = tuple(r.period for r in self._references)
+        known = [p for p in self._periods if p is not None]
+        s = self.params.planner
+        window = min(s.memory_periods * max(known), s.max_memory) if known else 0.0
+        self._capacity = int(math.ceil(window / s.grid)) + 2 if known else 0
+
+    @property
+    def periods(self) -> Tuple[Optional[float], ...]:
+        """Return the reference period of each member (``None``: not periodic)."""
+        return self._periods
+
+    # ----------------------------------------------------------- state
+    def _initial_state(self, t, q, qd, u_prev):
+        self.tracker.reset(t, q, qd, u_prev)
+        shape = q.shape
+        B = 1 if self.batch is None else self.batch
+        n = self.n_joints
+        cap = self._capacity
+        self._offered = None
+        return AnticipatingState(
+            tracker=self.tracker.state, k=0, t_reset=float(t), t_1=float(t), t_2=float(t),
+            q_1=q.copy(), q_2=q.copy(), u_last=u_prev.copy(), u_applied=u_prev.copy(),
+            cell=0, acc_t=0.0, acc_u=np.zeros(shape), acc_a=np.zeros(shape), acc_n=0,
+            log_t=np.zeros(cap), log_u=np.zeros((cap, B, n)), log_a=np.zeros((cap, B, n)),
+            log_len=0, log_head=0)
+
+    @property
+    def stats(self) -> PlannerStats:
+        """Return the hand-over counters (requests, installed, late, planner time)."""
+        if self.state is None:
+            return PlannerStats()
+        return self.state.stats
+
+    # ----------------------------------------------------------- plan hand-over
+    def take_plan_request(self) -> Optional[PlanRequest]:
+        """
+        Return the plan request made at the last step, once (worker mode).
+
+        ``None`` when there is none, or in inline mode (the law computes its
+        plans itself).  Pass it to :class:`PlannerWorker`; the plan must be
+        offered back before the request's ``install_step``.
+        """
+        if self.state is None:
+            return None
+        req, self.state.queued = self.state.queued, None
+        return req
+
+    def offer_plan(self, plan: Plan) -> None:
+        """
+        Offer a finished plan (callable from another thread).
+
+        The hand-over is one reference assignment; the law reads it once, at
+        the install step of the pending request, and uses it only if it
+        answers that request.
+        """
+        self._offered = plan
+
+    # ----------------------------------------------------------- one step
+    def _log(self, t: float, q: np.ndarray, u_meas: Optional[np.ndarray]) -> None:
+        st = self.state
+        reported = u_meas is not None and self.params.tracker.u_prev_source == 'measured'
+        u_now = u_meas if reported else st.u_applied
+        if self._capacity and st.k >= 2:
+            h1 = t - st.t_1
+            h2 = st.t_1 - st.t_2
+            if h1 > 0.0 and h2 > 0.0:
+                acc = 2.0 * ((q - st.q_1) / h1 - (st.q_1 - st.q_2) / h2) / (h1 + h2)
+                u_avg = 0.5 * (st.u_last + u_now)
+                cell = int(math.floor((st.t_1 - st.t_reset) / self.params.planner.grid + 1e-9))
+                if cell != st.cell:
+                    self._flush()
+                    st.cell = cell
+                st.acc_t += st.t_1
+                st.acc_u = st.acc_u + u_avg
+                st.acc_a = st.acc_a + acc
+                st.acc_n += 1
+        st.u_last = u_now
+
+    def _flush(self) -> None:
+        st = self.state
+        if st.acc_n == 0:
+            return
+        cap = self._capacity
+        i = st.log_head
+        inv = 1.0 / st.acc_n
+        st.log_t[i] = st.acc_t * inv
+        st.log_u[i] = (st.acc_u * inv).reshape(st.log_u.shape[1:])
+        st.log_a[i] = (st.acc_a * inv).reshape(st.log_a.shape[1:])
+        st.log_head = (i + 1) % cap
+        st.log_len = min(st.log_len + 1, cap)
+        st.acc_t = 0.0
+        st.acc_u = np.zeros_like(st.acc_u)
+        st.acc_a = np.zeros_like(st.acc_a)
+        st.acc_n = 0
+
+    def _install(self) -> None:
+        st = self.state
+        assert st.pending is not None
+        rid = st.pending[0]
+        st.pending = None
+        plan = self._offered
+        if plan is not None and plan.request_id == rid:
+            st.plan = plan
+            st.forget = False
+            st.stats.installed += 1
+            st.stats.seconds_total += plan.compute_seconds
+            st.stats.seconds_max = max(st.stats.seconds_max, plan.compute_seconds)
+        else:
+            st.stats.late += 1
+
+    def _plan_at(self, t: float):
+        """Return ``(e, ed, w, cell)`` of the plan in force at ``t`` (cell -1: none)."""
+        plan = self.state.plan
+        if plan is None:
+            return None
+        j = int(math.floor((t - plan.t_start) / plan.grid + 1e-9))
+        if j < 0 or j >= plan.w.shape[-1]:
+            return None
+        tau = t - plan.t_start - j * plan.grid
+        w = plan.w[:, :, j]
+        e = plan.e[:, :, j] + plan.ed[:, :, j] * tau + 0.5 * w * tau * tau
+        ed = plan.ed[:, :, j] + w * tau
+        if self.batch is None:
+            return e[0], ed[0], w[0], j
+        return e, ed, w, j
+
+    def _request(self, t: float) -> None:
+        st = self.state
+        L = self.period
+        s = self.params.planner
+        install = st.k + self._install_steps
+        t_start = t + self._install_steps * L
+        B = 1 if self.batch is None else self.batch
+        n = self.n_joints
+        plan = st.plan
+        if plan is None:
+            e0 = ed0 = w0 = np.zeros((B, n))
+        else:
+            e3, ed3, w3 = evaluate_plan(plan, np.array([t_start]))
+            e0, ed0, w0 = e3[..., 0], ed3[..., 0], w3[..., 0]
+        cap = self._capacity
+        idx = (st.log_head - st.log_len + np.arange(st.log_len)) % cap if cap else \
+            np.zeros(0, dtype=int)
+        arrays = {'e0': e0.copy(), 'ed0': ed0.copy(), 'w0': w0.copy(), 'cell_t': st.log_t[idx],
+                  'cell_u': st.log_u[idx], 'cell_acc': st.log_a[idx]}
+        for arr in arrays.values():
+            arr.flags.writeable = False
+        mbar = np.broadcast_to(np.asarray(self.params.tracker.mbar, dtype=float), (B, n)).copy()
+        mbar.flags.writeable = False
+        req = PlanRequest(
+            request_id=st.next_id, step=st.k, install_step=install, t_start=t_start,
+            references=self._references, periods=self._periods, mbar=mbar,
+            lower=self.limits.lower_array, upper=self.limits.upper_array, settings=s,
+            constants=self._constants, previous=None if st.forget else plan, **arrays)
+        st.next_id += 1
+        st.pending = (req.request_id, install)
+        st.stats.requests += 1
+        if self.inline_planning:
+            self._offered = compute_plan(req)
+        else:
+            st.queued = req
+
+    def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
+                    yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
+                    u_meas: Optional[np.ndarray] = None) -> StepResult:
+        """One control period: log, install a due plan, track ``yd + e``, maybe request."""
+        st = self.state
+        self._log(t, q, u_meas)
+        if st.pending is not None and st.k >= st.pending[1]:
+            self._install()
+        at = self._plan_at(t)
+        if at is None:
+            res = self.tracker.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
+            offset = np.zeros_like(yd)
+        else:
+            e, ed, w, j = at
+            res = self.tracker.step_arrays(t, q, qd, yd + e, yd_dot + ed, yd_ddot + w, u_meas)
+            offset = e
+        diag = dict(res.diagnostics)
+        diag['yd'] = yd
+        diag['yd_dot'] = yd_dot
+        diag['error'] = q - yd
+        diag['plan_offset'] = offset
+        self._plan_diagnostics(diag, None if at is None else at[3], yd.shape)
+        st.u_applied = res.u
+        st.t_2, st.t_1 = st.t_1, float(t)
+        st.q_2, st.q_1 = st.q_1, q
+        if self._capacity and st.pending is None and st.k >= self._first_step \
+                and (st.k - self._first_step) % self._replan_steps == 0:
+            self._request(float(t))
+        st.k += 1
+        return StepResult(res.tau_cmd, res.u, res.saturated, diag)
+
+    def _plan_diagnostics(self, diag: dict, cell: Optional[int], shape) -> None:
+        plan = self.state.plan
+        if plan is None:
+            mode = np.array([MODE_REACTIVE if p is None else MODE_LEARNING for p in self._periods],
+                            dtype=float)
+            diag['anticipation_mode'] = np.broadcast_to(
+                mode[:, None] if self.batch is not None else mode, shape)
+            return
+        sl = 0 if self.batch is None else slice(None)
+        diag['anticipation_mode'] = plan.mode[sl].astype(float)
+        diag['inertia_hat'] = plan.inertia[sl]
+        diag['model_error'] = plan.model_error[sl]
+        if cell is not None:
+            diag['tau_plan'] = plan.tau[sl, :, cell] if self.batch is not None \
+                else plan.tau[0, :, cell]
+            diag['demand_hat'] = plan.demand[sl, :, cell] if self.batch is not None \
+                else plan.demand[0, :, cell]
