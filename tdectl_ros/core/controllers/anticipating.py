@@ -171,7 +171,6 @@ class AnticipatingState:
     plan: Optional[Plan] = None
     pending: Optional[Tuple[int, int]] = None        # (request id, install step)
     queued: Optional[PlanRequest] = None             # for take_plan_request()
-    next_id: int = 1
     forget: bool = False
     stats: PlannerStats = field(default_factory=PlannerStats)
 
@@ -195,6 +194,7 @@ class AnticipatingTDE(Controller):
                                   f'({batch}), got {got}')
             self._references = tuple(member_references)
         self._offered: Optional[Plan] = None
+        self._next_request_id = 1        # unique over resets: a stale plan never matches
         self.inline_planning = bool(inline_planning)
         self.tracker = BacksteppingTDE(params.tracker, reference, limits, period, batch=batch)
         super().__init__(params, reference, limits, period, batch=batch)
@@ -403,11 +403,11 @@ class AnticipatingTDE(Controller):
         mbar = np.broadcast_to(np.asarray(self.params.tracker.mbar, dtype=float), (B, n)).copy()
         mbar.flags.writeable = False
         req = PlanRequest(
-            request_id=st.next_id, step=st.k, install_step=install, t_start=t_start,
+            request_id=self._next_request_id, step=st.k, install_step=install, t_start=t_start,
             references=self._references, periods=self._periods, mbar=mbar,
             lower=self.limits.lower_array, upper=self.limits.upper_array, settings=s,
             constants=self._constants, previous=None if st.forget else plan, **arrays)
-        st.next_id += 1
+        self._next_request_id += 1
         st.pending = (req.request_id, install)
         st.stats.requests += 1
         if self.inline_planning:
