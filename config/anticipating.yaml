@@ -38,7 +38,7 @@
       replan_period: 0.05
       install_delay: 0.02
       first_plan: 0.5
-      min_data: 0.3
+      min_data: 0.8
       memory_periods: 2.0
       max_harmonics: 8
       lead: 0.3
@@ -46,7 +46,6 @@
       deadband: 3.0
       margin: 0.005
       max_deviation: 0.25
-      hold_time: 0.3
     reference:
       type: sinusoid
       offset: [0.0, 0.0]

@@ -32,12 +32,20 @@ from ..core import load_config
 from ..core.build import build_controller, build_disturbance, build_model, build_reference
 from ..core.config import Config
 from ..core.simulate import SimResult, simulate
+from ..core.stability import check_lemma1
 
 __all__ = ['Case', 'CASES', 'ABLATIONS', 'CaseResult', 'evaluate_case', 'clipped_ideal_torque',
            'window_rmse', 'format_results', 'main']
 
 PI = math.pi
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'anticipating.yaml'
+
+
+#: How a case relates to the law's design: ``tuned`` (its settings were chosen on
+#: it), ``design`` (looked at while choosing them: the deadband, ``min_data`` and the
+#: removal of a model hold were decided after seeing these cases hurt), ``untuned``
+#: (evaluated only), ``fresh`` (added and run once after the settings were frozen).
+ROLES = ('tuned', 'design', 'untuned', 'fresh')
 
 
 @dataclass(frozen=True)
@@ -47,7 +55,7 @@ class Case:
     name: str
     description: str
     overrides: Mapping[str, object]
-    tuned: bool = False
+    role: str = 'untuned'
 
 
 def _amp(scale: float) -> Dict[str, object]:
@@ -55,19 +63,19 @@ def _amp(scale: float) -> Dict[str, object]:
             'reference.cos_amplitude': [0.4 * scale, 0.6 * scale]}
 
 
-#: The cases.  Only ``paper`` was used to choose the law's settings.
+#: The cases (see :data:`ROLES`).
 CASES: Sequence[Case] = (
-    Case('paper', 'paper case 1 (config/anticipating.yaml)', {}, tuned=True),
+    Case('paper', 'paper case 1 (config/anticipating.yaml)', {}, 'tuned'),
     Case('amp0.8', 'reference amplitude x 0.8', _amp(0.8)),
     Case('amp1.2', 'reference amplitude x 1.2', _amp(1.2)),
     Case('offset', 'reference offset (+0.3, -0.2) rad',
-         {'reference.offset': [0.3, -0.2], 'simulation.q0': [0.85, 0.35]}),
+         {'reference.offset': [0.3, -0.2], 'simulation.q0': [0.85, 0.35]}, 'design'),
     Case('w1.2', 'reference at 1.2 pi rad/s (disturbance periods not shared)',
-         {'reference.omega': [1.2 * PI, 1.2 * PI]}),
+         {'reference.omega': [1.2 * PI, 1.2 * PI]}, 'design'),
     Case('w0.8', 'reference at 0.8 pi rad/s (disturbance periods not shared)',
-         {'reference.omega': [0.8 * PI, 0.8 * PI]}),
+         {'reference.omega': [0.8 * PI, 0.8 * PI]}, 'design'),
     Case('w0.5', 'reference at 0.5 pi rad/s, amplitude x 1.5 (P = 4 s)',
-         {'reference.omega': [0.5 * PI, 0.5 * PI], **_amp(1.5)}),
+         {'reference.omega': [0.5 * PI, 0.5 * PI], **_amp(1.5)}, 'design'),
     Case('j2at2pi', 'joint 2 at 2 pi rad/s (P = 2 s)',
          {'reference.omega': [PI, 2.0 * PI], 'reference.sin_amplitude': [0.4, 0.3],
           'reference.cos_amplitude': [0.4, 0.3]}),
@@ -75,7 +83,7 @@ CASES: Sequence[Case] = (
     Case('lim17', 'limits +-17 N m',
          {'limits.effort_max': [17.0, 17.0], 'limits.effort_min': [-17.0, -17.0]}),
     Case('dist_sec6', 'disturbance of Sec. 6, 3 sin(2 t + 0.785) (period pi s, not shared)',
-         {'disturbance.type': 'paper_experiment'}),
+         {'disturbance.type': 'paper_experiment'}, 'design'),
     Case('dist0', 'no disturbance', {'disturbance.type': 'none'}),
     Case('dist0.5', 'disturbance x 0.5', {'disturbance.scale': 0.5}),
     Case('dist1.5', 'disturbance x 1.5', {'disturbance.scale': 1.5}),
@@ -86,6 +94,22 @@ CASES: Sequence[Case] = (
          {'reference.type': 'step', 'reference.offset': [0.3, 0.6],
           'reference.step_height': [0.5, -0.5], 'reference.step_time': 1.0,
           'simulation.q0': [0.3, 0.6]}),
+    # Added after the law's settings were frozen, run once:
+    Case('w1.1', 'reference at 1.1 pi rad/s (disturbance periods not shared)',
+         {'reference.omega': [1.1 * PI, 1.1 * PI]}, 'fresh'),
+    Case('w0.5a', 'reference at 0.5 pi rad/s (P = 4 s, disturbance periods divide it)',
+         {'reference.omega': [0.5 * PI, 0.5 * PI]}, 'fresh'),
+    Case('lim_asym', 'limits [-13, 17] and [-12, 12] N m',
+         {'limits.effort_min': [-13.0, -12.0], 'limits.effort_max': [17.0, 12.0]}, 'fresh'),
+    Case('mass0.8', 'plant masses x 0.8 (same gains)', {'plant.masses': [1.6, 0.68]}, 'fresh'),
+    Case('len1.1', 'link lengths x 1.1 (same gains)', {'plant.lengths': [0.418, 0.341]}, 'fresh'),
+    Case('dist_printed', 'disturbance as printed (4 sin(3 pi) = 0)',
+         {'disturbance.type': 'paper_simulation_as_printed'}, 'fresh'),
+    Case('j2const', 'joint 2 held at 0.5 rad',
+         {'reference.offset': [0.0, 0.5], 'reference.sin_amplitude': [0.4, 0.0],
+          'reference.cos_amplitude': [0.4, 0.0], 'simulation.q0': [0.55, 0.5]}, 'fresh'),
+    Case('amp1.1_dist0.8', 'amplitude x 1.1, disturbance x 0.8',
+         {**_amp(1.1), 'disturbance.scale': 0.8}, 'fresh'),
 )
 
 #: Ablations of the law's parts on the paper case (overrides of anticipation.*).
@@ -122,6 +146,7 @@ class CaseResult:
     plans: int
     late: int
     seconds: float
+    lemma1_radius: float
 
     @property
     def worst_ratio(self) -> float:
@@ -131,8 +156,10 @@ class CaseResult:
 
 
 def window_rmse(result: SimResult, t0: float, t1: float = math.inf) -> np.ndarray:
-    """Return the RMSE per joint over ``t0 <= t < t1`` (rad)."""
+    """Return the RMSE per joint over ``t0 <= t < t1`` (rad; NaN for an empty window)."""
     m = (result.t >= t0 - 1e-9) & (result.t < t1 - 1e-9)
+    if not m.any():
+        return np.full(result.q.shape[1:], np.nan)
     return np.sqrt(np.mean(result.error[m] ** 2, axis=0))
 
 
@@ -165,6 +192,8 @@ def evaluate_case(case: Case, *, base: Optional[Config] = None,
     ref = simulate(cfg.with_params({'law': 'proposed'}), duration=T)
     lim = cfg.torque_limits
     within = bool(np.all((res.u >= lim.lower_array) & (res.u <= lim.upper_array)))
+    yd = build_reference(cfg).evaluate(res.t)[0]
+    radius = check_lemma1(build_model(cfg), cfg.gains.mbar, yd).max_spectral_radius
     mode = res.diagnostics['anticipation_mode']
     stats = ctrl.stats  # type: ignore[attr-defined]
     n_plans = max(stats.installed, 1)
@@ -174,7 +203,7 @@ def evaluate_case(case: Case, *, base: Optional[Config] = None,
         _chattering(res.t, res.u), _chattering(ref.t, ref.u),
         _chattering(res.t, clipped_ideal_torque(cfg, res.t)), within,
         np.mean(mode == 2, axis=0), 1e3 * stats.seconds_total / n_plans,
-        1e3 * stats.seconds_max, stats.installed, stats.late, seconds)
+        1e3 * stats.seconds_max, stats.installed, stats.late, seconds, radius)
 
 
 def _pair(a: np.ndarray, fmt: str = '.4f') -> str:
@@ -185,17 +214,17 @@ def format_results(results: Sequence[CaseResult]) -> str:
     """Return the results as a markdown table."""
     head = ('| case | RMSE t >= 2 s [rad] | reactive | ratio | RMSE 4 <= t < T | reactive | '
             'RMSE all | reactive | ratio | chattering [N m/s] | clipped ideal | in limits | '
-            'active | plan ms (mean, max) | late |')
-    lines = [head, '|' + '---|' * 15]
+            'active | plan ms (mean, max) | late | Lemma 1 rho |')
+    lines = [head, '|' + '---|' * 16]
     for r in results:
         lines.append(
-            f'| {r.case.name}{" (tuned)" if r.case.tuned else ""} | {_pair(r.rmse_after2)} | '
+            f'| {r.case.name} ({r.case.role}) | {_pair(r.rmse_after2)} | '
             f'{_pair(r.base_after2)} | {_pair(r.rmse_after2 / r.base_after2, ".3f")} | '
             f'{_pair(r.rmse_late)} | {_pair(r.base_late)} | {_pair(r.rmse_all)} | '
             f'{_pair(r.base_all)} | {_pair(r.rmse_all / r.base_all, ".3f")} | '
             f'{_pair(r.chattering, ".0f")} | {_pair(r.ideal_chattering, ".0f")} | '
             f'{"yes" if r.within_limits else "NO"} | {_pair(r.active_share, ".2f")} | '
-            f'{r.plan_ms_mean:.1f}, {r.plan_ms_max:.1f} | {r.late} |')
+            f'{r.plan_ms_mean:.1f}, {r.plan_ms_max:.1f} | {r.late} | {r.lemma1_radius:.2f} |')
     return '\n'.join(lines)
 
 

@@ -114,7 +114,7 @@ class AnticipationConfig:
                               'k + install_delay / L (a worker has this long)', 's', lo=0.0,
                               min_open=True)
     first_plan: float = _p(0.5, 'time after a reset of the first plan request', 's', lo=0.0)
-    min_data: float = _p(0.3, 'logged data needed before a demand model is fitted', 's',
+    min_data: float = _p(0.8, 'logged data needed before a demand model is fitted', 's',
                          lo=0.0)
     memory_periods: float = _p(2.0, 'fit window, in reference periods', '', lo=0.0,
                                min_open=True)
@@ -131,8 +131,6 @@ class AnticipationConfig:
                        'fraction of the torque range', '', lo=0.0, hi=0.49)
     max_deviation: float = _p(0.25, 'a plan deviating more than this from the reference is '
                               'not used (fallback)', 'rad', lo=0.0, min_open=True)
-    hold_time: float = _p(0.3, 'how long the last credible model is kept when a new fit is '
-                          'not credible', 's', lo=0.0)
     accel_weight: float = _p(1e-8, 'plan cost weight of the squared deviation acceleration',
                              's^4', lo=0.0)
     jerk_weight: float = _p(1e-9, 'plan cost weight of the squared deviation jerk', 's^6',

@@ -73,7 +73,7 @@ class PlannerSettings:
     replan_period: float = 0.05
     install_delay: float = 0.02
     first_plan: float = 0.5
-    min_data: float = 0.3
+    min_data: float = 0.8
     memory_periods: float = 2.0
     max_memory: float = 20.0
     max_harmonics: int = 8
@@ -82,7 +82,6 @@ class PlannerSettings:
     deadband: float = 3.0
     margin: float = 0.005
     max_deviation: float = 0.25
-    hold_time: float = 0.3
     accel_weight: float = 1e-8
     jerk_weight: float = 1e-9
     terminal_weight: float = 0.0
@@ -100,7 +99,7 @@ class PlannerSettings:
             if not (math.isfinite(v) and v > 0.0):
                 raise ConfigError(f'anticipation.{name}: expected a finite value > 0, got {v}')
         non_negative = ('first_plan', 'min_data', 'max_model_error', 'deadband', 'margin',
-                        'hold_time', 'accel_weight', 'jerk_weight', 'terminal_weight',
+                        'accel_weight', 'jerk_weight', 'terminal_weight',
                         'terminal_time', 'inertia_weight')
         for name in non_negative:
             v = getattr(self, name)
@@ -212,7 +211,6 @@ class Plan:
     mode: np.ndarray             # (B, n) MODE_* codes
     model_error: np.ndarray      # (B, n) validation RMS of the model in use, N m (NaN: none)
     inertia: np.ndarray          # (B, n) M_hat_ii in use, kg m^2 (NaN: none)
-    held: np.ndarray             # (B, n) the previous model was kept (the new fit failed)
     rejected: np.ndarray         # (B, n) a plan needing more than max_deviation was dropped
     active: Tuple[Tuple[Optional[DemandModel], ...], ...]   # per member, per joint
     prior: np.ndarray            # (B, n, n) inertia prior for the next fit
@@ -271,7 +269,6 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     margin = s.margin * rng
     e0, ed0, w0 = req.e0[b], req.ed0[b], req.w0[b]
     mbar = req.mbar[b]
-    prev_active = prev.active[b] if prev is not None else (None,) * n
     ever = prev.ever_active[b].copy() if prev is not None else np.zeros(n, dtype=bool)
     prior = prev.prior[b] if prev is not None else np.diag(mbar)
     active: list = [None] * n
@@ -306,16 +303,10 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     new_prior = prior.copy()
     for i in range(n):
         model: Optional[DemandModel] = None
-        held = False
         if fresh is not None and period is not None:
             if _credible(fresh, i, mbar, rng, s, period):
                 model = fresh
                 new_prior[i] = fresh.inertia[i]
-        old = prev_active[i]
-        if model is None and old is not None and period is not None:
-            if req.t_start - old.t_end <= s.hold_time and \
-                    _credible(old, i, mbar, rng, s, period):
-                model, held = old, True
         lo_w = np.full(N, -np.inf)
         hi_w = np.full(N, np.inf)
         if model is not None and period is not None:
@@ -345,7 +336,6 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
                 mode[i] = MODE_ACTIVE
                 active[i] = model
                 ever[i] = True
-                out['held'][b, i] = held
             else:
                 model = None
         if model is None and ever[i]:
@@ -406,8 +396,7 @@ def compute_plan(req: PlanRequest) -> Plan:
     Compute the plan of a request (a pure function of the request's contents).
 
     For each member and joint: fit the demand model to the logged cells,
-    decide whether it is credible (validation error, inertia, plausibility)
-    or keep the previous credible model for up to ``hold_time``, bound the
+    decide whether it is credible (validation error, inertia, plausibility), bound the
     deviation acceleration where the model is trusted (within ``lead`` of
     logged phases), solve the QP, and drop a plan whose deviation would
     exceed ``max_deviation`` in favour of a return to the reference.
@@ -419,7 +408,7 @@ def compute_plan(req: PlanRequest) -> Plan:
     out = {'e': np.zeros((B, n, N + 1)), 'ed': np.zeros((B, n, N + 1)),
            'w': np.zeros((B, n, N)), 'tau': nan3.copy(), 'demand': nan3.copy(),
            'mode': np.zeros((B, n), dtype=int), 'model_error': np.full((B, n), np.nan),
-           'inertia': np.full((B, n), np.nan), 'held': np.zeros((B, n), dtype=bool),
+           'inertia': np.full((B, n), np.nan),
            'rejected': np.zeros((B, n), dtype=bool), 'active': [],
            'prior': np.zeros((B, n, n)), 'ever_active': np.zeros((B, n), dtype=bool)}
     iterations = 0

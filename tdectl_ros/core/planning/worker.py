@@ -129,6 +129,7 @@ class PlannerWorker:
                 if self._stopping:
                     return
                 request, self._waiting = self._waiting, None
+                assert request is not None
                 self._busy = True
             try:
                 plan = self._solve(request)
