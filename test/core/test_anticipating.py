@@ -19,6 +19,7 @@ from tdectl_ros.core.config import LAWS, param_table
 from tdectl_ros.core.controllers.base import DIAGNOSTIC_SIGNALS
 from tdectl_ros.core.planning.planner import MODE_ACTIVE, MODE_LEARNING, MODE_REACTIVE
 from tdectl_ros.core.reference import SinusoidReference
+from tdectl_ros.core.simulate import Plant
 from tdectl_ros.core.stability import check_lemma1
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'anticipating.yaml'
@@ -139,13 +140,30 @@ def test_batch_equals_single_runs():
 
 
 def test_changing_the_reference_forgets_what_was_learned():
+    # A node may swap the reference at run time: the law drops what it learned (it
+    # belongs to the old path), resizes its log for the new period, joins the new
+    # reference from the plan in force and learns again.
     cfg = load_config(CONFIG)
     ctrl = build_controller(cfg)
-    simulate(cfg, controller=ctrl, duration=3.0)
-    assert ctrl.state.log_len > 0 and ctrl.state.plan is not None
-    ctrl.reference = SinusoidReference((0.0, 0.0), (0.3, 0.3), (0.3, 0.3), (PI, PI))
-    assert ctrl.periods == (2.0,)
-    assert ctrl.state.log_len == 0 and ctrl.state.forget
+    plant = Plant(build_model(cfg), cfg.torque_limits, build_disturbance(cfg),
+                  cfg.control_period)
+    L = cfg.control_period
+    q, qd = np.array([0.55, 0.55]), np.zeros(2)
+    ctrl.reset(0.0, q)
+    applied = np.zeros(2)
+    for k in range(6000):
+        if k == 3000:
+            assert ctrl.state.log_len > 0 and ctrl.state.plan is not None
+            ctrl.reference = SinusoidReference((0.0, 0.0), (0.3, 0.4), (0.3, 0.4),
+                                               (PI / 2, PI / 2))
+            assert ctrl.periods == (4.0,)
+            assert ctrl.state.log_len == 0 and ctrl.state.forget
+            assert ctrl.state.log_t.size == ctrl._capacity > 3000 * L / 0.01
+        res = ctrl.step(k * L, q, None, applied)
+        q, qd = plant.step(k * L, q, qd, res.u)
+        applied = res.u
+    assert ctrl.state.log_len > 100 and not ctrl.state.forget
+    assert np.all(np.isfinite(q)) and ctrl.stats.late == 0
     ctrl.reference = SinusoidReference((0.0, 0.0), (0.3, 0.3), (0.0, 0.0), (1.0, math.e))
     assert ctrl.periods == (None,)
 

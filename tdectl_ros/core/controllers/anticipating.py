@@ -24,67 +24,101 @@ itself.  No ``M(q)``, ``C``, ``G``, disturbance model or optimal trajectory.
    to cells of ``Delta`` seconds (``anticipation.grid``).
 
 2. *Demand model* (:mod:`~tdectl_ros.core.planning.demand`).  Per joint, a
-   linear regression of the applied torque on the accelerations of all joints
-   and a Fourier series in time with the reference period ``P``::
+   linear least-squares regression of the applied torque on the accelerations
+   of all joints and a Fourier series in time with the reference period ``P``
+   (``w = 2 pi / P``)::
 
-       u_i = sum_j M_ij a_j + c_i0 + sum_{k<=N_i} (c_ik cos k w t + s_ik sin k w t),   w = 2 pi / P
+       u_i = sum_j M_ij a_j + c_i0 + sum_{k=1..N_i} (c_ik cos(k w t) + s_ik sin(k w t))
 
-   over the last ``memory_periods`` periods.  ``M`` is the effective inertia
-   (identified from the start-up transient, saturation episodes and changes
-   of plan; pulled weakly towards its previous value where the data do not
-   excite it).  The torque needed to follow the reference, the *demand*, is
-   ``D_i(t) = sum_j M_ij yd_ddot_j + c_i0 + sum_k (...)``.  ``N_i`` is chosen
-   by forward validation (fit on data older than ``lead``, predict the last
-   ``lead`` seconds); the RMS of that prediction, ``sigma_i`` (N m), is the
-   model's credibility.
+   over the last ``memory_periods`` periods of cells.  ``M`` is an effective
+   inertia (identified from whatever in the accelerations is not periodic:
+   the start-up transient, saturation episodes, changes of plan; pulled
+   weakly towards its previous estimate where the data do not excite it).
+   The Fourier series carries everything else that repeats with the
+   reference: gravity, Coriolis and friction along the path, and disturbances
+   whose periods divide ``P``.  The torque that following ``yd`` needs, the
+   *demand*, is then::
+
+       D_i(t) = sum_j M_ij yd_ddot_j(t) + c_i0 + sum_k (c_ik cos(k w t) + s_ik sin(k w t))
+
+   ``N_i`` (0 .. ``max_harmonics``) is chosen by forward validation: fit on
+   the cells older than ``lead`` seconds, predict the torque of the last
+   ``lead`` seconds from their accelerations, keep the ``N`` with the smallest
+   RMS error ``sigma_i`` (N m).  The model of joint ``i`` is *credible* when
+   at least ``min_data`` seconds are logged, ``sigma_i <= max_model_error``
+   times the joint's torque range, ``M_ii >= Mbar_i / 2`` and the predicted
+   demand stays within one torque range of the limits.
 
 3. *Plan* (:mod:`~tdectl_ros.core.planning.planner`).  A deviation
-   ``e = r - yd`` with piecewise-constant acceleration ``w`` on the grid over
-   ``horizon`` seconds, starting from the current plan's state (so plans join
-   continuously), minimising ``sum e^2`` plus small acceleration, jerk and
-   terminal terms, subject, in every cell where the model is trusted, to::
+   ``e = r - yd`` per joint with piecewise-constant acceleration ``w_j`` on
+   cells of ``Delta`` over ``horizon`` seconds, starting from the deviation,
+   velocity and acceleration of the plan in force (plans join continuously)
+   and minimising::
 
-       effort_min + m <= D_i(t) + M_ii w <= effort_max - m     (m: margin)
+       Delta sum_j e_j^2 + rho_a Delta sum_j w_j^2 + rho_j / Delta sum_j (w_j - w_{j-1})^2
 
-   with ``D_i`` shrunk by ``deadband * sigma_i`` towards feasibility (the
-   plan only acts on violations the model is sure of; the tracker handles
-   the rest as it would without a plan).  A cell is trusted when a logged
-   time with the same phase lies within ``lead`` seconds, so in the first
-   period the plan only acts where the extrapolation has been validated.
-   This is a bound-constrained strictly convex QP per joint, solved exactly
-   (:mod:`~tdectl_ros.core.planning.boxqp`).
+   (``accel_weight``, ``jerk_weight``; the end is free), subject, in every
+   cell where the model of a credible joint is trusted, to::
 
-4. *Tracking.*  The TDE law tracks ``r``, ``r_dot``, ``r_ddot``.  Because its
-   torque is ``u(t - L)`` plus a correction, errors of the learned demand are
-   corrected like any disturbance; and because the model is refitted on data
-   gathered while following earlier plans, an error ``M - M_hat`` in the
-   inertia is corrected over the periods (the iteration contracts for
-   ``M_hat > M / 2``; the start-up data usually put ``M_hat`` near ``M``).
+       effort_min + m - (D_min - b) <= M_ii w_j <= effort_max - m - (D_max - b)
+
+   where ``D_min``, ``D_max`` bound the demand over the cell (sampled
+   ``sub_samples`` times), ``m`` is ``margin`` times the torque range and
+   ``b = deadband * sigma_i``: the plan acts only on limit violations the
+   model is sure of, and leaves the smaller ones to the tracker, which
+   handles them as it would without a plan.  A cell is *trusted* when some
+   logged time with the same phase (modulo ``P``) lies within ``lead``
+   seconds of it; in the first period this restricts the plan to where the
+   extrapolation of the Fourier series has been validated, afterwards every
+   cell is trusted.  Each joint is one bound-constrained strictly convex QP
+   (:mod:`~tdectl_ros.core.planning.boxqp`, solved exactly).  A joint without
+   a credible model gets no bounds: its plan returns smoothly to ``yd`` (and
+   is exactly zero once there).
+
+4. *Tracking.*  The TDE law tracks ``r``, ``r_dot``, ``r_ddot``.  Its torque
+   is ``u(t - L)`` plus a correction, so an error of the learned demand acts
+   like a disturbance it corrects.  The model is refitted on data logged
+   while following earlier plans, which corrects an inertia error: with a
+   demand reconstructed as ``u + M_hat (yd_ddot - a)`` the plan's torque
+   error after a period is ``(M - M_hat) w``; at the fixed point of this
+   iteration ``M w = effort_max - m - D``, whatever ``M_hat``, and the
+   iteration contracts for ``M_hat > M / 2`` (with ``M_hat = Mbar``, the
+   TDE's deliberately small inertia, it diverges: ablation
+   ``learn_inertia: false``).
 
 Timing.  A plan is requested every ``replan_period`` from ``first_plan``
-after a reset, with an immutable snapshot (:class:`PlanRequest`), computed
-by the pure function :func:`compute_plan`, and installed exactly
-``install_delay`` later (at a defined step).  Offline the plan is computed
-inline; in a node a :class:`~tdectl_ros.core.planning.worker.PlannerWorker`
-computes it in a thread and offers it back; a plan that is not there at its
-install step is counted as late and dropped (the last plan stays in force).
-The numbers are identical either way when the worker is on time.
+after a reset with an immutable snapshot (:class:`PlanRequest`: the logged
+cells, the state of the plan in force at the install time, the previous
+plan), computed by the pure function :func:`compute_plan`, and installed
+exactly ``install_delay`` later, at a defined step.  Offline the plan is
+computed inline (``inline_planning``); in a node a
+:class:`~tdectl_ros.core.planning.worker.PlannerWorker` computes it in a
+thread and offers it back (:meth:`AnticipatingTDE.offer_plan`, one reference
+assignment); a plan that has not arrived at its install step is counted as
+late and dropped, and the plan in force stays.  When the worker is on time
+the numbers are identical to the inline ones.
 
-Assumptions and when the law falls back to the reactive tracker.
+Assumptions, and when the law falls back to the reactive tracker:
 
-* The reference has a period (:attr:`Reference.period`); otherwise the law
-  *is* the tracker (mode ``reactive``: bitwise the same torques).
-* The lumped term repeats with ``P`` (plant dynamics along the path, and
-  disturbances whose periods divide ``P``).  If not, the validation error
-  stays large and the law does not anticipate (``learning``, or
-  ``fallback`` once a model had been credible); a plan in progress returns
-  smoothly to ``yd``.
-* The demand along ``r`` is the demand along ``yd`` plus ``M w``: valid for
-  small deviations.  A plan that would need ``|e| > max_deviation`` is not
-  used (``fallback``).
-* First period: the Fourier series is extrapolated; the law acts only where
-  the forward validation says the extrapolation is within
-  ``max_model_error`` of the torque range.
+* The reference has a period (:attr:`Reference.period`: sinusoids with
+  commensurate frequencies).  Otherwise the law *is* the tracker (mode
+  ``reactive``: the same torques, bit for bit).
+* The lumped term repeats with ``P``: the plant along the path, and
+  disturbances whose periods divide ``P``.  If it does not, the validation
+  error stays large, the model is not credible and the law does not
+  anticipate (mode ``learning``, or ``fallback`` once a model had been
+  credible); a plan in progress returns smoothly to ``yd``.  In the first
+  period this cannot be told yet: early plans rest on the extrapolation
+  having been validated over the last ``lead`` seconds.
+* The demand along ``r`` is the demand along ``yd`` plus ``M_ii w``: valid
+  for small deviations (gravity and coupling change with ``e``).  A plan
+  that would need ``|e| > max_deviation`` is not used (``fallback``).
+* Joints are planned independently: the plan of joint ``i`` trades only its
+  own error (the optimal-control bound also moves the other joints to help
+  a saturated one; this law does not, so that it never degrades a joint
+  that does not saturate).
+* Lemma 1 must hold for the tracker (``tdectl check-gains``), as for the
+  proposed law.
 
 Diagnostics (per joint): ``plan_offset`` (``r - yd``), ``tau_plan`` (torque
 the plan expects), ``demand_hat`` (learned demand along ``yd``),
@@ -221,13 +255,22 @@ class AnticipatingTDE(Controller):
         self._constants = PlannerConstants(s)
 
     def set_params(self, params: Any) -> None:
-        """Swap in new parameters (tracker gains and planner settings), keeping the state."""
+        """
+        Swap in new parameters, keeping the state.
+
+        New tracker gains take effect at the next step.  New planner settings
+        take effect at the next request; the plan in force stays, but the
+        logged data are dropped (their cells may no longer fit the settings).
+        """
         if not isinstance(params, AnticipatingParams):
             raise ConfigError(f'expected AnticipatingParams, got {type(params).__name__}')
         self.tracker.set_params(params.tracker)
+        changed = params.planner != self.params.planner
         self._check_params(params)
         self.params = params
         self._set_periods()
+        if changed:
+            self._forget()
 
     # ----------------------------------------------------------- reference
     @property  # type: ignore[override]
@@ -245,12 +288,9 @@ class AnticipatingTDE(Controller):
         if self.batch is None:
             self._references = () if value is None else (value,)
         self._set_periods()
-        if self.state is not None:
-            # What was learned belongs to the old reference: forget it; the
-            # plan in force returns to the new reference at the next request.
-            self.state.log_len = 0
-            self.state.acc_n = 0
-            self.state.forget = True
+        # What was learned belongs to the old reference; the plan in force
+        # returns to the new reference from the next request on.
+        self._forget()
 
     def _set_periods(self) -> None:
         self._periods = tuple(r.period for r in self._references)
@@ -258,6 +298,23 @@ class AnticipatingTDE(Controller):
         s = self.params.planner
         window = min(s.memory_periods * max(known), s.max_memory) if known else 0.0
         self._capacity = int(math.ceil(window / s.grid)) + 2 if known else 0
+
+    def _forget(self) -> None:
+        """Drop the logged data and the models (not the plan in force)."""
+        st = self.state
+        if st is None:
+            return
+        B = 1 if self.batch is None else self.batch
+        cap = self._capacity
+        st.log_t = np.zeros(cap)
+        st.log_u = np.zeros((cap, B, self.n_joints))
+        st.log_a = np.zeros((cap, B, self.n_joints))
+        st.log_len = st.log_head = 0
+        st.acc_n = 0
+        st.acc_t = 0.0
+        st.acc_u = np.zeros_like(st.acc_u)
+        st.acc_a = np.zeros_like(st.acc_a)
+        st.forget = True
 
     @property
     def periods(self) -> Tuple[Optional[float], ...]:
@@ -364,7 +421,7 @@ class AnticipatingTDE(Controller):
             st.stats.late += 1
 
     def _plan_at(self, t: float):
-        """Return ``(e, ed, w, cell)`` of the plan in force at ``t`` (cell -1: none)."""
+        """Return ``(e, ed, w, cell)`` of the plan in force at ``t``, or None outside it."""
         plan = self.state.plan
         if plan is None:
             return None
