@@ -137,7 +137,7 @@ import numpy as np
 from .base import Controller, StepResult
 from .proposed import BacksteppingParams, BacksteppingTDE
 from ..errors import ConfigError
-from ..planning.planner import (compute_plan, evaluate_plan, MODE_LEARNING, MODE_REACTIVE, Plan,
+from ..planning.planner import (compute_plan, MODE_LEARNING, MODE_REACTIVE, Plan,
                                 PlannerConstants, PlannerSettings, PlanRequest)
 from ..reference import Reference
 from ..saturation import TorqueLimits
@@ -253,6 +253,12 @@ class AnticipatingTDE(Controller):
                               f'({L} s), got {s.grid} s')
         self._first_step = int(math.ceil(s.first_plan / L - 1e-9))
         self._constants = PlannerConstants(s)
+        B = 1 if self.batch is None else self.batch
+        self._zeros_bn = np.zeros((B, self.n_joints))
+        self._mbar_bn = np.broadcast_to(np.asarray(params.tracker.mbar, dtype=float),
+                                        (B, self.n_joints)).copy()
+        for arr in (self._zeros_bn, self._mbar_bn):
+            arr.flags.writeable = False
 
     def set_params(self, params: Any) -> None:
         """
@@ -436,34 +442,37 @@ class AnticipatingTDE(Controller):
             return e[0], ed[0], w[0], j
         return e, ed, w, j
 
+    def _log_copy(self, arr: np.ndarray) -> np.ndarray:
+        """Return the logged cells of ``arr`` in time order (a read-only copy)."""
+        st = self.state
+        start = st.log_head - st.log_len
+        if start >= 0:
+            out = arr[start:st.log_head].copy()
+        else:
+            out = np.concatenate([arr[start:], arr[:st.log_head]])
+        out.flags.writeable = False
+        return out
+
     def _request(self, t: float) -> None:
         st = self.state
-        L = self.period
-        s = self.params.planner
         install = st.k + self._install_steps
-        t_start = t + self._install_steps * L
-        B = 1 if self.batch is None else self.batch
-        n = self.n_joints
+        t_start = t + self._install_steps * self.period
         plan = st.plan
-        if plan is None:
-            e0 = ed0 = w0 = np.zeros((B, n))
+        at = self._plan_at(t_start) if plan is not None else None
+        if at is None:
+            e0 = ed0 = w0 = self._zeros_bn
         else:
-            e3, ed3, w3 = evaluate_plan(plan, np.array([t_start]))
-            e0, ed0, w0 = e3[..., 0], ed3[..., 0], w3[..., 0]
-        cap = self._capacity
-        idx = (st.log_head - st.log_len + np.arange(st.log_len)) % cap if cap else \
-            np.zeros(0, dtype=int)
-        arrays = {'e0': e0.copy(), 'ed0': ed0.copy(), 'w0': w0.copy(), 'cell_t': st.log_t[idx],
-                  'cell_u': st.log_u[idx], 'cell_acc': st.log_a[idx]}
-        for arr in arrays.values():
-            arr.flags.writeable = False
-        mbar = np.broadcast_to(np.asarray(self.params.tracker.mbar, dtype=float), (B, n)).copy()
-        mbar.flags.writeable = False
+            e0, ed0, w0 = (a.reshape(self._zeros_bn.shape).copy() for a in at[:3])
+            for arr in (e0, ed0, w0):
+                arr.flags.writeable = False
         req = PlanRequest(
             request_id=self._next_request_id, step=st.k, install_step=install, t_start=t_start,
-            references=self._references, periods=self._periods, mbar=mbar,
-            lower=self.limits.lower_array, upper=self.limits.upper_array, settings=s,
-            constants=self._constants, previous=None if st.forget else plan, **arrays)
+            e0=e0, ed0=ed0, w0=w0, cell_t=self._log_copy(st.log_t),
+            cell_u=self._log_copy(st.log_u), cell_acc=self._log_copy(st.log_a),
+            references=self._references, periods=self._periods, mbar=self._mbar_bn,
+            lower=self.limits.lower_array, upper=self.limits.upper_array,
+            settings=self.params.planner, constants=self._constants,
+            previous=None if st.forget else plan)
         self._next_request_id += 1
         st.pending = (req.request_id, install)
         st.stats.requests += 1
