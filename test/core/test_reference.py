@@ -75,3 +75,29 @@ def test_experiment_disturbance_and_scale():
 def test_invalid_sinusoid(args, match):
     with pytest.raises(ConfigError, match=match):
         SinusoidReference(*args)
+
+
+@pytest.mark.parametrize('omega, amp, expected', [
+    ((math.pi, math.pi), (0.4, 0.6), 2.0),                  # the paper's trajectory
+    ((math.pi, 2.0 * math.pi), (0.4, 0.6), 2.0),            # 2:1 -> the slower one's period
+    ((2.0 * math.pi, 3.0 * math.pi), (0.4, 0.6), 2.0),      # 2:3 -> 2 pi q / w_min, q = 2
+    ((math.pi, 5.0 * math.pi / 7.0), (0.4, 0.6), 14.0),     # 7:5 -> 2 pi 5 / (5 pi / 7)
+    ((math.pi, math.sqrt(2.0) * math.pi), (0.4, 0.6), None),  # incommensurate
+    ((math.pi, 0.0), (0.4, 0.6), 2.0),                      # a constant joint does not count
+    ((math.pi, 3.0), (0.4, 0.0), 2.0),                      # nor one with zero amplitude
+    ((0.0, 0.0), (0.4, 0.6), None),                         # all constant: no period
+])
+def test_sinusoid_period(omega, amp, expected):
+    ref = SinusoidReference((0.1, 0.2), amp, amp, omega)
+    if expected is None:
+        assert ref.period is None
+        return
+    assert ref.period == pytest.approx(expected, rel=1e-12)
+    t = np.linspace(0.0, 3.0, 31)
+    for a, b in zip(ref.evaluate(t), ref.evaluate(t + ref.period)):
+        np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_constant_and_step_references_have_no_period():
+    assert ConstantReference((0.1, 0.2)).period is None
+    assert StepReference((0.0, 0.0), (1.0, 1.0), 1.0).period is None
