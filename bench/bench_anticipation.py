@@ -110,6 +110,16 @@ def main(argv=None):
           f'p95 {np.percentile(pl, 95):.2f} ms, max {pl.max():.2f} ms '
           f'(install delay {cfg.anticipation.install_delay * 1e3:.0f} ms, one request every '
           f'{cfg.anticipation.replan_period * 1e3:.0f} ms)')
+    print('at 1 kHz wall time (each step starts at k L; median / p99 / max, us):')
+    t_pp, _ = replay_steps(build_controller(cfg.with_params({'law': 'proposed'})), cfg, q, u,
+                           paced=True)
+    pp = _percentiles(t_pp)
+    print(f'  proposed                                       {pp[0]:7.1f} {pp[1]:7.1f} '
+          f'{pp[2]:8.1f}')
+    t_ap, _ = replay_steps(build_controller(cfg), cfg, q, u, paced=True)
+    ap = _percentiles(t_ap)
+    print(f'  anticipating, plans computed between steps     {ap[0]:7.1f} {ap[1]:7.1f} '
+          f'{ap[2]:8.1f}')
     old = sys.getswitchinterval()
     for interval in (old, 2e-4):
         sys.setswitchinterval(interval)
@@ -118,9 +128,8 @@ def main(argv=None):
             with PlannerWorker(ctrl.offer_plan) as worker:
                 t_w, _ = replay_steps(ctrl, cfg, q, u, worker=worker, paced=True)
             w = _percentiles(t_w)
-            print(f'  anticipating at 1 kHz wall time, planner thread, switch interval '
-                  f'{interval * 1e3:.1f} ms: {w[0]:7.1f} {w[1]:7.1f} {w[2]:8.1f} us '
-                  f'(median / p99 / max); plans late {ctrl.stats.late} of '
+            print(f'  anticipating, planner thread, switch {interval * 1e3:.1f} ms  '
+                  f'{w[0]:7.1f} {w[1]:7.1f} {w[2]:8.1f}   plans late {ctrl.stats.late} of '
                   f'{ctrl.stats.requests}')
         finally:
             sys.setswitchinterval(old)
