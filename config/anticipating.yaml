@@ -40,12 +40,20 @@
       first_plan: 0.5
       min_data: 0.8
       memory_periods: 2.0
+      max_memory: 20.0
       max_harmonics: 8
       lead: 0.3
       max_model_error: 0.03
       deadband: 3.0
       margin: 0.005
       max_deviation: 0.25
+      accel_weight: 1.0e-8
+      jerk_weight: 1.0e-9
+      terminal_weight: 0.0
+      terminal_time: 0.3
+      inertia_weight: 1.0e-3
+      extrapolate: true
+      learn_inertia: true
     reference:
       type: sinusoid
       offset: [0.0, 0.0]

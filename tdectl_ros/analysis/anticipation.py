@@ -31,11 +31,12 @@ import numpy as np
 from ..core import load_config
 from ..core.build import build_controller, build_disturbance, build_model, build_reference
 from ..core.config import Config
-from ..core.simulate import SimResult, simulate
+from ..core.simulate import SimResult, simulate, simulate_batch
 from ..core.stability import check_lemma1
 
 __all__ = ['Case', 'CASES', 'ABLATIONS', 'CaseResult', 'evaluate_case', 'clipped_ideal_torque',
-           'window_rmse', 'format_results', 'main']
+           'window_rmse', 'format_results', 'MonteCarloResult', 'monte_carlo',
+           'format_monte_carlo', 'main']
 
 PI = math.pi
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'anticipating.yaml'
@@ -206,6 +207,107 @@ def evaluate_case(case: Case, *, base: Optional[Config] = None,
         1e3 * stats.seconds_max, stats.installed, stats.late, seconds, radius)
 
 
+@dataclass(frozen=True)
+class MonteCarloResult:
+    """
+    Per-draw numbers of :func:`monte_carlo` (arrays over the draws).
+
+    ``rmse_*`` are ``(D, n)``: ``anticipating`` (``law``) and ``proposed``
+    (``base``) over ``t >= 2 s`` (``after2``) and the whole run (``all``).
+    """
+
+    configs: List[Config]
+    law_after2: np.ndarray
+    base_after2: np.ndarray
+    law_all: np.ndarray
+    base_all: np.ndarray
+    lemma1_radius: np.ndarray      # (D,) max spectral radius of I - M^-1 Mbar along yd
+    periodic: np.ndarray           # (D,) the disturbance's periods divide the reference's
+    seconds: float
+
+
+def _draws(n_draws: int, seed: int, base: Config) -> List[Config]:
+    """
+    Draw ``n_draws`` variations of ``base``.
+
+    Masses and lengths x U(0.8, 1.2) each, disturbance scale U(0, 1.5), reference
+    amplitude x U(0.8, 1.2); the reference frequency is pi rad/s (the disturbance's
+    periods divide its period) for half of the draws and pi x U(0.8, 1.2) for the
+    others; upper limits 14, 15 or 16 N m (lower -16).
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_draws):
+        a = rng.uniform(0.8, 1.2)
+        w = PI if rng.random() < 0.5 else PI * rng.uniform(0.8, 1.2)
+        hi = float(rng.choice([14.0, 15.0, 16.0]))
+        out.append(base.with_params({
+            'plant.masses': [2.0 * rng.uniform(0.8, 1.2), 0.85 * rng.uniform(0.8, 1.2)],
+            'plant.lengths': [0.38 * rng.uniform(0.8, 1.2), 0.31 * rng.uniform(0.8, 1.2)],
+            'disturbance.scale': float(rng.uniform(0.0, 1.5)),
+            'reference.sin_amplitude': [0.4 * a, 0.6 * a],
+            'reference.cos_amplitude': [0.4 * a, 0.6 * a],
+            'reference.omega': [float(w), float(w)],
+            'limits.effort_max': [hi, hi]}))
+    return out
+
+
+def monte_carlo(n_draws: int = 200, seed: int = 0, *, duration: Optional[float] = None,
+                base: Optional[Config] = None) -> MonteCarloResult:
+    """
+    Run both laws on ``n_draws`` random variations of the paper case (batch simulator).
+
+    The draws (:func:`_draws`) are grouped by their limits, which a batch must
+    share; everything else varies within a batch.
+    """
+    cfg0 = load_config(CONFIG) if base is None else base
+    configs = _draws(n_draws, seed, cfg0)
+    start = time.perf_counter()
+    D, n = len(configs), cfg0.n_joints
+    arrays = {k: np.full((D, n), np.nan) for k in ('la', 'ba', 'll', 'bl')}
+    groups: Dict[tuple, List[int]] = {}
+    for i, c in enumerate(configs):
+        groups.setdefault(c.limits.effort_max, []).append(i)
+    for idx in groups.values():
+        members = [configs[i] for i in idx]
+        law = simulate_batch(members, duration=duration)
+        ref = simulate_batch([c.with_params({'law': 'proposed'}) for c in members],
+                             duration=duration)
+        for res, a_key, l_key in ((law, 'la', 'll'), (ref, 'ba', 'bl')):
+            e = res.error
+            after2 = res.t >= 2.0 - 1e-9
+            arrays[a_key][idx] = np.sqrt(np.mean(e[after2] ** 2, axis=0))
+            arrays[l_key][idx] = np.sqrt(np.mean(e ** 2, axis=0))
+    radius = np.array([
+        check_lemma1(build_model(c), c.gains.mbar,
+                     build_reference(c).evaluate(np.arange(0.0, 4.0, 2e-3))[0]).max_spectral_radius
+        for c in configs])
+    periodic = np.array([c.reference.omega[0] == PI for c in configs])
+    return MonteCarloResult(configs, arrays['la'], arrays['ba'], arrays['ll'], arrays['bl'],
+                            radius, periodic, time.perf_counter() - start)
+
+
+def format_monte_carlo(mc: MonteCarloResult) -> str:
+    """Return the RMSE ratios to ``proposed`` by group of draws, as a markdown table."""
+    lines = ['| draws | n | window | joint 1 ratio: p10, median, p90, max | joint 2 ratio: '
+             'median, max | draws > 1.05 on a joint |', '|---|---|---|---|---|---|']
+    ok = mc.lemma1_radius < 1.0
+    groups = (('all', np.ones_like(ok)), ('Lemma 1 holds, disturbance periodic', ok & mc.periodic),
+              ('Lemma 1 holds, disturbance not periodic', ok & ~mc.periodic),
+              ('Lemma 1 violated', ~ok))
+    for label, sel in groups:
+        if not sel.any():
+            continue
+        for window, law, base in (('t >= 2 s', mc.law_after2, mc.base_after2),
+                                  ('whole run', mc.law_all, mc.base_all)):
+            r = law[sel] / base[sel]
+            q = np.percentile(r[:, 0], [10, 50, 90])
+            lines.append(f'| {label} | {int(sel.sum())} | {window} | {q[0]:.3f}, {q[1]:.3f}, '
+                         f'{q[2]:.3f}, {r[:, 0].max():.3f} | {np.median(r[:, 1]):.3f}, '
+                         f'{r[:, 1].max():.3f} | {int((r.max(axis=1) > 1.05).sum())} |')
+    return '\n'.join(lines)
+
+
 def _pair(a: np.ndarray, fmt: str = '.4f') -> str:
     return ', '.join(format(float(v), fmt) for v in a)
 
@@ -236,7 +338,15 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--duration', type=float, help='simulated time, s (default: 10)')
     parser.add_argument('--ablation', action='store_true',
                         help='run the ablation of the law on the paper case instead')
+    parser.add_argument('--monte-carlo', type=int, metavar='N',
+                        help='run N random draws on the batch simulator instead')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the draws (default 0)')
     args = parser.parse_args(argv)
+    if args.monte_carlo:
+        mc = monte_carlo(args.monte_carlo, args.seed, duration=args.duration)
+        print(format_monte_carlo(mc))
+        print(f'({len(mc.configs)} draws, seed {args.seed}, {mc.seconds:.0f} s)')
+        return 0
     pool = ABLATIONS if args.ablation else CASES
     names = {c.name for c in pool}
     chosen = [c for c in pool if not args.cases or c.name in args.cases]

@@ -38,3 +38,17 @@ def test_format_results_marks_limit_violations():
     r = evaluate_case(BY_NAME['step'], duration=2.0)
     assert '| yes |' in format_results([r])
     assert '| NO |' in format_results([r.__class__(**{**r.__dict__, 'within_limits': False})])
+
+
+def test_monte_carlo_runs_both_laws_on_every_draw():
+    from tdectl_ros.analysis.anticipation import format_monte_carlo, monte_carlo
+    mc = monte_carlo(4, seed=3, duration=2.5)
+    assert len(mc.configs) == 4 and mc.law_after2.shape == (4, 2)
+    for arr in (mc.law_after2, mc.base_after2, mc.law_all, mc.base_all):
+        assert np.all(np.isfinite(arr)) and np.all(arr > 0.0)
+    # Draws differ (the seed is used) and the same seed gives the same draws.
+    assert len({c.plant.masses for c in mc.configs}) == 4
+    again = monte_carlo(4, seed=3, duration=2.5)
+    np.testing.assert_array_equal(again.law_all, mc.law_all)
+    table = format_monte_carlo(mc)
+    assert table.count('| all | 4 |') == 2
