@@ -46,5 +46,5 @@ class Loop:
 
     @property
     def torques(self):
-        """Applied torques so far, ``(K, n)``."""
+        """Return the applied torques so far, ``(K, n)``."""
         return np.array([r.u for r in self.results])
