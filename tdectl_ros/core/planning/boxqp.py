@@ -19,6 +19,13 @@ method (Nocedal and Wright, *Numerical Optimization*, 2nd ed., Alg. 16.3,
 specialised to bounds) continues from the clipped iterate and terminates in
 finitely many steps.  Both end on a point satisfying the KKT conditions to
 rounding; :func:`kkt_residual` measures that.
+
+Why not a general solver (OSQP, a ``qpsolvers`` back end): the plans need
+exact bound satisfaction (the planned torque must stay within the limits
+minus the margin, not within an ADMM tolerance), bit-identical results for
+the same request in any thread, and no optional dependency for a law that
+ships by default; with bounds as the only constraints an active-set method
+gives all three in ~150 lines, tested against exhaustive enumeration.
 """
 
 from dataclasses import dataclass
