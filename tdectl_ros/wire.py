@@ -106,6 +106,13 @@ STATE_SIGNALS: Tuple[str, ...] = (
     'acc_est',    # rad/s^2, delayed acceleration estimate
     'effort_min',  # N m, lower torque limit (constant; makes a bag self-describing)
     'effort_max',  # N m, upper torque limit
+    # law 'anticipating' (NaN for the others): what it planned and what it learned
+    'plan_offset',        # rad, planned reference minus yd
+    'tau_plan',           # N m, torque the plan expects
+    'demand_hat',         # N m, learned torque demand along yd
+    'inertia_hat',        # kg m^2, learned effective inertia
+    'model_error',        # N m, forward-validation RMS error of the demand model
+    'anticipation_mode',  # 0 reactive, 1 learning, 2 active, 3 fallback
 )
 
 _STAMP = 'stamp_ns='

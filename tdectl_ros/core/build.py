@@ -5,6 +5,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .config import Config
+from .controllers.anticipating import AnticipatingParams
 from .controllers.base import Controller
 from .errors import ConfigError
 from .laws import get_law
@@ -61,6 +62,11 @@ def build_disturbance(cfg: Config) -> Disturbance:
 def _stack_params(params: Sequence):
     """Stack parameter dataclasses of one law into ``(B, n)`` / ``(B, 1)`` arrays."""
     first = params[0]
+    if isinstance(first, AnticipatingParams):
+        planners = {p.planner for p in params}
+        if len(planners) != 1:
+            raise ConfigError('anticipation: a batch must share the planner settings')
+        return AnticipatingParams(_stack_params([p.tracker for p in params]), first.planner)
     out = {}
     for name, value in vars(first).items():
         if isinstance(value, np.ndarray):
@@ -101,6 +107,10 @@ def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
     kwargs = {}
     if spec.needs_model(cfg):
         kwargs['model'] = build_model(cfg) if model is None else model
+    if spec.member_references and batch is not None:
+        # a law that looks ahead along the reference needs each member's own
+        kwargs['member_references'] = [build_reference(c) for c in batch]
+        ref = None
     ctrl = spec.controller(params, ref, limits, cfg.control_period, batch=b, **kwargs)
     ctrl.name = spec.name
     return ctrl

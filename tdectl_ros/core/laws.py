@@ -11,16 +11,18 @@ Adding a law: write its ``Controller`` subclass and parameter dataclass, then
 add a :class:`LawSpec` to :data:`_ENTRIES` below.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from types import MappingProxyType
 from typing import Any, Callable, Mapping, Tuple, Type, TYPE_CHECKING
 
+from .controllers.anticipating import AnticipatingParams, AnticipatingTDE
 from .controllers.base import Controller
 from .controllers.baselines import (ClassicTDC, ModelBackstepping, ModelBacksteppingParams,
                                     PDController, PDParams, TDCParams)
 from .controllers.proposed import BacksteppingParams, BacksteppingTDE
 from .errors import ConfigError
 from .modes import AuxSystem, Compensation
+from .planning.planner import PlannerSettings
 
 if TYPE_CHECKING:  # pragma: no cover
     from .config import Config
@@ -50,6 +52,9 @@ class LawSpec:
         Short label used in reports (e.g. the reference number in the paper).
     backstepping : bool
         A member of the TDE backstepping family (takes ``options.integration``).
+    member_references : bool
+        In a batch the controller takes each member's reference
+        (``member_references=``): the law looks ahead along it.
 
     """
 
@@ -60,6 +65,7 @@ class LawSpec:
     needs_model: Callable[['Config'], bool]
     label: str
     backstepping: bool = False
+    member_references: bool = False
 
 
 def _backstepping(cfg: 'Config') -> BacksteppingParams:
@@ -102,6 +108,16 @@ def _model_backstepping(cfg: 'Config') -> ModelBacksteppingParams:
                                    velocity_source=o.velocity_source)
 
 
+def _planner(cfg: 'Config') -> PlannerSettings:
+    a = cfg.anticipation
+    return PlannerSettings(**{f.name: getattr(a, f.name) for f in fields(a)})
+
+
+def _anticipating(cfg: 'Config') -> AnticipatingParams:
+    """Build the proposed law as tracker, plus the planner of a feasible reference."""
+    return AnticipatingParams(_backstepping(cfg), _planner(cfg))
+
+
 def _never(cfg: 'Config') -> bool:
     return False
 
@@ -130,6 +146,9 @@ _ENTRIES: Tuple[LawSpec, ...] = (
             ClassicTDC, _tdc, _never, 'TDC'),
     LawSpec('pd', 'joint PD (+ model gravity compensation)', PDController, _pd,
             _pd_needs_model, 'PD'),
+    LawSpec('anticipating', 'the proposed law tracking a feasible reference planned ahead of '
+            'the torque limits from its own data (model-free)', AnticipatingTDE, _anticipating,
+            _never, 'anticipating', backstepping=True, member_references=True),
 )
 
 #: Every law by name, in the order of the parameter table's choices.

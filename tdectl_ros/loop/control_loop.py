@@ -276,10 +276,20 @@ class ControlLoop:
         The validated configuration (law, limits, loop and safety settings).
     controller : Controller, optional
         The law; by default built from ``config``.
+    planner_thread : bool
+        For a law that plans (``anticipating``): compute its plans in a
+        :class:`~tdectl_ros.core.planning.worker.PlannerWorker` thread instead of
+        inside the step (a real-time node).  Off (the default) the law plans
+        inline at the same defined steps, which is what lock-step and the
+        offline simulation do; with a thread that finishes within the law's
+        ``anticipation.install_delay`` the numbers are the same.
+    planner_solve : callable, optional
+        The worker's planning function (tests inject a slow one).
 
     """
 
-    def __init__(self, config: Config, controller: Optional[Controller] = None):
+    def __init__(self, config: Config, controller: Optional[Controller] = None, *,
+                 planner_thread: bool = False, planner_solve: Any = None):
         self.config = config
         self.settings = LoopSettings.from_config(config)
         self.controller = build_controller(config) if controller is None else controller
@@ -292,6 +302,19 @@ class ControlLoop:
         self._pending: Optional[Config] = None
         self._ramp: Optional[_Ramp] = None
         self._status_prev: Optional[Tuple[int, int]] = None
+        self.planner: Any = None
+        if planner_thread and hasattr(self.controller, 'take_plan_request'):
+            from ..core.planning.worker import PlannerWorker
+            kwargs = {} if planner_solve is None else {'solve': planner_solve}
+            setattr(self.controller, 'inline_planning', False)
+            self.planner = PlannerWorker(getattr(self.controller, 'offer_plan'), **kwargs)
+            self.planner.start()
+
+    def close(self) -> None:
+        """Stop the planner thread, if any (the loop steps no more afterwards)."""
+        if self.planner is not None:
+            self.planner.stop(timeout=2.0)
+            self.planner = None
 
     # ------------------------------------------------------------------ lifecycle
     def activate(self) -> None:
@@ -554,6 +577,10 @@ class ControlLoop:
             s.history = []
             return self._safe(s.last_error, sample.stamp_ns)
         self._remember(law_ns, sample.q)
+        if self.planner is not None:
+            request = getattr(self.controller, 'take_plan_request')()
+            if request is not None:
+                self.planner.submit(request)
         s.counters.steps += 1
         if np.any(res.saturated):
             s.counters.saturated_steps += 1
@@ -716,6 +743,10 @@ class ControlLoop:
             'rate_hz': rate, 'nominal_rate_hz': 1.0 / self.period,
             'saturated_fraction': frac, 'ramping_gains': self.ramping,
             'last_error': s.last_error, **c.as_dict()}
+        stats = getattr(self.controller, 'stats', None)
+        if stats is not None and hasattr(stats, 'late'):
+            values.update({'planner': 'thread' if self.planner is not None else 'inline',
+                           'plans_installed': stats.installed, 'plans_late': stats.late})
         return Status(level, text, values)
 
 

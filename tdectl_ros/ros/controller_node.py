@@ -187,7 +187,13 @@ class ControllerNode(LifecycleNode):
         self.config = cfg
         self.jmap = jmap
         self.adapter = adapter
-        self.loop = ControlLoop(cfg, controller)
+        # A law that plans (anticipating) plans in its own thread in real time; in
+        # lock-step inline at the same defined steps, as tdectl simulate does.
+        self.loop = ControlLoop(cfg, controller, planner_thread=not cfg.loop.lockstep)
+        if self.loop.planner is not None:
+            # The planner holds the GIL between numpy calls: switch threads often enough
+            # that the control callback is not kept waiting for a 5 ms default slice.
+            sys.setswitchinterval(2e-4)
         self._seq = 0
         topic = cfg.output.topic or cfg.io.command_topic
         self.command_pub = self.create_publisher(adapter.msg_type(), topic, profile('command'))
@@ -275,6 +281,8 @@ class ControllerNode(LifecycleNode):
         self._entities = []
         self._timer = None
         self.command_pub = None
+        if self.loop is not None:
+            self.loop.close()
         self.loop = None
 
     # ------------------------------------------------------------------ input
@@ -559,8 +567,10 @@ class ControllerNode(LifecycleNode):
         self.diag_pub.publish(msg)
 
     def destroy_node(self):
-        """Stop the watchdog thread, then destroy the node."""
+        """Stop the watchdog and planner threads, then destroy the node."""
         self._stop_watchdog()
+        if self.loop is not None:
+            self.loop.close()
         return super().destroy_node()
 
 

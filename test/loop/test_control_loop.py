@@ -511,3 +511,57 @@ def test_status_reports_the_achieved_rate():
     assert status.level == 'OK'
     assert status.values['rate_hz'] == pytest.approx(1000.0)
     assert status.values['steps'] == 200
+
+
+def test_a_slow_planner_thread_never_delays_the_steps_and_the_last_plan_stays():
+    # Law anticipating with its planner in a thread whose solve blocks until released:
+    # the loop keeps stepping at every tick, plans are counted late, the plan in force
+    # stays, and once released the next plan is installed.
+    import threading
+    from tdectl_ros.core import load_config
+    from tdectl_ros.core.planning.planner import compute_plan
+    from pathlib import Path
+    cfg = load_config(Path(__file__).resolve().parents[2] / 'config' / 'anticipating.yaml',
+                      {'simulation.duration': 3.0})
+    release, hang = threading.Event(), threading.Event()
+    calls = []
+
+    def slow(request):
+        calls.append(request.request_id)
+        if hang.is_set():                  # on time until the loop says, then it hangs
+            release.wait(20.0)
+        return compute_plan(request)
+
+    loop = ControlLoop(cfg, planner_thread=True, planner_solve=slow)
+    try:
+        loop.activate()
+        robot = FakeRobot(cfg)
+        law = loop.controller
+        kinds, plans = [], []
+        for k in range(2500):
+            loop.on_sample(robot.sample(received_ns=k * MS))
+            a = loop.tick(k * MS)
+            kinds.append(a.kind)
+            robot.apply(a)
+            plans.append(None if law.state is None else law.state.plan)
+            if k < 1500:                   # an on-time worker: wait for each plan
+                loop.planner.wait_idle(5.0)
+            elif k == 1500:
+                hang.set()
+        assert kinds[1:] == [ActionKind.STEP] * 2499     # every tick stepped
+        stats = law.stats
+        assert stats.late > 0 and stats.installed > 3
+        hung = plans[-1]
+        assert hung is not None and all(p is hung for p in plans[-500:])   # the last plan stays
+        late = stats.late
+        release.set()
+        assert loop.planner.wait_idle(10.0)
+        for k in range(2500, 2700):
+            loop.on_sample(robot.sample(received_ns=k * MS))
+            robot.apply(loop.tick(k * MS))
+            loop.planner.wait_idle(5.0)
+        assert law.state.plan is not hung and law.stats.installed > 3
+        assert loop.status(2700 * MS).values['plans_late'] >= late
+    finally:
+        release.set()
+        loop.close()
