@@ -288,9 +288,10 @@ class LoopConfig:
                                  'whole number of periods counts as exactly that many '
                                  '(stamp jitter); 0 = use the raw stamps', lo=0.0, hi=0.49,
                                  read_only=True, nodes=_CTRL)
-    max_gap_periods: int = _p(10, 'a sample interval longer than this many periods restarts '
-                              'the law bumplessly instead of integrating across it', lo=2,
-                              read_only=True, nodes=_CTRL)
+    max_gap_periods: int = _p(50, 'a sample interval longer than this many periods restarts '
+                              'the law bumplessly instead of differencing across it (a '
+                              'stalled process, a frozen driver)', lo=2, read_only=True,
+                              nodes=_CTRL)
 
 
 @dataclass(frozen=True)

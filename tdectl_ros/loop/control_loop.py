@@ -87,6 +87,10 @@ __all__ = ['Action', 'ActionKind', 'ControlLoop', 'LoopSettings', 'LoopState', '
            'Status', 'SampleVerdict']
 
 
+#: How far back (in periods) a sample may lie to rebuild the delay line from it.
+_HISTORY_PERIODS = 3
+
+
 class ActionKind(Enum):
     """What a tick asks the node to publish."""
 
@@ -597,7 +601,7 @@ class ControlLoop:
         Re-initialise the law bumplessly for a step at ``t``; False: prime first.
 
         The delay line is rebuilt from the samples before this one when they
-        are recent (within ``loop.max_gap_periods``): with two of them the
+        are recent (within three periods): with two of them the
         first step sees the true velocity and acceleration, with one the true
         velocity.  Without any (activation, after stale input or a gap) the
         sample only primes the delay line (nothing is published) and the law
@@ -608,8 +612,9 @@ class ControlLoop:
         s = self.state
         u_prev = s.reset_u
         qd = sample.qd if self._measured_velocity else None
+        # samples of the last few periods only: older ones say nothing about now
         recent = [(n, q) for n, q in s.history
-                  if 0 < law_ns - n <= self.settings.max_gap_periods * self.settings.period_ns]
+                  if 0 < law_ns - n <= _HISTORY_PERIODS * self.settings.period_ns]
         if self.settings.lockstep or qd is not None:
             self.controller.reset(t, sample.q, qd, u_prev=u_prev)
         elif len(recent) >= 2:

@@ -140,8 +140,11 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
                 reported = sim.k // every
                 progress(sim.k, total)
         wall = time.perf_counter() - start
-        # Let the messages still in flight (the controller's answer to the last
-        # state, its last ~/state) reach the other nodes, e.g. a recorder.
+        # A last status of the run (a recorder then has one however short the run),
+        # and the messages still in flight (the controller's answer to the last
+        # state, its last ~/state) reach the other nodes.
+        if ctrl.loop is not None:
+            ctrl.publish_diagnostics()
         drain_end = time.perf_counter() + float(drain)
         while time.perf_counter() < drain_end:
             executor.spin_once(timeout_sec=0.01)

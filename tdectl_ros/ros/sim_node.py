@@ -265,7 +265,9 @@ class SimRobotNode(Node):
         self.done = True
         self.timer.cancel()
         self.done_pub.publish(Bool(data=True))
-        self.get_logger().info(f'done: {self.k} steps, t = {self.t:.6f} s')
+        self.get_logger().info(
+            f'done: {self.k} steps, t = {self.t:.6f} s; {self.command_timeouts} command '
+            f'timeouts, {self.late_commands} late commands dropped, {self.rejected} rejected')
 
     def _parse(self, msg: Float64MultiArray) -> Optional[np.ndarray]:
         u = np.asarray(msg.data, dtype=float)

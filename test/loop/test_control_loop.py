@@ -342,11 +342,13 @@ def test_an_encoder_wrap_is_rejected_and_latches_a_fault_until_reset():
     assert 'implausible' in loop.status(now + 5 * MS).message
     # a single glitch after the reset is rejected without a fault
     assert loop.request_reset()
-    loop.on_sample(robot.sample(q=wrapped, stamp_ns=now + 6 * MS, received_ns=now + 6 * MS))
-    assert loop.tick(now + 6 * MS).kind is ActionKind.STEP   # taken as the new position
+    # the next samples are taken as the new position: the first primes, then steps
+    for i, kind in ((6, ActionKind.NONE), (7, ActionKind.STEP)):
+        loop.on_sample(robot.sample(q=wrapped, stamp_ns=now + i * MS, received_ns=now + i * MS))
+        assert loop.tick(now + i * MS).kind is kind
     glitch = wrapped + np.array([0.0, 1.5])
-    assert loop.on_sample(robot.sample(q=glitch, stamp_ns=now + 7 * MS,
-                                       received_ns=now + 7 * MS)) is SampleVerdict.IMPLAUSIBLE
+    assert loop.on_sample(robot.sample(q=glitch, stamp_ns=now + 8 * MS,
+                                       received_ns=now + 8 * MS)) is SampleVerdict.IMPLAUSIBLE
     assert loop.state.fault is None
 
 

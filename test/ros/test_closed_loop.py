@@ -144,6 +144,7 @@ def test_realtime_closed_loop_across_processes_tracks(ctx):
     assert t.max() > 2.0, 'the loop did not run for long enough'
     late = t > 1.0
     worst = np.max(np.abs(err[late]), axis=0)
+    print(_output(sim)[-400:])
     print(f'real-time closed loop: max |error| after 1 s = {worst} rad over '
           f'{late.sum()} samples, t in [{t.min():.3f}, {t.max():.3f}] s, {len(t)} samples')
     # Offline (lock-step) the joint-2 error after 1 s stays below 0.022 rad.  In real

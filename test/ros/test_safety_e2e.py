@@ -207,7 +207,7 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
     idx = {n: i for i, n in enumerate(STATE_SIGNALS)}
     rows = [r for _, r in probe.rows]
     t_law = np.array([r[idx['stamp'], 0] for r in rows])
-    for j in np.flatnonzero(np.diff(t_law) > 0.010 + 1e-9):
+    for j in np.flatnonzero(np.diff(t_law) > 0.050 + 1e-9):
         step = rows[j + 1]
         assert np.all(np.abs(step[idx['acc_est']]) < 1e-6), step[idx['acc_est']]
         q = step[idx['q']]
@@ -223,8 +223,10 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
 
 # ------------------------------------------------------------------ network namespaces
 
-NS_ROBOT, NS_CTRL = 'tdectl_robot', 'tdectl_ctrl'
-VETH_R, VETH_C = 'tdr-veth-r', 'tdr-veth-c'
+# per process, so two runs of the suite on one machine never share a namespace
+_TAG = f'{os.getpid() % 100000}'
+NS_ROBOT, NS_CTRL = f'tdectl_robot_{_TAG}', f'tdectl_ctrl_{_TAG}'
+VETH_R, VETH_C = f'tdr{_TAG}r', f'tdr{_TAG}c'          # interface names: at most 15 chars
 GUARD_TIMEOUT = 0.05
 
 
