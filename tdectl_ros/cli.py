@@ -90,6 +90,10 @@ def cmd_simulate(args) -> int:
     """Run one offline closed loop and print its metrics."""
     from .core import format_table, simulate
     cfg = _load(args)
+    bound = None
+    if getattr(args, 'bound', None):
+        from .bound.summary import load_bound
+        bound = load_bound(args.bound)
     progress = None if args.quiet else _progress_printer(f'simulating {cfg.law}')
     result = simulate(cfg, duration=args.duration, progress=progress)
     m = result.metrics(mape_guard=args.mape_guard)
@@ -98,6 +102,9 @@ def cmd_simulate(args) -> int:
           f'{len(result.t)} steps')
     print(format_table({cfg.law: m}, cfg.joints))
     print(f'MAPE guard excluded {m.mape_excluded.tolist()} samples per joint')
+    if bound is not None:
+        from .bound.summary import bound_ratio_table
+        print(bound_ratio_table(bound, result.t, result.q, result.yd, cfg.joints))
     if args.csv:
         write_csv(Path(args.csv), result)
         print(f'wrote {args.csv}')
@@ -183,6 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--mape-guard', type=float, default=0.05,
                    help='exclude |yd| below this from the MAPE, rad (default 0.05)')
     p.add_argument('--quiet', action='store_true', help='no progress output')
+    p.add_argument('--bound', metavar='FILE',
+                   help='bound summary of `tdectl bound`: print RMSE as multiples of it')
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser('check-gains', help='Lemma 1: is I - M(q)^-1 Mbar a contraction?')
@@ -213,6 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
         add_analyze_parser = None
     if add_analyze_parser is not None:
         add_analyze_parser(sub)
+
+    from .bound.cli import add_bound_parser
+    add_bound_parser(sub)
 
     p = sub.add_parser('reproduce', help="the paper's Table II and figures, side by side")
     p.add_argument('--output', default='reproduction', help='output folder')

@@ -28,6 +28,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .bag import Bag, BagError, JOINT_STATE_TOPIC, read_bag, recover_bag, STATE_TOPIC
+from ..bound.summary import bound_ratio_table, BoundFileError, load_bound
 from ..core.metrics import compute_metrics, format_table, Metrics
 
 __all__ = ['Series', 'add_analyze_parser', 'aligned_series', 'analyze_main', 'bag_metrics',
@@ -184,6 +185,8 @@ def _fill_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument('--settle-time', metavar='S', type=float, default=1.0,
                    help='start of the rmse_settled window after the first sample (default 1.0)')
     p.add_argument('--no-plots', action='store_true', help='skip the figures')
+    p.add_argument('--bound', metavar='FILE', default=None,
+                   help='bound summary of `tdectl bound`: print RMSE as multiples of it')
     p.add_argument('--recover', action='store_true',
                    help='if a bag lacks metadata.yaml (recorder killed), rebuild it first '
                         'into <BAG>_recovered')
@@ -205,6 +208,7 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
     try:
         if args.mape_guard < 0.0:
             raise BagError(f'--mape-guard: expected a value >= 0 rad, got {args.mape_guard}')
+        bound = load_bound(args.bound) if getattr(args, 'bound', None) else None
         runs: List[Tuple[str, Series]] = []
         limits = None
         rows: Dict[str, Metrics] = {}
@@ -225,6 +229,10 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
             if limits is None:
                 limits = infer_limits(bag, series)
         print(format_table(rows, runs[0][1].joints), file=out)
+        for label, series in runs:
+            if bound is not None:
+                print(f'{label}: ' + bound_ratio_table(bound, series.t, series.q, series.yd,
+                                                       series.joints), file=out)
         if not args.no_plots:
             first = Path(args.bag)
             out_dir = Path(args.output) if args.output else \
@@ -235,7 +243,7 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
         if args.csv:
             path = write_series_csv(args.csv, runs[0][1])
             print(f'csv: {path} ({runs[0][1].t.size} rows)', file=out)
-    except (BagError, OSError) as err:
+    except (BagError, BoundFileError, OSError) as err:
         print(f'tdectl analyze: error: {err}', file=sys.stderr)
         return 2
     return 0
