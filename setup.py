@@ -61,6 +61,8 @@ ROS_REQUIRES = [
 ]
 BAG_REQUIRES = ['rosbags>=0.11', 'mcap', 'mcap-ros2-support']
 PLOT_REQUIRES = ['matplotlib']
+# `tdectl bound`: optimal control with IPOPT, which the casadi wheel bundles.
+BOUND_REQUIRES = ['casadi>=3.6']
 # The ament linter wheels declare no dependency on the tools they drive, so
 # flake8 (with the plugins ament_lint's flake8 configuration expects) and
 # pydocstyle are listed here explicitly.
@@ -109,8 +111,9 @@ setup(
         'ros': ROS_REQUIRES,
         'bag': BAG_REQUIRES,
         'plot': PLOT_REQUIRES,
+        'bound': BOUND_REQUIRES,
         'test': TEST_REQUIRES,
-        'all': ROS_REQUIRES + BAG_REQUIRES + PLOT_REQUIRES + TEST_REQUIRES,
+        'all': ROS_REQUIRES + BAG_REQUIRES + PLOT_REQUIRES + BOUND_REQUIRES + TEST_REQUIRES,
     },
     tests_require=['pytest'],
     zip_safe=False,

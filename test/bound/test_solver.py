@@ -13,70 +13,19 @@ RK4 integrates this exactly (a polynomial of degree 2 in t), and the cost is
 sequence that satisfies the KKT sign conditions is the global optimum.
 """
 
-from dataclasses import dataclass
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tdectl_ros.bound import (BoundSolver, compute_bound, SolverOptions, SymbolicModel)
-from tdectl_ros.core import Config, load_config
+from tdectl_ros.bound import BoundSolver, compute_bound, SolverOptions
+from tdectl_ros.core import load_config
 from tdectl_ros.core.errors import ConfigError
-from tdectl_ros.core.model import RobotModel
 
 pytest.importorskip('casadi')
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
-
-
-class DoubleIntegrator(RobotModel):
-    """``diag(m) qdd = u + d``: no Coriolis, gravity or friction."""
-
-    n_joints = 2
-
-    def __init__(self, m):
-        self.m = np.asarray(m, dtype=float)
-
-    def mass_matrix(self, q):
-        q = np.asarray(q, dtype=float)
-        return np.broadcast_to(np.diag(self.m), q.shape[:-1] + (2, 2))
-
-    def coriolis(self, q, qd):
-        return np.zeros(np.shape(q)[:-1] + (2, 2))
-
-    def gravity(self, q):
-        return np.zeros_like(np.asarray(q, dtype=float))
-
-    def friction(self, q, qd):
-        return np.zeros_like(np.asarray(q, dtype=float))
-
-
-@dataclass(frozen=True)
-class DoubleIntegratorSymbolic(SymbolicModel):
-    """CasADi side of :class:`DoubleIntegrator`; ``p = m``."""
-
-    m: tuple
-
-    n_joints = 2
-
-    @property
-    def structure(self):
-        return ('double_integrator',)
-
-    def parameters(self):
-        return np.asarray(self.m, dtype=float)
-
-    def forward_dynamics(self, ca, q, qd, u, d, p):
-        return (u + d) / p
-
-
-def _config(**params):
-    base = {'joints': ['a', 'b'], 'control_period': 0.01, 'disturbance.type': 'none',
-            'simulation.duration': 1.0, 'simulation.q0': [0.0, 0.0],
-            'simulation.qd0': [0.0, 0.0]}
-    base.update(params)
-    return Config.from_params(base)
 
 
 def _phi(t, grid, intervals, m):
@@ -87,12 +36,11 @@ def _phi(t, grid, intervals, m):
     return (np.maximum(tk - a, 0.0) ** 2 - np.maximum(tk - b, 0.0) ** 2) / (2.0 * m)
 
 
-def _solve(cfg, m, **kwargs):
-    return compute_bound(cfg, grid=0.1, model=DoubleIntegrator(m),
-                         symbolic=DoubleIntegratorSymbolic(tuple(m)), **kwargs)
+def _solve(cfg, model, **kwargs):
+    return compute_bound(cfg, grid=0.1, **model, **kwargs)
 
 
-def test_target_out_of_reach_means_full_torque_all_the_time():
+def test_target_out_of_reach_means_full_torque_all_the_time(double_integrator, small_config):
     # yd = (1, -2) rad, from rest, T = 1 s, L = 10 ms (K = 100 samples), m = (1, 2) kg m^2,
     # limits a: [-1, 1], b: [-3, 2] N m.  Full torque towards the target gives
     # q_a = t^2 / 2 <= 0.5 < 1 and q_b = -0.75 t^2 >= -0.75 > -2: never reached.  q_k is
@@ -102,9 +50,9 @@ def test_target_out_of_reach_means_full_torque_all_the_time():
     #   sum_k (Y - c k^2)^2 = K Y^2 - 2 Y c S2 + c^2 S4
     #   a: c = 5e-5:    100 - 32.835 + 4.875833...   = 72.040833325  -> RMSE 0.84876872
     #   b: c = -7.5e-5: 400 - 98.505 + 10.970625...  = 312.465624981 -> RMSE 1.76766972
-    cfg = _config(**{'reference.type': 'constant', 'reference.offset': [1.0, -2.0],
-                     'limits.effort_min': [-1.0, -3.0], 'limits.effort_max': [1.0, 2.0]})
-    r = _solve(cfg, (1.0, 2.0))
+    cfg = small_config(**{'reference.type': 'constant', 'reference.offset': [1.0, -2.0],
+                          'limits.effort_min': [-1.0, -3.0], 'limits.effort_max': [1.0, 2.0]})
+    r = _solve(cfg, double_integrator((1.0, 2.0)))
     assert r.converged, r.status
     np.testing.assert_allclose(r.u_grid, np.tile([1.0, -3.0], (10, 1)), rtol=0, atol=1e-6)
     np.testing.assert_allclose(r.rmse['whole'], [0.8487687159939391, 1.7676697230570253],
@@ -115,7 +63,7 @@ def test_target_out_of_reach_means_full_torque_all_the_time():
     np.testing.assert_allclose(r.on_limit_fraction, [1.0, 1.0])
 
 
-def test_bang_bang_switch_where_the_hand_calculation_puts_it():
+def test_bang_bang_switch_where_the_hand_calculation_puts_it(double_integrator, small_config):
     # yd = +Y for t < ts, -Y after (Y = 100 rad, far beyond reach), T = 1 s.  For Y >> |q|
     # the cost |q - yd|^2 ~ const - 2 sum_k yd_k q_k is linear in u; with
     # q(t) = int_0^t (t - tau) u(tau) dtau / m the coefficient of u(tau) is, for tau < ts,
@@ -130,9 +78,10 @@ def test_bang_bang_switch_where_the_hand_calculation_puts_it():
     switch = int(round(tau_star / G))                       # 3 intervals up, 7 down
     lower, upper = np.array([-2.0, -1.0]), np.array([1.0, 3.0])
     m = np.array([1.0, 2.0])
-    cfg = _config(**{'reference.type': 'step', 'reference.offset': [100.0, 100.0],
-                     'reference.step_height': [-200.0, -200.0], 'reference.step_time': ts,
-                     'limits.effort_min': lower.tolist(), 'limits.effort_max': upper.tolist()})
+    cfg = small_config(**{'reference.type': 'step', 'reference.offset': [100.0, 100.0],
+                          'reference.step_height': [-200.0, -200.0], 'reference.step_time': ts,
+                          'limits.effort_min': lower.tolist(),
+                          'limits.effort_max': upper.tolist()})
     expected = np.where(np.arange(10)[:, None] < switch, upper, lower)   # (10, 2)
     # The same candidate checked exactly on the sampled problem: q = Phi u, the gradient
     # 2 Phi^T (Phi u - yd) is < 0 (push up) before the switch and > 0 after (KKT of the box).
@@ -142,7 +91,7 @@ def test_bang_bang_switch_where_the_hand_calculation_puts_it():
         phi = _phi(t, G, 10, m[j])
         grad = 2.0 * phi.T @ (phi @ expected[:, j] - yd)
         assert np.all(grad[:switch] < 0.0) and np.all(grad[switch:] > 0.0)
-    r = _solve(cfg, m)
+    r = _solve(cfg, double_integrator(m))
     assert r.converged, r.status
     np.testing.assert_allclose(r.u_grid, expected, rtol=0, atol=1e-6)
     # The verified trajectory is the exact one of the torques found (RK4 is exact here) ...
@@ -155,15 +104,15 @@ def test_bang_bang_switch_where_the_hand_calculation_puts_it():
     assert np.sum(r.error ** 2) == pytest.approx(cost, rel=1e-9)
 
 
-def test_verified_rmse_equals_the_optimisers():
+def test_verified_rmse_equals_the_optimisers(double_integrator, small_config):
     # A case with an interior (unsaturated) optimum as well: a sinusoid the limits can
     # almost follow.
-    cfg = _config(**{'reference.type': 'sinusoid', 'reference.offset': [0.0, 0.0],
-                     'reference.sin_amplitude': [0.3, 0.2],
-                     'reference.cos_amplitude': [0.0, 0.1],
-                     'reference.omega': [6.0, 4.0], 'limits.effort_min': [-8.0, -3.0],
-                     'limits.effort_max': [8.0, 3.0], 'simulation.duration': 2.0})
-    r = _solve(cfg, (1.0, 1.5))
+    cfg = small_config(**{'reference.type': 'sinusoid', 'reference.offset': [0.0, 0.0],
+                          'reference.sin_amplitude': [0.3, 0.2],
+                          'reference.cos_amplitude': [0.0, 0.1],
+                          'reference.omega': [6.0, 4.0], 'limits.effort_min': [-8.0, -3.0],
+                          'limits.effort_max': [8.0, 3.0], 'simulation.duration': 2.0})
+    r = _solve(cfg, double_integrator((1.0, 1.5)))
     assert r.converged
     np.testing.assert_allclose(r.rmse['whole'], r.optimiser_rmse, rtol=1e-8)
     assert r.objective == pytest.approx(np.sum(r.error ** 2), rel=1e-8)
@@ -172,14 +121,14 @@ def test_verified_rmse_equals_the_optimisers():
     assert r.verification_gap < 1e-9
 
 
-def test_a_built_solver_serves_other_numbers_of_the_same_structure():
-    cfg1 = _config(**{'reference.type': 'constant', 'reference.offset': [0.5, -0.5],
-                      'limits.effort_min': [-1.0, -1.0], 'limits.effort_max': [1.0, 1.0]})
+def test_a_built_solver_serves_other_numbers_of_the_same_structure(double_integrator,
+                                                                   small_config):
+    cfg1 = small_config(**{'reference.type': 'constant', 'reference.offset': [0.5, -0.5],
+                           'limits.effort_min': [-1.0, -1.0], 'limits.effort_max': [1.0, 1.0]})
     cfg2 = cfg1.with_params({'limits.effort_max': [2.0, 0.5], 'reference.offset': [0.2, 0.1]})
     m = (1.0, 2.0)
-    solver = BoundSolver.for_config(cfg1, grid=0.1, model=DoubleIntegrator(m),
-                                    symbolic=DoubleIntegratorSymbolic(m))
-    kw = {'model': DoubleIntegrator(m), 'symbolic': DoubleIntegratorSymbolic(m)}
+    kw = double_integrator(m)
+    solver = BoundSolver.for_config(cfg1, grid=0.1, **kw)
     first = compute_bound(cfg1, solver=solver, **kw)
     reused = compute_bound(cfg2, solver=solver, **kw)
     fresh = compute_bound(cfg2, grid=0.1, **kw)
@@ -205,8 +154,8 @@ def test_a_built_solver_serves_other_numbers_of_the_same_structure():
     (0.3, None, 'duration: expected a whole multiple of the grid 0.3 s, got 1 s'),
     (0.01, 0.02, 'at least 3 control periods'),
 ])
-def test_bad_grid_or_duration_is_refused(grid, duration, message):
-    cfg = _config()
+def test_bad_grid_or_duration_is_refused(grid, duration, message, small_config):
+    cfg = small_config()
     with pytest.raises(ConfigError, match=message):
         compute_bound(cfg, grid=grid, duration=duration)
 
