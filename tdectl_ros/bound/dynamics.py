@@ -42,7 +42,12 @@ class SymbolicModel(ABC):
 
     @abstractmethod
     def forward_dynamics(self, ca: Any, q: Any, qd: Any, u: Any, d: Any, p: Any) -> Any:
-        """Return ``qdd`` (``(n, 1)``) for CasADi column vectors ``q, qd, u, d`` and ``p``."""
+        """
+        Return ``qdd`` (``(n, 1)``) for CasADi column vectors ``q, qd, u, d`` and ``p``.
+
+        The solver calls it once, with purely symbolic ``SX`` arguments (so it
+        may differentiate with respect to ``q``), and inlines the result.
+        """
 
 
 def _scalar(name: str, value: Any) -> float:

@@ -238,13 +238,14 @@ class _Data:
     upper: np.ndarray
 
 
-@dataclass
+@dataclass(frozen=True)
 class BoundSolver:
     """
     A built bound NLP for one structure; :meth:`solve` it for any matching configuration.
 
-    Build with :meth:`for_config`.  The CasADi objects are private; the
-    solver holds no state between solves other than them.
+    Build with :meth:`for_config`.  The CasADi objects are private; nothing
+    is kept from one solve to the next.  One solve at a time per solver (the
+    IPOPT instance is not re-entrant); build one solver per thread or process.
     """
 
     layout: BoundLayout
@@ -423,9 +424,15 @@ def _interval_function(ca: Any, layout: BoundLayout, sym: SymbolicModel, n_param
     y = ca.SX.sym('yd', n, M)
     p = ca.SX.sym('p', n_params)
     h = layout.control_period / S
+    # The model's expression, built once on pure symbols (it may differentiate with
+    # respect to them), then inlined at every RK4 stage.
+    qs, qds, us, ds = (ca.SX.sym(name, n) for name in ('q', 'qd', 'u', 'd'))
+    ps = ca.SX.sym('p', n_params)
+    qdd = ca.Function('forward_dynamics', [qs, qds, us, ds, ps],
+                      [sym.forward_dynamics(ca, qs, qds, us, ds, ps)])
 
     def fd(q, qd, dd):
-        return sym.forward_dynamics(ca, q, qd, u, dd, p)
+        return qdd(q, qd, u, dd, p)
 
     q, qd = x[:n], x[n:]
     err = ca.SX.zeros(n)

@@ -182,6 +182,17 @@ def test_paper_case_short_solve():
     assert np.abs(r.error[-1000:]).max() < np.abs(r.error[0]).max()
 
 
+def test_omni_short_solve():
+    # The Phantom Omni of config/omni_experiment.yaml (C from automatic differentiation).
+    cfg = load_config(CONFIG / 'omni_experiment.yaml')
+    r = compute_bound(cfg, duration=0.3)
+    assert r.converged, r.status
+    assert r.joints == ('waist', 'elbow')
+    assert np.all(r.u >= cfg.torque_limits.lower_array)
+    assert np.all(r.u <= cfg.torque_limits.upper_array)
+    np.testing.assert_allclose(r.rmse['whole'], r.optimiser_rmse, rtol=1e-6)
+
+
 @pytest.mark.slow
 def test_paper_case_known_value():
     # ANTICIPATION.md: RMSE over t >= 2 s at a 10 ms grid is 0.0245 / 0.0062 rad (3 %).
