@@ -200,4 +200,8 @@ def test_paper_case_known_value():
     r = compute_bound(cfg, grid=0.01)
     assert r.converged, r.status
     np.testing.assert_allclose(r.rmse['from_2s'], [0.0245, 0.0062], rtol=0.03)
-    np.testing.assert_allclose(r.rmse['whole'], r.optimiser_rmse, rtol=1e-4)
+    # Over 10 s the open-loop replay amplifies the shooting defects (<= 1e-12) and the
+    # rounding differences of the two integrations to ~1e-5 rad (measured: 6e-5 at the
+    # nodes).  |RMSE(a) - RMSE(b)| <= max |a - b|, so 1e-4 rad bounds the RMSE difference.
+    assert r.verification_gap < 1e-4
+    np.testing.assert_allclose(r.rmse['whole'], r.optimiser_rmse, rtol=0, atol=1e-4)
