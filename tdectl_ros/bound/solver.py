@@ -63,8 +63,12 @@ found (an upper estimate of the true minimum).
 
 from dataclasses import dataclass, field
 import math
+import os
+from pathlib import Path
+import tempfile
 import time
 from typing import Any, Dict, Hashable, Optional, Tuple
+import uuid
 
 import numpy as np
 
@@ -174,8 +178,9 @@ class SolverOptions:
         ``exact`` or ``limited-memory`` (IPOPT ``hessian_approximation``).
     jit : bool
         Compile the NLP functions with the system C compiler (CasADi
-        ``jit``, ``-O1``): a slower build (tens of seconds) for a faster solve;
-        pays off for repeated solves.
+        ``jit``, ``-O1``): a slower build (~40 s at L = 1 ms) for a ~6x faster
+        solve; pays off for repeated solves.  Not for L = 0.1 ms with a 10 ms
+        grid (a 164 MB C file that gcc needs minutes and gigabytes for).
     verbose : bool
         Print IPOPT's iteration log.
     on_limit_tol : float
@@ -471,9 +476,24 @@ def _build_nlp(layout: BoundLayout, sym: SymbolicModel, options: SolverOptions):
     p = ca.vertcat(ca.vec(D), ca.vec(Y), P)
     f = ca.sum1(ca.sum2(sq_err))
     g = ca.vec(X[:, 1:] - x_end)
-    nlp = ca.nlpsol('tdectl_bound', 'ipopt', {'x': w, 'p': p, 'f': f, 'g': g},
-                    options.ipopt())
+    problem = {'x': w, 'p': p, 'f': f, 'g': g}
     errors = ca.Function('bound_errors', [w, p], [sq_err])
+    if not options.jit:
+        return ca.nlpsol('tdectl_bound', 'ipopt', problem, options.ipopt()), errors
+    # CasADi writes the generated C file into the working directory under jit_name (a
+    # plain name is required) and the compiled objects into `directory`: a private
+    # temporary directory.  Both are removed once the library is loaded, also when the
+    # compilation fails or is interrupted.
+    name = f'tdectl_bound_jit_{os.getpid()}_{uuid.uuid4().hex[:8]}'
+    opts = options.ipopt()
+    opts.update({'jit_name': name, 'jit_temp_suffix': False, 'jit_cleanup': False})
+    with tempfile.TemporaryDirectory(prefix='tdectl_bound_jit_') as tmp:
+        opts['jit_options'] = dict(opts['jit_options'], directory=tmp + os.sep, cleanup=False)
+        try:
+            nlp = ca.nlpsol('tdectl_bound', 'ipopt', problem, opts)
+        finally:
+            for leftover in Path.cwd().glob(name + '*'):
+                leftover.unlink()
     return nlp, errors
 
 

@@ -15,6 +15,7 @@ sequence that satisfies the KKT sign conditions is the global optimum.
 
 import math
 from pathlib import Path
+import shutil
 
 import numpy as np
 import pytest
@@ -205,3 +206,17 @@ def test_paper_case_known_value():
     # nodes).  |RMSE(a) - RMSE(b)| <= max |a - b|, so 1e-4 rad bounds the RMSE difference.
     assert r.verification_gap < 1e-4
     np.testing.assert_allclose(r.rmse['whole'], r.optimiser_rmse, rtol=0, atol=1e-4)
+
+
+@pytest.mark.skipif(shutil.which('gcc') is None, reason='jit needs a C compiler (gcc)')
+def test_jit_gives_the_same_bound_and_leaves_no_files(double_integrator, small_config,
+                                                      tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    cfg = small_config(**{'control_period': 0.001, 'simulation.duration': 0.1,
+                          'reference.type': 'constant', 'reference.offset': [0.01, -0.02]})
+    plain = compute_bound(cfg, grid=0.002, **double_integrator((1.0, 2.0)))
+    jit = compute_bound(cfg, grid=0.002, options=SolverOptions(jit=True),
+                        **double_integrator((1.0, 2.0)))
+    assert jit.converged
+    np.testing.assert_allclose(jit.u_grid, plain.u_grid, rtol=0, atol=1e-9)
+    assert list(tmp_path.iterdir()) == []
