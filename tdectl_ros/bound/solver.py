@@ -237,7 +237,6 @@ class _Data:
     w0: np.ndarray
     q0: np.ndarray
     qd0: np.ndarray
-    model: RobotModel
     plant: Plant
     lower: np.ndarray
     upper: np.ndarray
@@ -342,7 +341,7 @@ class BoundSolver:
         lbw = np.concatenate([lbx.ravel(), np.tile(lo, N)])
         ubw = np.concatenate([ubx.ravel(), np.tile(hi, N)])
         w0 = np.concatenate([x_guess.ravel(), u_guess.ravel()])
-        return _Data(t, yd, p, lbw, ubw, w0, q0, qd0, model, plant, lo, hi)
+        return _Data(t, yd, p, lbw, ubw, w0, q0, qd0, plant, lo, hi)
 
     # -- solve -----------------------------------------------------------------------
     def solve(self, cfg: Config, *, model: Optional[RobotModel] = None,
