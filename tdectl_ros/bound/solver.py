@@ -23,7 +23,10 @@ grid interval and the state ``(q, qd)`` at every grid instant; one CasADi
 unrolled as an SX expression) and returns the end state and the summed squared
 error of its samples; ``Function.map`` evaluates it over all intervals.
 Continuity of the state is an equality constraint; IPOPT (bundled with
-CasADi, MUMPS linear solver, exact Hessian) solves the NLP.  The start is the
+CasADi, MUMPS linear solver, exact Hessian) solves the NLP.  Its gradient,
+constraint Jacobian and Lagrangian Hessian are assembled from per-interval SX
+derivative blocks (with respect to the interval's own state and torque only),
+mapped over the intervals and scattered into the sparse matrices.  The start is the
 clipped inverse-dynamics torque along the reference (averaged over each
 interval) and the reference's states at the grid instants.
 
@@ -64,11 +67,9 @@ found (an upper estimate of the true minimum).
 from dataclasses import dataclass, field
 import math
 import os
-from pathlib import Path
 import tempfile
 import time
 from typing import Any, Dict, Hashable, Optional, Tuple
-import uuid
 
 import numpy as np
 
@@ -219,9 +220,6 @@ class SolverOptions:
             'ipopt.sb': 'yes',
             'print_time': bool(self.verbose),
         }
-        if self.jit:
-            opts.update({'jit': True, 'compiler': 'shell',
-                         'jit_options': {'flags': ['-O1'], 'verbose': False}})
         return opts
 
 
@@ -419,7 +417,8 @@ def _replay(plant: Plant, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray
     return q_out, qd_out
 
 
-def _interval_function(ca: Any, layout: BoundLayout, sym: SymbolicModel, n_params: int) -> Any:
+def _interval_function(ca: Any, layout: BoundLayout, sym: SymbolicModel, n_params: int,
+                       fopts: Dict[str, Any]) -> Any:
     """One grid interval: ``(x0, u, d, yd, p) -> (x_end, per-joint sum of squared errors)``."""
     n, M, S = layout.n_joints, layout.periods, layout.substeps
     x = ca.SX.sym('x0', 2 * n)
@@ -456,43 +455,114 @@ def _interval_function(ca: Any, layout: BoundLayout, sym: SymbolicModel, n_param
             q = q + (h / 6.0) * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
             qd = qd + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
     return ca.Function('bound_interval', [x, u, d, y, p], [ca.vertcat(q, qd), err],
-                       ['x0', 'u', 'd', 'yd', 'p'], ['x_end', 'sq_err'])
+                       ['x0', 'u', 'd', 'yd', 'p'], ['x_end', 'sq_err'], fopts)
+
+
+def _sparse(ca: Any, shape: Tuple[int, int], rows: np.ndarray, cols: np.ndarray,
+            values: Any, source: np.ndarray) -> Any:
+    """Return the sparse MX with ``values[source[k]]`` at ``(rows[k], cols[k])`` (no repeats)."""
+    order = np.lexsort((rows, cols))          # CasADi's column-major nonzero order
+    sp = ca.Sparsity.triplet(shape[0], shape[1], rows[order].tolist(), cols[order].tolist())
+    return ca.MX(sp, values[source[order].tolist()])
 
 
 def _build_nlp(layout: BoundLayout, sym: SymbolicModel, options: SolverOptions):
+    """
+    Build the IPOPT solver and the per-interval error function.
+
+    Objective, constraints and their derivatives are assembled from per-interval
+    SX functions: the gradient and Jacobian blocks of ``(x_end, sum of squared
+    errors)`` with respect to ``z_j = (x_j, u_j)`` and the 3 n x 3 n Hessian block
+    of the Lagrangian ``sigma * err_j - lambda_j^T x_end_j``.  The blocks of different
+    intervals share no variable (``x_{j+1}`` enters the continuity constraint
+    linearly), so the NLP's sparse Jacobian and Hessian are these blocks, scattered.
+    About 2x faster per iteration than CasADi's derivatives of the mapped MX
+    graph, and a much faster build.
+    """
     ca = require_casadi()
     n, M, N, S = layout.n_joints, layout.periods, layout.intervals, layout.substeps
+    nx, nz = 2 * n, 3 * n
     n_params = int(np.asarray(sym.parameters()).size)
-    interval = _interval_function(ca, layout, sym, n_params)
-    mapped = interval.map(N)
-    X = ca.MX.sym('X', 2 * n, N + 1)
+    with tempfile.TemporaryDirectory(prefix='tdectl_bound_jit_') as tmp:
+        # With jit, CasADi writes the C files and libraries into `tmp` (removed once
+        # the libraries are loaded, also when a compilation fails or is interrupted).
+        fopts: Dict[str, Any] = {}
+        if options.jit:
+            fopts = {'jit': True, 'compiler': 'shell', 'jit_cleanup': False,
+                     'jit_options': {'flags': ['-O1'], 'verbose': False, 'cleanup': False,
+                                     'directory': tmp + os.sep}}
+        interval = _interval_function(ca, layout, sym, n_params, fopts)
+        x0 = ca.SX.sym('x0', nx)
+        u = ca.SX.sym('u', n)
+        d = ca.SX.sym('d', n, M * (2 * S + 1))
+        y = ca.SX.sym('yd', n, M)
+        p = ca.SX.sym('p', n_params)
+        lam = ca.SX.sym('lam', nx)
+        sigma = ca.SX.sym('sigma')
+        x_end, err = interval(x0, u, d, y, p)
+        z = ca.vertcat(x0, u)
+        cost = ca.sum1(err)
+        tri = [(a, b) for b in range(nz) for a in range(b + 1)]
+        hess = ca.hessian(sigma * cost - ca.dot(lam, x_end), z)[0]
+        args = [x0, u, d, y, p]
+        grad_block = ca.Function('bound_grad', args, [cost, ca.gradient(cost, z)], fopts)
+        jac_block = ca.Function('bound_jac', args, [x_end, ca.jacobian(x_end, z)], fopts)
+        hess_block = ca.Function('bound_hess', args + [lam, sigma],
+                                 [ca.vertcat(*[hess[a, b] for a, b in tri])], fopts)
+
+    X = ca.MX.sym('X', nx, N + 1)
     U = ca.MX.sym('U', n, N)
     D = ca.MX.sym('D', n, N * M * (2 * S + 1))
     Y = ca.MX.sym('Y', n, N * M)
     P = ca.MX.sym('P', n_params)
-    x_end, sq_err = mapped(X[:, :N], U, D, Y, P)
     w = ca.vertcat(ca.vec(X), ca.vec(U))
-    p = ca.vertcat(ca.vec(D), ca.vec(Y), P)
+    p_all = ca.vertcat(ca.vec(D), ca.vec(Y), P)
+    inputs = [X[:, :N], U, D, Y, P]
+    nw, ng = nx * (N + 1) + n * N, nx * N
+    # Index of z_j = (x_j, u_j) in w, (N, nz).
+    j = np.arange(N)[:, None]
+    zi = np.hstack([nx * j + np.arange(nx), nx * (N + 1) + n * j + np.arange(n)])
+
+    x_next, sq_err = interval.map(N)(*inputs)
     f = ca.sum1(ca.sum2(sq_err))
-    g = ca.vec(X[:, 1:] - x_end)
-    problem = {'x': w, 'p': p, 'f': f, 'g': g}
-    errors = ca.Function('bound_errors', [w, p], [sq_err])
-    if not options.jit:
-        return ca.nlpsol('tdectl_bound', 'ipopt', problem, options.ipopt()), errors
-    # CasADi writes the generated C file into the working directory under jit_name (a
-    # plain name is required) and the compiled objects into `directory`: a private
-    # temporary directory.  Both are removed once the library is loaded, also when the
-    # compilation fails or is interrupted.
-    name = f'tdectl_bound_jit_{os.getpid()}_{uuid.uuid4().hex[:8]}'
+    g = ca.vec(X[:, 1:] - x_next)
+
+    c, G = grad_block.map(N)(*inputs)
+    grad_f = ca.Function('grad_f', [w, p_all],
+                         [ca.sum2(c), ca.vertcat(ca.vec(G[:nx, :]), ca.MX.zeros(nx),
+                                                 ca.vec(G[nx:, :]))],
+                         ['x', 'p'], ['f', 'grad_f_x'])
+
+    xe, Jb = jac_block.map(N)(*inputs)      # Jb: (nx, nz N), block j in columns j nz ..
+    r, k = np.meshgrid(np.arange(nx), np.arange(nz), indexing='ij')   # (nx, nz)
+    rows_j = (nx * j[:, :, None] + r[None]).ravel()                     # (N, nx, nz)
+    cols_j = zi[:, None, :].repeat(nx, axis=1).ravel()
+    src_j = ((nz * j[:, :, None] + k[None]) * nx + r[None]).ravel()   # column-major of Jb
+    rows_i = np.arange(ng)                                              # d g_j / d x_{j+1} = I
+    cols_i = nx + np.arange(ng)
+    src_i = nx * nz * N + np.arange(ng)
+    values = ca.vertcat(-ca.vec(Jb), ca.MX.ones(ng))
+    jac = _sparse(ca, (ng, nw), np.concatenate([rows_j, rows_i]),
+                  np.concatenate([cols_j, cols_i]), values, np.concatenate([src_j, src_i]))
+    jac_g = ca.Function('jac_g', [w, p_all], [ca.vec(X[:, 1:] - xe), jac], ['x', 'p'],
+                        ['g', 'jac_g_x'])
+
     opts = options.ipopt()
-    opts.update({'jit_name': name, 'jit_temp_suffix': False, 'jit_cleanup': False})
-    with tempfile.TemporaryDirectory(prefix='tdectl_bound_jit_') as tmp:
-        opts['jit_options'] = dict(opts['jit_options'], directory=tmp + os.sep, cleanup=False)
-        try:
-            nlp = ca.nlpsol('tdectl_bound', 'ipopt', problem, opts)
-        finally:
-            for leftover in Path.cwd().glob(name + '*'):
-                leftover.unlink()
+    opts.update({'grad_f': grad_f, 'jac_g': jac_g})
+    if options.hessian == 'exact':
+        lam_f = ca.MX.sym('lam_f')
+        lam_g = ca.MX.sym('lam_g', ng)
+        Hb = hess_block.map(N)(*inputs, ca.reshape(lam_g, nx, N), lam_f)   # (n_tri, N)
+        a_idx = np.array([a for a, _ in tri])
+        b_idx = np.array([b for _, b in tri])
+        hess_lag = ca.Function(
+            'hess_lag', [w, p_all, lam_f, lam_g],
+            [_sparse(ca, (nw, nw), zi[:, a_idx].ravel(), zi[:, b_idx].ravel(), ca.vec(Hb),
+                     np.arange(N * len(tri)))],
+            ['x', 'p', 'lam_f', 'lam_g'], ['triu_hess_gamma_x_x'])
+        opts['hess_lag'] = hess_lag
+    nlp = ca.nlpsol('tdectl_bound', 'ipopt', {'x': w, 'p': p_all, 'f': f, 'g': g}, opts)
+    errors = ca.Function('bound_errors', [w, p_all], [sq_err])
     return nlp, errors
 
 
