@@ -5,6 +5,9 @@ In one run, each solve built from scratch (``compute_bound``):
 
 * the 10 s horizon at torque grids of 10 ms (the reference), 20 ms and 5 ms,
   with the ratio of each to the 10 ms solve;
+* a 4 s horizon at 10 ms with the NLP's derivatives as CasADi derives them
+  from the mapped MX graph (the baseline) and as this package assembles
+  them from per-interval SX blocks, side by side;
 * a 4 s horizon at 10 ms, built once and solved twice: the paper's plant,
   then masses +10 % and limits [-15, 14] N m on the same built solver (what
   a Monte-Carlo study pays per draw).
@@ -37,6 +40,42 @@ def _line(label, r, total, build=None):
             f'RMSE t>=2 s {rmse}')
 
 
+def _casadi_derivatives_solver(cfg, *, grid, duration):
+    """
+    Build the same NLP with CasADi's own derivatives of the mapped MX graph (the baseline).
+
+    This is how ``tdectl_ros.bound`` built it before its per-interval SX
+    derivative blocks: ``nlpsol`` differentiates the MX expression itself.
+    """
+    import casadi as ca
+
+    from tdectl_ros.bound.dynamics import symbolic_model
+    from tdectl_ros.bound.solver import _interval_function, bound_layout, BoundSolver
+    from tdectl_ros.bound.solver import SolverOptions
+    from tdectl_ros.core import build_model
+
+    t0 = time.perf_counter()
+    lay = bound_layout(cfg, grid=grid, duration=duration)
+    sym = symbolic_model(build_model(cfg))
+    n, M, N, S = lay.n_joints, lay.periods, lay.intervals, lay.substeps
+    n_p = sym.parameters().size
+    mapped = _interval_function(ca, lay, sym, n_p).map(N)
+    X = ca.MX.sym('X', 2 * n, N + 1)
+    U = ca.MX.sym('U', n, N)
+    D = ca.MX.sym('D', n, N * M * (2 * S + 1))
+    Y = ca.MX.sym('Y', n, N * M)
+    P = ca.MX.sym('P', n_p)
+    x_end, sq_err = mapped(X[:, :N], U, D, Y, P)
+    w = ca.vertcat(ca.vec(X), ca.vec(U))
+    p = ca.vertcat(ca.vec(D), ca.vec(Y), P)
+    options = SolverOptions()
+    nlp = ca.nlpsol('baseline', 'ipopt', {'x': w, 'p': p, 'f': ca.sum1(ca.sum2(sq_err)),
+                                          'g': ca.vec(X[:, 1:] - x_end)}, options.ipopt())
+    errors = ca.Function('errors', [w, p], [sq_err])
+    return BoundSolver(lay, sym.structure, int(n_p), options, time.perf_counter() - t0, nlp,
+                       errors)
+
+
 def main(argv=None) -> int:
     """Run the benchmark and print the results."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
@@ -63,6 +102,22 @@ def main(argv=None) -> int:
     for grid in args.grids[1:]:
         print(f'  grid {grid * 1e3:g} ms / {ref * 1e3:g} ms: total '
               f'{totals[grid] / totals[ref]:.2f}x')
+
+    base = _casadi_derivatives_solver(cfg, grid=0.01, duration=4.0)
+    t0 = time.perf_counter()
+    rb = compute_bound(cfg, solver=base)
+    t_base = time.perf_counter() - t0
+    print(_line('4 s, 10 ms, CasADi MX derivatives', rb, t_base + base.build_time,
+                base.build_time), flush=True)
+    new = BoundSolver.for_config(cfg, grid=0.01, duration=4.0)
+    t0 = time.perf_counter()
+    rn = compute_bound(cfg, solver=new)
+    t_new = time.perf_counter() - t0
+    print(_line('4 s, 10 ms, SX derivative blocks', rn, t_new + new.build_time,
+                new.build_time), flush=True)
+    print(f'  IPOPT time baseline / blocks: {rb.status.solve_time / rn.status.solve_time:.2f}x, '
+          f'build {base.build_time / new.build_time:.1f}x, same objective to '
+          f'{abs(rb.objective / rn.objective - 1.0):.1e}')
 
     varied = cfg.with_params({'plant.masses': [2.2, 0.935], 'limits.effort_min': [-15.0, -15.0],
                               'limits.effort_max': [14.0, 14.0]})

@@ -257,6 +257,7 @@ class BoundSolver:
     build_time: float
     _nlp: Any = field(repr=False)
     _errors: Any = field(repr=False)
+    _jit_dir: Any = field(default=None, repr=False)   # TemporaryDirectory of the jit files
 
     @classmethod
     def for_config(cls, cfg: Config, *, grid: float = DEFAULT_GRID,
@@ -276,9 +277,9 @@ class BoundSolver:
         _check_joints(cfg, model, sym)
         options = SolverOptions() if options is None else options
         start = time.perf_counter()
-        nlp, errors = _build_nlp(layout, sym, options)
+        nlp, errors, jit_dir = _build_nlp(layout, sym, options)
         return cls(layout, sym.structure, int(sym.parameters().size), options,
-                   time.perf_counter() - start, nlp, errors)
+                   time.perf_counter() - start, nlp, errors, jit_dir)
 
     # -- problem data ----------------------------------------------------------------
     def _data(self, cfg: Config, model: Optional[RobotModel], symbolic: Optional[SymbolicModel],
@@ -417,8 +418,7 @@ def _replay(plant: Plant, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray
     return q_out, qd_out
 
 
-def _interval_function(ca: Any, layout: BoundLayout, sym: SymbolicModel, n_params: int,
-                       fopts: Dict[str, Any]) -> Any:
+def _interval_function(ca: Any, layout: BoundLayout, sym: SymbolicModel, n_params: int) -> Any:
     """One grid interval: ``(x0, u, d, yd, p) -> (x_end, per-joint sum of squared errors)``."""
     n, M, S = layout.n_joints, layout.periods, layout.substeps
     x = ca.SX.sym('x0', 2 * n)
@@ -455,7 +455,7 @@ def _interval_function(ca: Any, layout: BoundLayout, sym: SymbolicModel, n_param
             q = q + (h / 6.0) * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
             qd = qd + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
     return ca.Function('bound_interval', [x, u, d, y, p], [ca.vertcat(q, qd), err],
-                       ['x0', 'u', 'd', 'yd', 'p'], ['x_end', 'sq_err'], fopts)
+                       ['x0', 'u', 'd', 'yd', 'p'], ['x_end', 'sq_err'])
 
 
 def _sparse(ca: Any, shape: Tuple[int, int], rows: np.ndarray, cols: np.ndarray,
@@ -483,32 +483,33 @@ def _build_nlp(layout: BoundLayout, sym: SymbolicModel, options: SolverOptions):
     n, M, N, S = layout.n_joints, layout.periods, layout.intervals, layout.substeps
     nx, nz = 2 * n, 3 * n
     n_params = int(np.asarray(sym.parameters()).size)
-    with tempfile.TemporaryDirectory(prefix='tdectl_bound_jit_') as tmp:
-        # With jit, CasADi writes the C files and libraries into `tmp` (removed once
-        # the libraries are loaded, also when a compilation fails or is interrupted).
-        fopts: Dict[str, Any] = {}
-        if options.jit:
-            fopts = {'jit': True, 'compiler': 'shell', 'jit_cleanup': False,
-                     'jit_options': {'flags': ['-O1'], 'verbose': False, 'cleanup': False,
-                                     'directory': tmp + os.sep}}
-        interval = _interval_function(ca, layout, sym, n_params, fopts)
-        x0 = ca.SX.sym('x0', nx)
-        u = ca.SX.sym('u', n)
-        d = ca.SX.sym('d', n, M * (2 * S + 1))
-        y = ca.SX.sym('yd', n, M)
-        p = ca.SX.sym('p', n_params)
-        lam = ca.SX.sym('lam', nx)
-        sigma = ca.SX.sym('sigma')
-        x_end, err = interval(x0, u, d, y, p)
-        z = ca.vertcat(x0, u)
-        cost = ca.sum1(err)
-        tri = [(a, b) for b in range(nz) for a in range(b + 1)]
-        hess = ca.hessian(sigma * cost - ca.dot(lam, x_end), z)[0]
-        args = [x0, u, d, y, p]
-        grad_block = ca.Function('bound_grad', args, [cost, ca.gradient(cost, z)], fopts)
-        jac_block = ca.Function('bound_jac', args, [x_end, ca.jacobian(x_end, z)], fopts)
-        hess_block = ca.Function('bound_hess', args + [lam, sigma],
-                                 [ca.vertcat(*[hess[a, b] for a, b in tri])], fopts)
+    # With jit, CasADi compiles the three derivative blocks (the hot path; the interval
+    # function itself only gives f and g) into a private temporary directory that lives
+    # as long as the solver (removed when it is garbage-collected).
+    tmp = tempfile.TemporaryDirectory(prefix='tdectl_bound_jit_') if options.jit else None
+    fopts: Dict[str, Any] = {}
+    if tmp is not None:
+        fopts = {'jit': True, 'compiler': 'shell', 'jit_cleanup': False,
+                 'jit_options': {'flags': ['-O1'], 'verbose': False, 'cleanup': False,
+                                 'directory': tmp.name + os.sep}}
+    interval = _interval_function(ca, layout, sym, n_params)
+    x0 = ca.SX.sym('x0', nx)
+    u = ca.SX.sym('u', n)
+    d = ca.SX.sym('d', n, M * (2 * S + 1))
+    y = ca.SX.sym('yd', n, M)
+    p = ca.SX.sym('p', n_params)
+    lam = ca.SX.sym('lam', nx)
+    sigma = ca.SX.sym('sigma')
+    x_end, err = interval(x0, u, d, y, p)
+    z = ca.vertcat(x0, u)
+    cost = ca.sum1(err)
+    tri = [(a, b) for b in range(nz) for a in range(b + 1)]
+    hess = ca.hessian(sigma * cost - ca.dot(lam, x_end), z)[0]
+    args = [x0, u, d, y, p]
+    grad_block = ca.Function('bound_grad', args, [cost, ca.gradient(cost, z)], fopts)
+    jac_block = ca.Function('bound_jac', args, [x_end, ca.jacobian(x_end, z)], fopts)
+    hess_block = ca.Function('bound_hess', args + [lam, sigma],
+                             [ca.vertcat(*[hess[a, b] for a, b in tri])], fopts)
 
     X = ca.MX.sym('X', nx, N + 1)
     U = ca.MX.sym('U', n, N)
@@ -563,7 +564,7 @@ def _build_nlp(layout: BoundLayout, sym: SymbolicModel, options: SolverOptions):
         opts['hess_lag'] = hess_lag
     nlp = ca.nlpsol('tdectl_bound', 'ipopt', {'x': w, 'p': p_all, 'f': f, 'g': g}, opts)
     errors = ca.Function('bound_errors', [w, p_all], [sq_err])
-    return nlp, errors
+    return nlp, errors, tmp
 
 
 def compute_bound(cfg: Config, *, grid: Optional[float] = None,

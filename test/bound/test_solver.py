@@ -13,9 +13,11 @@ RK4 integrates this exactly (a polynomial of degree 2 in t), and the cost is
 sequence that satisfies the KKT sign conditions is the global optimum.
 """
 
+import gc
 import math
 from pathlib import Path
 import shutil
+import tempfile
 
 import numpy as np
 import pytest
@@ -211,12 +213,20 @@ def test_paper_case_known_value():
 @pytest.mark.skipif(shutil.which('gcc') is None, reason='jit needs a C compiler (gcc)')
 def test_jit_gives_the_same_bound_and_leaves_no_files(double_integrator, small_config,
                                                       tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
+    work, temp = tmp_path / 'work', tmp_path / 'temp'
+    work.mkdir()
+    temp.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.setattr(tempfile, 'tempdir', str(temp))
     cfg = small_config(**{'control_period': 0.001, 'simulation.duration': 0.1,
                           'reference.type': 'constant', 'reference.offset': [0.01, -0.02]})
     plain = compute_bound(cfg, grid=0.002, **double_integrator((1.0, 2.0)))
-    jit = compute_bound(cfg, grid=0.002, options=SolverOptions(jit=True),
-                        **double_integrator((1.0, 2.0)))
+    solver = BoundSolver.for_config(cfg, grid=0.002, options=SolverOptions(jit=True),
+                                    **double_integrator((1.0, 2.0)))
+    assert [p.name[:17] for p in temp.iterdir()] == ['tdectl_bound_jit_']   # in use
+    jit = compute_bound(cfg, solver=solver, **double_integrator((1.0, 2.0)))
     assert jit.converged
     np.testing.assert_allclose(jit.u_grid, plain.u_grid, rtol=0, atol=1e-9)
-    assert list(tmp_path.iterdir()) == []
+    del solver
+    gc.collect()
+    assert list(work.iterdir()) == [] and list(temp.iterdir()) == []
