@@ -41,8 +41,8 @@ def _fill_parser(p: argparse.ArgumentParser) -> None:
                    help='folder for bound.csv, bound_summary.yaml, bound.png (default bound)')
     p.add_argument('--max-iter', type=int, default=1000, help='IPOPT iteration limit')
     p.add_argument('--jit', action='store_true',
-                   help='compile the NLP with the C compiler: ~40 s build, ~6x faster solve '
-                   'at L = 1 ms; impractical at L = 0.1 ms')
+                   help='compile the derivatives with the C compiler: ~80 s build, 6-8x '
+                   'faster solve at L = 1 ms; impractical at L = 0.1 ms')
     p.add_argument('--no-figure', action='store_true', help='skip bound.png')
     p.add_argument('--verbose', action='store_true', help="print IPOPT's iteration log")
 

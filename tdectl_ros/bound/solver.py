@@ -178,10 +178,11 @@ class SolverOptions:
     hessian : str
         ``exact`` or ``limited-memory`` (IPOPT ``hessian_approximation``).
     jit : bool
-        Compile the NLP functions with the system C compiler (CasADi
-        ``jit``, ``-O1``): a slower build (~40 s at L = 1 ms) for a ~6x faster
-        solve; pays off for repeated solves.  Not for L = 0.1 ms with a 10 ms
-        grid (a 164 MB C file that gcc needs minutes and gigabytes for).
+        Compile the three derivative blocks with the system C compiler
+        (CasADi ``jit``, ``-O1``): a slower build (~80 s at L = 1 ms) for a
+        6-8x faster solve; pays off for repeated solves of one structure.  Not
+        for L = 0.1 ms with a 10 ms grid (the Hessian block alone has ~550 000
+        instructions there).
     verbose : bool
         Print IPOPT's iteration log.
     on_limit_tol : float
