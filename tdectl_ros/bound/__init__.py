@@ -15,7 +15,7 @@ solve; importing this package, reading a summary file
 (:func:`bound_ratio_table`) need numpy and PyYAML only.
 """
 
-from ._casadi import CasadiMissingError, INSTALL_HINT
+from ._casadi import CasadiMissingError
 from .dynamics import OmniSymbolic, symbolic_model, SymbolicModel, TwoLinkSymbolic
 from .result import BoundResult, SolverStatus
 from .solver import bound_layout, BoundLayout, BoundSolver, compute_bound, SolverOptions
@@ -24,7 +24,7 @@ from .summary import (bound_ratio_table, BoundFileError, BoundSummary, load_boun
 
 __all__ = [
     'BoundFileError', 'BoundLayout', 'BoundResult', 'BoundSolver', 'BoundSummary',
-    'CasadiMissingError', 'INSTALL_HINT', 'OmniSymbolic', 'SolverOptions', 'SolverStatus',
+    'CasadiMissingError', 'OmniSymbolic', 'SolverOptions', 'SolverStatus',
     'SymbolicModel', 'TwoLinkSymbolic', 'WINDOWS', 'Window', 'bound_layout',
     'bound_ratio_table', 'compute_bound', 'load_bound', 'symbolic_model', 'window_rmse',
 ]

@@ -1,21 +1,30 @@
-"""Lazy import of CasADi, the optional dependency of :mod:`tdectl_ros.bound`."""
+"""Lazy import of CasADi, the optional dependency of :mod:`tdectl_ros.bound` (extra ``bound``)."""
 
 from types import ModuleType
 
-__all__ = ['CasadiMissingError', 'INSTALL_HINT', 'require_casadi']
+from ..extras import MissingExtraError, require
 
-#: The one line shown when CasADi is missing.
-INSTALL_HINT = 'CasADi is not installed; install it with: pip install "tdectl_ros[bound]"'
+__all__ = ['CasadiMissingError', 'require_casadi']
 
 
-class CasadiMissingError(ImportError):
+class CasadiMissingError(MissingExtraError):
     """CasADi (with its bundled IPOPT) is needed and cannot be imported."""
 
 
 def require_casadi() -> ModuleType:
-    """Import and return :mod:`casadi`, or raise :class:`CasadiMissingError`."""
+    """
+    Import and return :mod:`casadi`.
+
+    Raises
+    ------
+    CasadiMissingError
+        With the one-line message of :func:`tdectl_ros.extras.require`
+        (``pip install "tdectl_ros[bound]"``).
+
+    """
     try:
-        import casadi
-    except ImportError as err:
-        raise CasadiMissingError(INSTALL_HINT) from err
+        require('bound', 'the physical-limit bound')
+    except MissingExtraError as err:
+        raise CasadiMissingError(' '.join(str(err).split())) from err
+    import casadi
     return casadi
