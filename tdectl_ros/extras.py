@@ -52,6 +52,7 @@ EXTRAS: Dict[str, Extra] = {
     'bag': Extra('bag', 'the bag libraries', ('rosbags', 'mcap'), {}),
     'plot': Extra('plot', 'matplotlib', ('matplotlib',),
                   {'matplotlib': 'python3-matplotlib'}),
+    'bound': Extra('bound', 'CasADi (with its bundled IPOPT)', ('casadi',), {}),
 }
 
 

@@ -28,6 +28,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .bag import Bag, BagDamagedError, BagError, JOINT_STATE_TOPIC, read_bag, recover, STATE_TOPIC
+from ..bound.summary import bound_ratio_table, BoundFileError, load_bound
 from ..core.metrics import compute_metrics, format_table, Metrics
 from ..extras import MissingExtraError, require
 
@@ -185,6 +186,8 @@ def _fill_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument('--settle-time', metavar='S', type=float, default=1.0,
                    help='start of the rmse_settled window after the first sample (default 1.0)')
     p.add_argument('--no-plots', action='store_true', help='skip the figures')
+    p.add_argument('--bound', metavar='FILE', default=None,
+                   help='bound summary of `tdectl bound`: print RMSE as multiples of it')
     p.add_argument('--recover', action='store_true',
                    help='if a bag is damaged or incomplete (no metadata.yaml, a truncated '
                         'file, a chunk with a bad CRC), rebuild what is readable into '
@@ -223,6 +226,7 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
                 'reading bags and drawing figures (skip them with --no-plots)')
         if args.mape_guard < 0.0:
             raise BagError(f'--mape-guard: expected a value >= 0 rad, got {args.mape_guard}')
+        bound = load_bound(args.bound) if getattr(args, 'bound', None) else None
         runs: List[Tuple[str, Series]] = []
         limits = None
         rows: Dict[str, Metrics] = {}
@@ -243,6 +247,10 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
             if limits is None:
                 limits = infer_limits(bag, series)
         print(format_table(rows, runs[0][1].joints), file=out)
+        for label, series in runs:
+            if bound is not None:
+                print(f'{label}: ' + bound_ratio_table(bound, series.t, series.q, series.yd,
+                                                       series.joints), file=out)
         if not args.no_plots:
             first = Path(args.bag)
             out_dir = Path(args.output) if args.output else \
@@ -253,7 +261,7 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
         if args.csv:
             path = write_series_csv(args.csv, runs[0][1])
             print(f'csv: {path} ({runs[0][1].t.size} rows)', file=out)
-    except (BagError, OSError, MissingExtraError) as err:
+    except (BagError, BoundFileError, OSError, MissingExtraError) as err:
         text = ' '.join(str(err).split())       # one line, whatever the source said
         print(f'tdectl analyze: error: {text}', file=sys.stderr)
         return 2
