@@ -11,7 +11,7 @@ Timed, each the best of ``--repeat`` runs:
 * ``naive``: :func:`read_bag` with ``vectorised=False``, every message
   deserialised by the rosbags typestore (the baseline);
 * ``vectorised``: :func:`read_bag` as ``tdectl analyze`` uses it;
-* then series alignment + metrics, and ``analyze_main --no-plots`` as a whole.
+* then series alignment + metrics, and ``tdectl analyze --no-plots`` as a whole.
 
     python bench/bench_analyze.py --minutes 10
 """
@@ -45,7 +45,8 @@ def main(argv=None) -> int:
     from rosbags.rosbag2 import Reader
 
     from tdectl_ros.analysis.bag import read_bag
-    from tdectl_ros.analysis.report import aligned_series, analyze_main, bag_metrics
+    from tdectl_ros.analysis.report import aligned_series, bag_metrics
+    from tdectl_ros.cli import main as tdectl
     from tdectl_ros.analysis.synth import write_sim_bag
     from tdectl_ros.core import load_config, simulate
 
@@ -73,8 +74,8 @@ def main(argv=None) -> int:
     t_fast = _best(lambda: read_bag(bag), args.repeat)
     data = read_bag(bag)
     t_metrics = _best(lambda: bag_metrics(aligned_series(data)), args.repeat)
-    t_cli = _best(lambda: analyze_main([str(bag), '--no-plots']), 1)
-    t_plots = _best(lambda: analyze_main([str(bag), '--output', str(bag.parent / 'figs')]), 1)
+    t_cli = _best(lambda: tdectl(['analyze', str(bag), '--no-plots']), 1)
+    t_plots = _best(lambda: tdectl(['analyze', str(bag), '--output', str(bag.parent / 'figs')]), 1)
     print(f'\nbag: {K} steps ({K * base.period / 60:.1f} min at 1 kHz), 4 topics, '
           f'{4 * K} messages, {size / 2**20:.0f} MiB (written in {t_write:.1f} s)')
     rows = [('rosbags read only (no decoding)', t_plain),

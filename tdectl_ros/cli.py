@@ -1,9 +1,13 @@
 """
-The ``tdectl`` command line.
+The ``tdectl`` command line: every argument parser of the package lives here.
 
-Subcommands that need ROS (``demo``) import it lazily, so ``simulate``,
-``check-gains``, ``params``, ``analyze`` and ``reproduce`` run on a machine
-without rclpy.  Errors in the user's input (a bad configuration, an
+Each subcommand parses its arguments and calls one function of the package
+with explicit keyword arguments (``core.simulate``, ``analysis.report.run_analyze``,
+``bound.command.run_bound``, ``reproduce.run_reproduction``, ``demo.run_demo``);
+those functions know nothing of argparse.  Subcommands that need an extra
+(ROS for ``demo``, CasADi for ``bound``) import it lazily and say which one is
+missing in one line, so ``simulate``, ``check-gains`` and ``params`` run with
+numpy and PyYAML alone.  Errors in the user's input (a bad configuration, an
 unreadable file) end with a one-line message and exit code 2, not a traceback.
 """
 
@@ -144,22 +148,40 @@ def cmd_check_gains(args) -> int:
 
 
 def cmd_params(args) -> int:
-    """Print the parameter table (markdown)."""
-    from .core import param_table
-    print('| parameter | default | unit | read-only | description |')
-    print('|---|---|---|---|---|')
-    for s in param_table():
-        default = list(s.default) if isinstance(s.default, tuple) else s.default
-        print(f'| `{s.name}` | `{default}` | {s.unit} | {"yes" if s.read_only else ""} | '
-              f'{s.full_description} |')
-    return 0
+    """Print the parameter table of every node (markdown), or regenerate it in the README."""
+    from .ros.params import run_params
+    return run_params(write=args.write)
+
+
+def cmd_layouts(args) -> int:
+    """Write the Foxglove and PlotJuggler layouts for a set of joints."""
+    from .layouts import run_layouts
+    joints = [j.strip() for j in args.joints.split(',')] if args.joints else None
+    return run_layouts(joints=joints, config=args.config, output=args.output, write=args.write)
 
 
 def cmd_demo(args) -> int:
     """Run the simulated arm, the controller and the recorder, then analyse the bag."""
     require(('ros', 'bag', 'plot'), 'the demo')
     from .demo import run_demo
-    return run_demo(args)
+    return run_demo(_load(args), duration=args.duration, output=args.output,
+                    realtime=args.realtime, progress=_progress_printer('closed loop'))
+
+
+def cmd_analyze(args) -> int:
+    """Print the metrics, write the figures and CSV of recorded bags."""
+    from .analysis.report import run_analyze
+    return run_analyze(args.bag, compare=args.compare, output=args.output, csv=args.csv,
+                       mape_guard=args.mape_guard, settle_time=args.settle_time,
+                       plots=not args.no_plots, bound_file=args.bound, recover=args.recover)
+
+
+def cmd_bound(args) -> int:
+    """Compute the physical-limit bound of a configuration (CasADi + IPOPT)."""
+    from .bound.command import run_bound
+    return run_bound(args.config, overrides=_parse_overrides(args.set or []), grid=args.grid,
+                     duration=args.duration, output=args.output, max_iter=args.max_iter,
+                     jit=args.jit, figure=not args.no_figure, verbose=args.verbose)
 
 
 def cmd_reproduce(args) -> int:
@@ -212,8 +234,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help='joint range of the workspace grid, rad (default -pi pi)')
     p.set_defaults(func=cmd_check_gains)
 
-    p = sub.add_parser('params', help='print the parameter table')
+    p = sub.add_parser('params', help='print the parameter table of every node')
+    p.add_argument('--write', metavar='README', help='regenerate the table in this file')
     p.set_defaults(func=cmd_params)
+
+    p = sub.add_parser('layouts', help='write the Foxglove and PlotJuggler layouts',
+                       description='Write the Foxglove and PlotJuggler layouts of the recorded '
+                                   'topics for a set of joints.')
+    p.add_argument('--joints', help='comma-separated joint names, in the order of the '
+                   'controller (default joint1,joint2)')
+    p.add_argument('--config', help='take the joints from this parameter file')
+    p.add_argument('--output', default='.', help='folder to write to (default: here)')
+    p.add_argument('--write', action='store_true',
+                   help='regenerate the shipped files (for the demo joints) in the package')
+    p.set_defaults(func=cmd_layouts)
 
     p = sub.add_parser('demo', help='closed loop through the ROS nodes, recorded and analysed')
     _add_config_args(p)
@@ -223,15 +257,54 @@ def build_parser() -> argparse.ArgumentParser:
                    help='real-time mode instead of lock-step')
     p.set_defaults(func=cmd_demo)
 
-    try:
-        from .analysis.report import add_analyze_parser
-    except ImportError:       # pragma: no cover - analysis extras not installed
-        add_analyze_parser = None
-    if add_analyze_parser is not None:
-        add_analyze_parser(sub)
+    p = sub.add_parser(
+        'analyze', help='metrics, plots and CSV of recorded bags',
+        description='Read a tdectl bag (rosbag2 MCAP), print the metrics table, write '
+                    'figures and, on request, a CSV of the aligned series.')
+    p.add_argument('bag', metavar='BAG', help='rosbag2 bag directory')
+    p.add_argument('--compare', metavar='BAG2', nargs='+', default=[], action='extend',
+                   help='more bags to overlay in the figures and add to the table')
+    p.add_argument('--output', metavar='DIR', default=None,
+                   help='directory for the figures (default: <BAG>_analysis next to the bag)')
+    p.add_argument('--csv', metavar='FILE', default=None,
+                   help='write the aligned series of BAG to FILE')
+    p.add_argument('--mape-guard', metavar='RAD', type=float, default=0.05,
+                   help='exclude samples with |yd| < RAD from the MAPE (default 0.05)')
+    p.add_argument('--settle-time', metavar='S', type=float, default=1.0,
+                   help='start of the rmse_settled window after the first sample (default 1.0)')
+    p.add_argument('--no-plots', action='store_true', help='skip the figures')
+    p.add_argument('--bound', metavar='FILE', default=None,
+                   help='bound summary of `tdectl bound`: print RMSE as multiples of it')
+    p.add_argument('--recover', action='store_true',
+                   help='if a bag is damaged or incomplete (no metadata.yaml, a truncated '
+                        'file, a chunk with a bad CRC), rebuild what is readable into '
+                        '<BAG>_recovered and analyse that; what was lost is printed')
+    p.set_defaults(func=cmd_analyze)
 
-    from .bound.cli import add_bound_parser
-    add_bound_parser(sub)
+    p = sub.add_parser(
+        'bound', help='physical-limit bound: optimal tracking under the limits (CasADi)',
+        description='Optimal control with perfect knowledge of the configured plant, '
+                    'disturbance and reference: torques piecewise constant on a grid and '
+                    'inside the limits, the plant integrated as in `tdectl simulate`, '
+                    'minimising the summed squared tracking error. Prints the RMSE per '
+                    'joint and writes bound.csv, bound_summary.yaml and bound.png.')
+    p.add_argument('--config', required=True,
+                   help='parameter file, or the name of a shipped config')
+    p.add_argument('--set', action='append', metavar='NAME=VALUE',
+                   help='override a parameter, e.g. --set limits.effort_max=[14.0,14.0]')
+    p.add_argument('--grid', type=float, default=0.01,
+                   help='torque grid, s, a whole multiple of the control period (default 0.01)')
+    p.add_argument('--duration', type=float, default=None,
+                   help='horizon, s, a whole multiple of the grid (default simulation.duration)')
+    p.add_argument('--output', metavar='DIR', default='bound',
+                   help='folder for bound.csv, bound_summary.yaml, bound.png (default bound)')
+    p.add_argument('--max-iter', type=int, default=1000, help='IPOPT iteration limit')
+    p.add_argument('--jit', action='store_true',
+                   help='compile the derivatives with the C compiler: ~80 s build, 6-8x '
+                   'faster solve at L = 1 ms; impractical at L = 0.1 ms')
+    p.add_argument('--no-figure', action='store_true', help='skip bound.png')
+    p.add_argument('--verbose', action='store_true', help="print IPOPT's iteration log")
+    p.set_defaults(func=cmd_bound)
 
     p = sub.add_parser('reproduce', help="the paper's Table II and figures, side by side")
     p.add_argument('--output', default='reproduction', help='output folder')
@@ -247,8 +320,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """Entry point of ``tdectl``."""
-    args = build_parser().parse_args(argv)
+    """Entry point of ``tdectl``; returns the exit code (2: usage or input error)."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:       # argparse printed the usage error (or --help)
+        return int(exc.code or 0)
     from .core.errors import CoreError
     try:
         return int(args.func(args) or 0)

@@ -10,38 +10,43 @@ and CSV next to the bag.
 
 import sys
 import time
+from typing import Any, Callable, Dict, Optional
 
-from .cli import _load, _progress_printer
+from .core.config import Config
 
 __all__ = ['run_demo']
 
 
-def run_demo(args) -> int:
-    """Run the demo described by the parsed ``args`` of ``tdectl demo``."""
+def run_demo(cfg: Config, *, duration: float = 10.0, output: str = 'runs',
+             realtime: bool = False,
+             progress: Optional[Callable[[int, int], None]] = None) -> int:
+    """
+    Run the closed loop of ``cfg`` through the nodes with a recorder, then analyse the bag.
+
+    ``duration`` s of simulated time, lock-step unless ``realtime``; the bag,
+    its figures and CSV go under ``output``.  Returns the exit code.
+    """
     from rclpy.parameter import Parameter
 
-    from .analysis.report import analyze_main
+    from .analysis.report import run_analyze
     from .ros.bringup import run_closed_loop
     from .ros.recorder_node import RecorderNode
 
-    cfg = _load(args)
-    holder = {}
+    holder: Dict[str, Any] = {}
 
     def make_recorder(context):
         node = RecorderNode(context=context, parameter_overrides=[
-            Parameter('recorder.output_dir', value=str(args.output)),
+            Parameter('recorder.output_dir', value=str(output)),
             Parameter('recorder.discovery_period', value=0.05)])
         holder['recorder'] = node
         return node
 
-    mode = 'real time' if args.realtime else 'lock-step'
-    print(f'tdectl demo: {cfg.law} on the simulated {cfg.plant.model} arm, '
-          f'L = {cfg.control_period * 1e3:g} ms, {args.duration:g} s of simulated time, '
-          f'{mode}')
+    mode = 'real time' if realtime else 'lock-step'
+    print(f'tdectl demo: {cfg.law} on the simulated {cfg.plant.model.value} arm, '
+          f'L = {cfg.control_period * 1e3:g} ms, {duration:g} s of simulated time, {mode}')
     start = time.perf_counter()
-    summary = run_closed_loop(cfg, duration=args.duration, lockstep=not args.realtime,
-                              extra_nodes=(make_recorder,),
-                              progress=_progress_printer('closed loop'))
+    summary = run_closed_loop(cfg, duration=duration, lockstep=not realtime,
+                              extra_nodes=(make_recorder,), progress=progress)
     recorder = holder['recorder']
     bag = recorder.close()
     counts = recorder.counts
@@ -55,7 +60,7 @@ def run_demo(args) -> int:
     if not summary.completed:
         print('tdectl demo: error: the closed loop did not finish in time', file=sys.stderr)
         return 1
-    rc = analyze_main([str(bag), '--csv', str(bag.with_name(bag.name + '.csv'))])
+    rc = run_analyze(str(bag), csv=str(bag.with_name(bag.name + '.csv')))
     print(f'demo finished in {time.perf_counter() - start:.1f} s (closed loop {wall:.1f} s)')
     print(f'replay or re-analyse: tdectl analyze {bag}')
     return rc

@@ -57,8 +57,9 @@ def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
 def test_params_table_lists_every_parameter(capsys):
     assert main(['params']) == 0
     text = capsys.readouterr().out
-    assert '| `gains.mbar` | `[0.25, 0.035]` | kg m^2 |' in text
-    assert '| `limits.effort_max` | `[15.0, 15.0]` | N m | yes |' in text
+    assert '| `gains.mbar` | ctrl, sim | `[0.25, 0.035]` | kg m^2 | > 0.0 |' in text
+    assert '| `limits.effort_max` | ctrl, sim | `[15.0, 15.0]` | N m |  | yes |' in text
+    assert '| `guard.timeout` | guard | `0.01` | s |' in text
 
 
 def test_check_gains_takes_the_config_as_a_positional_argument(capsys):

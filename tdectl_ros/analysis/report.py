@@ -18,7 +18,6 @@ writes them), then per joint ``saturated_i`` and one column per remaining
 state signal ``<signal>_i``.
 """
 
-import argparse
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,8 +31,8 @@ from ..bound.summary import bound_ratio_table, BoundFileError, load_bound
 from ..core.metrics import compute_metrics, format_table, Metrics
 from ..extras import MissingExtraError, require
 
-__all__ = ['Series', 'add_analyze_parser', 'aligned_series', 'analyze_main', 'bag_metrics',
-           'infer_limits', 'series_columns', 'write_series_csv']
+__all__ = ['Series', 'aligned_series', 'bag_metrics', 'infer_limits', 'run_analyze',
+           'series_columns', 'write_series_csv']
 
 #: Columns written per joint, in order, before the diagnostics.
 CORE_COLUMNS = ('q', 'qd', 'yd', 'tau_cmd', 'u')
@@ -162,38 +161,6 @@ def write_series_csv(path, series: Series) -> Path:
     return path
 
 
-def add_analyze_parser(subparsers) -> argparse.ArgumentParser:
-    """Add the ``analyze`` subcommand to ``subparsers``; it calls :func:`run_analyze`."""
-    p = subparsers.add_parser(
-        'analyze', help='metrics, plots and CSV of recorded bags',
-        description='Read a tdectl bag (rosbag2 MCAP), print the metrics table, write '
-                    'figures and, on request, a CSV of the aligned series.')
-    _fill_parser(p)
-    p.set_defaults(func=run_analyze)
-    return p
-
-
-def _fill_parser(p: argparse.ArgumentParser) -> None:
-    p.add_argument('bag', metavar='BAG', help='rosbag2 bag directory')
-    p.add_argument('--compare', metavar='BAG2', nargs='+', default=[], action='extend',
-                   help='more bags to overlay in the figures and add to the table')
-    p.add_argument('--output', metavar='DIR', default=None,
-                   help='directory for the figures (default: <BAG>_analysis next to the bag)')
-    p.add_argument('--csv', metavar='FILE', default=None,
-                   help='write the aligned series of BAG to FILE')
-    p.add_argument('--mape-guard', metavar='RAD', type=float, default=0.05,
-                   help='exclude samples with |yd| < RAD from the MAPE (default 0.05)')
-    p.add_argument('--settle-time', metavar='S', type=float, default=1.0,
-                   help='start of the rmse_settled window after the first sample (default 1.0)')
-    p.add_argument('--no-plots', action='store_true', help='skip the figures')
-    p.add_argument('--bound', metavar='FILE', default=None,
-                   help='bound summary of `tdectl bound`: print RMSE as multiples of it')
-    p.add_argument('--recover', action='store_true',
-                   help='if a bag is damaged or incomplete (no metadata.yaml, a truncated '
-                        'file, a chunk with a bad CRC), rebuild what is readable into '
-                        '<BAG>_recovered and analyse that; what was lost is printed')
-
-
 def _load(path: str, recover_damaged: bool) -> Tuple[Bag, str]:
     """Read the bag at ``path``; with ``recover_damaged`` rebuild it first when it is damaged."""
     bag_path = Path(path)
@@ -217,32 +184,41 @@ def _load(path: str, recover_damaged: bool) -> Tuple[Bag, str]:
         raise BagError(f'{err} (after recovery: {note})') from err
 
 
-def run_analyze(args: argparse.Namespace, out=None) -> int:
-    """Run ``tdectl analyze`` with parsed ``args``; return the exit code."""
+def run_analyze(bag_path: str, *, compare: Sequence[str] = (), output: Optional[str] = None,
+                csv: Optional[str] = None, mape_guard: float = 0.05, settle_time: float = 1.0,
+                plots: bool = True, bound_file: Optional[str] = None, recover: bool = False,
+                out=None) -> int:
+    """
+    Run ``tdectl analyze``: metrics table, figures and CSV of recorded bags.
+
+    ``bag_path`` and ``compare`` are bag directories; figures go to ``output``
+    (default ``<BAG>_analysis``), the aligned series of the first bag to ``csv``;
+    ``bound_file`` is a summary of ``tdectl bound``; ``recover`` rebuilds a
+    damaged bag before analysing it.  Returns the exit code (2: one-line error).
+    """
     out = sys.stdout if out is None else out
     try:
-        require(('bag',) if args.no_plots else ('bag', 'plot'),
-                'reading bags' if args.no_plots else
-                'reading bags and drawing figures (skip them with --no-plots)')
-        if args.mape_guard < 0.0:
-            raise BagError(f'--mape-guard: expected a value >= 0 rad, got {args.mape_guard}')
-        bound = load_bound(args.bound) if getattr(args, 'bound', None) else None
+        require(('bag', 'plot') if plots else ('bag',),
+                'reading bags and drawing figures (skip them with --no-plots)' if plots
+                else 'reading bags')
+        if mape_guard < 0.0:
+            raise BagError(f'--mape-guard: expected a value >= 0 rad, got {mape_guard}')
+        bound = load_bound(bound_file) if bound_file else None
         runs: List[Tuple[str, Series]] = []
         limits = None
         rows: Dict[str, Metrics] = {}
-        for path in [args.bag] + list(args.compare):
-            bag, note = _load(path, args.recover)
+        for path in [bag_path] + list(compare):
+            bag, note = _load(path, recover)
             if note:
                 print(note, file=out)
             series = aligned_series(bag)
             if runs and series.joints != runs[0][1].joints:
                 raise BagError(f'{path}: joints {series.joints} differ from those of '
-                               f'{args.bag} {runs[0][1].joints}')
+                               f'{bag_path} {runs[0][1].joints}')
             label = bag.path.name or str(bag.path)
             while label in rows:
                 label += "'"
-            rows[label] = bag_metrics(series, mape_guard=args.mape_guard,
-                                      settle_time=args.settle_time)
+            rows[label] = bag_metrics(series, mape_guard=mape_guard, settle_time=settle_time)
             runs.append((label, series))
             if limits is None:
                 limits = infer_limits(bag, series)
@@ -251,33 +227,17 @@ def run_analyze(args: argparse.Namespace, out=None) -> int:
             if bound is not None:
                 print(f'{label}: ' + bound_ratio_table(bound, series.t, series.q, series.yd,
                                                        series.joints), file=out)
-        if not args.no_plots:
-            first = Path(args.bag)
-            out_dir = Path(args.output) if args.output else \
-                first.with_name(first.name + '_analysis')
+        if plots:
+            first = Path(bag_path)
+            out_dir = Path(output) if output else first.with_name(first.name + '_analysis')
             from .plots import plot_runs
             files = plot_runs(runs, out_dir, limits=limits)
             print(f'figures: {len(files)} PNG files in {out_dir}', file=out)
-        if args.csv:
-            path = write_series_csv(args.csv, runs[0][1])
+        if csv:
+            path = write_series_csv(csv, runs[0][1])
             print(f'csv: {path} ({runs[0][1].t.size} rows)', file=out)
     except (BagError, BoundFileError, OSError, MissingExtraError) as err:
         text = ' '.join(str(err).split())       # one line, whatever the source said
         print(f'tdectl analyze: error: {text}', file=sys.stderr)
         return 2
     return 0
-
-
-def analyze_main(argv: Optional[Sequence[str]] = None) -> int:
-    """Run ``tdectl analyze`` with command-line arguments ``argv``; return the exit code."""
-    parser = argparse.ArgumentParser(prog='tdectl analyze')
-    _fill_parser(parser)
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:     # argparse already printed the one-line usage error
-        return int(exc.code or 0)
-    return run_analyze(args)
-
-
-if __name__ == '__main__':   # pragma: no cover
-    sys.exit(analyze_main())

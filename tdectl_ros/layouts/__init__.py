@@ -19,13 +19,12 @@ indices are computed here from ``STATE_SIGNALS``, never written by hand; a
 test checks that the shipped files equal what this module generates.
 
 For other joints (a robot with three joints has other indices):
-``python -m tdectl_ros.layouts --joints waist,shoulder,elbow --output DIR``,
+``tdectl layouts --joints waist,shoulder,elbow --output DIR``,
 or ``--config FILE`` to take them from a parameter file.  Regenerate the
 shipped files after a change to ``STATE_SIGNALS`` with
-``python -m tdectl_ros.layouts --write``.
+``tdectl layouts --write``.
 """
 
-import argparse
 import json
 from pathlib import Path
 import sys
@@ -35,7 +34,7 @@ from xml.sax.saxutils import quoteattr
 from ..wire import STATE_SIGNALS
 
 __all__ = ['CONTROLLER_NODE', 'DEMO_JOINTS', 'DIAGNOSTICS_TOPIC', 'FILES', 'JOINT_STATE_TOPIC',
-           'STATE_TOPIC', 'foxglove_layout', 'layout_dir', 'main', 'plotjuggler_layout',
+           'STATE_TOPIC', 'foxglove_layout', 'layout_dir', 'plotjuggler_layout', 'run_layouts',
            'state_index', 'write_layouts']
 
 #: Topics and names of the closed loop (as the nodes publish them).
@@ -224,29 +223,25 @@ def write_layouts(output_dir, joints: Sequence[str] = DEMO_JOINTS) -> List[Path]
     return written
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Write the layouts (``python -m tdectl_ros.layouts``); return the exit code."""
-    p = argparse.ArgumentParser(prog='python -m tdectl_ros.layouts',
-                                description='Write the Foxglove and PlotJuggler layouts of the '
-                                            'recorded topics for a set of joints.')
-    p.add_argument('--joints', help='comma-separated joint names, in the order of the controller '
-                                    f'(default {",".join(DEMO_JOINTS)})')
-    p.add_argument('--config', help='take the joints from this parameter file')
-    p.add_argument('--output', default='.', help='folder to write to (default: here)')
-    p.add_argument('--write', action='store_true',
-                   help='regenerate the shipped files (for the demo joints) in the package')
-    args = p.parse_args(argv)
+def run_layouts(*, joints: Optional[Sequence[str]] = None, config: Optional[str] = None,
+                output: str = '.', write: bool = False) -> int:
+    """
+    Write the layouts (``tdectl layouts``) for ``joints`` (or the joints of ``config``).
+
+    With ``write`` the shipped files of the package are regenerated for the demo
+    joints.  Returns the exit code (2 with a one-line error).
+    """
     try:
-        joints: Sequence[str] = DEMO_JOINTS
-        if args.config:
+        names: Sequence[str] = DEMO_JOINTS
+        if config:
             from ..core import load_config
-            joints = load_config(args.config).joints
-        if args.joints:
-            joints = [j.strip() for j in args.joints.split(',')]
-        out = layout_dir() if args.write else Path(args.output)
-        files = write_layouts(out, DEMO_JOINTS if args.write else joints)
+            names = load_config(config).joints
+        if joints:
+            names = list(joints)
+        out = layout_dir() if write else Path(output)
+        files = write_layouts(out, DEMO_JOINTS if write else names)
     except (ValueError, OSError) as err:
-        print(f'{p.prog}: error: {err}', file=sys.stderr)
+        print(f'tdectl layouts: error: {err}', file=sys.stderr)
         return 2
     for path in files:
         print(path)

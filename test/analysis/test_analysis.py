@@ -17,8 +17,9 @@ import pytest
 pytest.importorskip('rosbags')
 
 from tdectl_ros.analysis.bag import BagError, read_bag, recover_bag, STATE_TOPIC  # noqa: E402
-from tdectl_ros.analysis.report import aligned_series, analyze_main, bag_metrics  # noqa: E402
+from tdectl_ros.analysis.report import aligned_series, bag_metrics  # noqa: E402
 from tdectl_ros.analysis.synth import state_matrix, write_sim_bag  # noqa: E402
+from tdectl_ros.cli import main as tdectl  # noqa: E402
 from tdectl_ros.core import format_table, load_config, simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -98,9 +99,9 @@ def test_mixed_layouts_fall_back_per_message(tmp_path):
     assert np.isnan(js.effort).all()          # empty field: NaN, not zeros
 
 
-def test_analyze_main_prints_table_writes_figures_and_csv(sim, sim_bag, tmp_path, capsys):
+def test_analyze_prints_table_writes_figures_and_csv(sim, sim_bag, tmp_path, capsys):
     out = tmp_path / 'figs'
-    rc = analyze_main([str(sim_bag), '--output', str(out), '--csv', str(tmp_path / 'a.csv')])
+    rc = tdectl(['analyze', str(sim_bag), '--output', str(out), '--csv', str(tmp_path / 'a.csv')])
     text = capsys.readouterr().out
     assert rc == 0
     assert format_table({'run_a': sim.metrics()}, sim.joints) in text
@@ -124,8 +125,8 @@ def test_analyze_main_prints_table_writes_figures_and_csv(sim, sim_bag, tmp_path
 
 
 def test_compare_overlays_runs(sim_bag, tmp_path, capsys):
-    rc = analyze_main([str(sim_bag), '--compare', str(sim_bag), '--output', str(tmp_path),
-                       '--mape-guard', '0.1'])
+    rc = tdectl(['analyze', str(sim_bag), '--compare', str(sim_bag), '--output', str(tmp_path),
+                 '--mape-guard', '0.1'])
     text = capsys.readouterr().out
     assert rc == 0
     assert "run_a'" in text and '|yd| < 0.1 rad' in text
@@ -178,14 +179,14 @@ def test_unreadable_input_is_a_clear_error(sim, sim_bag, tmp_path, capsys, make,
     with pytest.raises(BagError, match=match):
         read_bag(path)
     capsys.readouterr()
-    assert analyze_main([str(path), '--no-plots']) == 2
+    assert tdectl(['analyze', str(path), '--no-plots']) == 2
     err = capsys.readouterr().err
     assert err.startswith('tdectl analyze: error: ') and match.split()[0] in err
     assert len(err.strip().splitlines()) == 1 and 'Traceback' not in err
 
 
 def test_bad_argument_is_exit_2(capsys):
-    assert analyze_main(['x', '--mape-guard', 'abc']) == 2
+    assert tdectl(['analyze', 'x', '--mape-guard', 'abc']) == 2
     assert 'invalid float value' in capsys.readouterr().err
 
 

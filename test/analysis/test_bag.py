@@ -26,8 +26,9 @@ pytest.importorskip('mcap')
 from tdectl_ros.analysis import bag as bag_module  # noqa: E402
 from tdectl_ros.analysis.bag import BagDamagedError, BagError, read_bag  # noqa: E402
 from tdectl_ros.analysis.bag import JOINT_STATE_TOPIC, recover, STATE_TOPIC  # noqa: E402
-from tdectl_ros.analysis.report import aligned_series, analyze_main, bag_metrics  # noqa: E402
+from tdectl_ros.analysis.report import aligned_series, bag_metrics  # noqa: E402
 from tdectl_ros.analysis.synth import write_sim_bag  # noqa: E402
+from tdectl_ros.cli import main as tdectl  # noqa: E402
 from tdectl_ros.core import load_config, simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -71,7 +72,7 @@ def run_analyze(argv):
     """Run ``tdectl analyze`` in-process; return ``(exit code, stdout, stderr)``."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = analyze_main(argv)
+        rc = tdectl(['analyze', *argv])
     return rc, out.getvalue(), err.getvalue()
 
 
@@ -150,11 +151,16 @@ def test_with_crcs_every_flip_inside_a_chunk_is_refused(bags, tmp_path):
 
 
 def test_process_exit_code_and_stderr(bags, tmp_path):
-    # As a separate process: exit status 2, one line on stderr, no traceback.
-    # Flip seed 4 (32 bytes) makes the typestore decoder fail on the bag
-    # without CRCs (it ended in a SerdeError traceback before).
-    bag = damage(bags['nocrc'], tmp_path / 'run', 'flip', 4)
-    proc = subprocess.run([sys.executable, '-m', 'tdectl_ros.analysis.report', str(bag),
+    # As a separate process: exit status 2, one line on stderr, no traceback.  The
+    # first seeded 32-byte flip that damages what `tdectl analyze` reads of the bag
+    # without CRCs (such flips ended in a SerdeError traceback before).
+    for seed in range(50):
+        bag = damage(bags['nocrc'], tmp_path / f'run{seed}', 'flip', seed)
+        if run_analyze([str(bag), '--no-plots'])[0] == 2:
+            break
+    else:
+        pytest.fail('no seed damaged the bag')
+    proc = subprocess.run([sys.executable, '-m', 'tdectl_ros.cli', 'analyze', str(bag),
                            '--no-plots'], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert_one_line_error(proc.returncode, proc.stderr, bag)
 

@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_importing_the_package_does_not_import_casadi():
     code = ('import sys; import tdectl_ros.core, tdectl_ros.bound, tdectl_ros.cli, '
-            'tdectl_ros.bound.cli; from tdectl_ros.cli import build_parser; build_parser(); '
+            'tdectl_ros.bound.command; from tdectl_ros.cli import build_parser; build_parser(); '
             'print("casadi" in sys.modules)')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True, cwd=ROOT)

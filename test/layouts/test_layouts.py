@@ -2,7 +2,7 @@
 The Foxglove and PlotJuggler layouts: in sync with the state layout, and true to a demo bag.
 
 The shipped files must equal what :mod:`tdectl_ros.layouts` generates from
-``STATE_SIGNALS`` (regenerate with ``python -m tdectl_ros.layouts --write``).
+``STATE_SIGNALS`` (regenerate with ``tdectl layouts --write``).
 Then the demo's closed loop runs for 1.2 s with a recorder (as ``tdectl
 demo`` does; 1.2 s so that the controller's 1 s diagnostics timer fires
 once) and every topic, array index and diagnostic field the two layouts name
@@ -17,8 +17,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
+from tdectl_ros.cli import main as tdectl
 from tdectl_ros.layouts import DEMO_JOINTS, DIAGNOSTIC_NAME, FILES, foxglove_layout
-from tdectl_ros.layouts import layout_dir, main, plotjuggler_layout, state_index
+from tdectl_ros.layouts import layout_dir, plotjuggler_layout, state_index
 from tdectl_ros.wire import STATE_SIGNALS
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -43,10 +44,10 @@ def test_shipped_files_are_generated_from_state_signals():
     shipped = layout_dir()
     fox = json.loads((shipped / FILES['foxglove']).read_text(encoding='utf-8'))
     assert fox == foxglove_layout(DEMO_JOINTS), \
-        'tdectl.foxglove.json is stale: run python -m tdectl_ros.layouts --write'
+        'tdectl.foxglove.json is stale: run tdectl layouts --write'
     assert (shipped / FILES['plotjuggler']).read_text(encoding='utf-8') == \
         plotjuggler_layout(DEMO_JOINTS), \
-        'tdectl.plotjuggler.xml is stale: run python -m tdectl_ros.layouts --write'
+        'tdectl.plotjuggler.xml is stale: run tdectl layouts --write'
 
 
 def test_state_index_is_row_major():
@@ -89,11 +90,11 @@ def test_torque_plots_have_both_limits_and_both_torques():
         assert labels == ['tau_cmd', 'u', 'effort_min', 'effort_max']
 
 
-def test_main_writes_layouts_for_other_joints(tmp_path, capsys):
-    assert main(['--joints', 'a,b,c', '--output', str(tmp_path)]) == 0
+def test_tdectl_layouts_writes_layouts_for_other_joints(tmp_path, capsys):
+    assert tdectl(['layouts', '--joints', 'a,b,c', '--output', str(tmp_path)]) == 0
     fox = json.loads((tmp_path / FILES['foxglove']).read_text())
     assert fox == foxglove_layout(('a', 'b', 'c'))
-    assert main(['--joints', 'a,a']) == 2
+    assert tdectl(['layouts', '--joints', 'a,a']) == 2
     assert 'distinct' in capsys.readouterr().err
 
 

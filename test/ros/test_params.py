@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_readme_parameter_table_is_current():
     text = (ROOT / 'README.md').read_text()
     assert readme_with_table(text) == text, (
-        'README.md parameter table is stale: run python -m tdectl_ros.ros.params --write '
+        'README.md parameter table is stale: run tdectl params --write '
         'README.md')
 
 
