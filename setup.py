@@ -61,6 +61,10 @@ ROS_REQUIRES = [
 ]
 BAG_REQUIRES = ['rosbags>=0.11', 'mcap', 'mcap-ros2-support']
 PLOT_REQUIRES = ['matplotlib']
+# The compiled backend of the control core (tdectl_ros.core.backend).  0.68 is the
+# first version tested; its on-disk cache is keyed by a hash of the source file's
+# content, which the validity argument of that cache relies on.
+FAST_REQUIRES = ['numba>=0.68']
 # The ament linter wheels declare no dependency on the tools they drive, so
 # flake8 (with the plugins ament_lint's flake8 configuration expects) and
 # pydocstyle are listed here explicitly.
@@ -109,8 +113,9 @@ setup(
         'ros': ROS_REQUIRES,
         'bag': BAG_REQUIRES,
         'plot': PLOT_REQUIRES,
+        'fast': FAST_REQUIRES,
         'test': TEST_REQUIRES,
-        'all': ROS_REQUIRES + BAG_REQUIRES + PLOT_REQUIRES + TEST_REQUIRES,
+        'all': ROS_REQUIRES + BAG_REQUIRES + PLOT_REQUIRES + FAST_REQUIRES + TEST_REQUIRES,
     },
     tests_require=['pytest'],
     zip_safe=False,

@@ -103,14 +103,16 @@ def _stack_params(params: Sequence):
 
 
 def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
-                     model: Optional[RobotModel] = None, batch: Optional[Sequence[Config]] = None
-                     ) -> Controller:
+                     model: Optional[RobotModel] = None, batch: Optional[Sequence[Config]] = None,
+                     backend: str = 'auto') -> Controller:
     """
     Build the controller of ``cfg.law``, not yet reset.
 
     With ``batch`` (a list of configs of the same law), the controller runs
     ``len(batch)`` closed loops at once with per-member gains; ``cfg`` is then
-    only used for the law, limits and period.
+    only used for the law, limits and period.  ``backend`` selects the
+    implementation (:mod:`tdectl_ros.core.backend`; ``controller.backend``
+    tells which one runs).
     """
     ref = build_reference(cfg) if reference is None else reference
     limits = cfg.torque_limits
@@ -123,15 +125,18 @@ def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
         params = _stack_params([law_params(c) for c in batch])
         b = len(batch)
     if cfg.law in ('proposed', 'tde_backstepping', 'aux_backstepping'):
-        ctrl: Controller = BacksteppingTDE(params, ref, limits, cfg.control_period, batch=b)
+        ctrl: Controller = BacksteppingTDE(params, ref, limits, cfg.control_period, batch=b,
+                                           backend=backend)
         ctrl.name = cfg.law
         return ctrl
     if cfg.law == 'tdc':
-        return ClassicTDC(params, ref, limits, cfg.control_period, batch=b)
+        return ClassicTDC(params, ref, limits, cfg.control_period, batch=b, backend=backend)
     needs_model = cfg.law == 'model_backstepping' or cfg.options.gravity_compensation
     if needs_model and model is None:
         model = build_model(cfg)
     if cfg.law == 'pd':
-        return PDController(params, ref, limits, cfg.control_period, model=model, batch=b)
+        return PDController(params, ref, limits, cfg.control_period, model=model, batch=b,
+                            backend=backend)
     assert model is not None
-    return ModelBackstepping(params, ref, limits, cfg.control_period, model=model, batch=b)
+    return ModelBackstepping(params, ref, limits, cfg.control_period, model=model, batch=b,
+                             backend=backend)

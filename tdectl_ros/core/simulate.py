@@ -11,14 +11,26 @@ configuration: no wall clock, no random state.
 :func:`simulate_batch` runs ``B`` configurations of one law at once, with all
 arrays of shape ``(B, n)`` (vectorised over the batch, one Python loop over
 time), for gain sweeps and Monte Carlo studies.
+
+Backends (:mod:`tdectl_ros.core.backend`): with ``'numba'`` the whole closed
+loop (law, plant, disturbance; the reference evaluated on the time grid by
+numpy as before) runs as one compiled kernel, single or batch; with
+``'python'`` the same kernel runs in CPython (single runs); ``'numpy'`` is
+the reference implementation, a Python loop over time around the numpy
+controller and plant.  ``'auto'`` takes the fastest that serves the
+configuration; a law, model, reference or disturbance without a kernel runs
+on numpy.
 """
 
 from dataclasses import dataclass, field, replace
+import array
 import math
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import kernels as K
+from .backend import numba_kernels, python_kernels, resolve_backend
 from .build import build_controller, build_disturbance, build_model, build_reference
 from .config import Config
 from .controllers.base import Controller, DIAGNOSTIC_SIGNALS
@@ -47,17 +59,23 @@ class Plant:
     A simulated robot: model, actuator saturation, disturbance and RK4.
 
     Used by :func:`simulate` and by the ``sim_robot`` node, so both integrate
-    identically.
+    identically.  ``backend`` selects the implementation of :meth:`step` for
+    a single robot (:mod:`tdectl_ros.core.backend`; :attr:`backend` tells
+    which one runs); arrays ``(B, n)`` always take the numpy path.
     """
 
     def __init__(self, model: RobotModel, limits: TorqueLimits, disturbance: Disturbance,
-                 period: float, substeps: int = 0):
+                 period: float, substeps: int = 0, *, backend: str = 'auto'):
         self.model = model
         self.limits = limits
         self.disturbance = disturbance
         self.period = float(period)
         self.substeps = substeps_for(period, substeps)
         self._frac = np.arange(2 * self.substeps + 1) / (2 * self.substeps)
+        from .fastpath import make_plant_engine
+        #: The backend of :meth:`step` for one robot: ``'numba'``, ``'python'`` or ``'numpy'``.
+        self.backend: str
+        self.backend, self._engine = make_plant_engine(self, backend)
 
     def stage_times(self, t: float) -> np.ndarray:
         """Return the times at which the disturbance is needed over ``[t, t + L]``."""
@@ -69,8 +87,10 @@ class Plant:
         Advance ``(q, qd)`` from ``t`` to ``t + L`` under the held torque ``u``.
 
         ``d_stages`` (shape ``(2S + 1, ..., n)``) are the disturbance values at
-        :meth:`stage_times`; computed here when not given.
+        :meth:`stage_times`; computed here when not given.  Returns new arrays.
         """
+        if self._engine is not None and d_stages is None and np.ndim(q) == 1:
+            return self._engine.step(t, q, qd, u)
         u = self.limits.clip(u)
         if d_stages is None:
             d_stages = self.disturbance(self.stage_times(t))
@@ -179,6 +199,63 @@ def _run(ctrl: Controller, plant: Plant, q0: np.ndarray, qd0: np.ndarray, steps:
     return out_q, out_qd, out_tau, out_u, out_sat, diag
 
 
+def _chunks(steps: int, progress: Optional[Callable[[int, int], None]]) -> List[int]:
+    """Step counts after which :func:`_run` reports progress (or just ``[steps]``)."""
+    if progress is None:
+        return [steps]
+    every = max(1, steps // 100)
+    return sorted({k + 1 for k in range(0, steps, every)} | {steps})
+
+
+def _kernel_outputs(out_q, out_qd, out_o, out_sat, lead: Tuple[int, ...], n: int):
+    """Shape the flat outputs of a kernel loop as :func:`_run` returns them."""
+    rows = np.asarray(out_o, dtype=float).reshape(lead + (K.NROWS, n))
+    diag = {name: rows[..., K.R_YD + i, :] for i, name in enumerate(DIAGNOSTIC_SIGNALS)}
+    return (np.asarray(out_q, dtype=float).reshape(lead + (n,)),
+            np.asarray(out_qd, dtype=float).reshape(lead + (n,)),
+            rows[..., K.R_TAU, :], rows[..., K.R_U, :],
+            np.asarray(out_sat, dtype=bool).reshape(lead + (n,)), diag)
+
+
+def _run_kernels(ctrl: Controller, plant: Plant, q0: np.ndarray, qd0: np.ndarray, steps: int,
+                 yd_grid: Tuple[np.ndarray, np.ndarray, np.ndarray],
+                 progress: Optional[Callable[[int, int], None]]):
+    """:func:`_run` of one robot as one kernel loop (``closed_loop``), same results."""
+    eng, peng = ctrl._engine, plant._engine
+    n = q0.shape[-1]
+    measured = getattr(ctrl.params, 'velocity_source', 'difference') == 'measured'
+    ctrl.reset(0.0, q0, qd0 if measured else None)      # as the controller node does
+    grids = [np.ascontiguousarray(g, dtype=float).ravel() for g in yd_grid]
+    if ctrl.backend == 'numba':
+        k = numba_kernels()
+        out_q, out_qd = np.empty(steps * n), np.empty(steps * n)
+        out_o = np.empty(steps * K.NROWS * n)
+        out_sat = np.empty(steps * n, dtype=np.bool_)
+        work = np.zeros(K.wsize(n))
+        qs, vs, applied = q0.astype(float), qd0.astype(float), np.zeros(n)
+    else:
+        k = python_kernels()
+        grids = [g.tolist() for g in grids]
+        out_q = array.array('d', bytes(8 * steps * n))
+        out_qd = array.array('d', bytes(8 * steps * n))
+        out_o = array.array('d', bytes(8 * steps * K.NROWS * n))
+        out_sat = array.array('b', bytes(steps * n))
+        work = [0.0] * K.wsize(n)
+        qs, vs, applied = q0.tolist(), qd0.tolist(), [0.0] * n
+    start = 0
+    for end in _chunks(steps, progress):
+        done = k.closed_loop(eng.law, eng.P, eng.MP, eng.S, grids[0], grids[1], grids[2],
+                             peng.MP, peng.LIM, peng.D, ctrl.period, plant.substeps,
+                             int(measured), n, start, end, steps, out_q, out_qd, out_o, out_sat,
+                             work, qs, vs, applied)
+        if done < 0:                      # every loop blew up: NaN from there on
+            break
+        if progress is not None:
+            progress(end, steps)
+        start = end
+    return _kernel_outputs(out_q, out_qd, out_o, out_sat, (steps,), n)
+
+
 def _steps(cfg: Config, duration: Optional[float]) -> int:
     T = cfg.simulation.duration if duration is None else float(duration)
     steps = int(round(T / cfg.control_period))
@@ -190,7 +267,8 @@ def _steps(cfg: Config, duration: Optional[float]) -> int:
 
 def simulate(cfg: Config, *, duration: Optional[float] = None,
              controller: Optional[Controller] = None, model: Optional[RobotModel] = None,
-             progress: Optional[Callable[[int, int], None]] = None) -> SimResult:
+             progress: Optional[Callable[[int, int], None]] = None,
+             backend: str = 'auto') -> SimResult:
     """
     Run one closed loop of ``cfg`` offline.
 
@@ -207,15 +285,23 @@ def simulate(cfg: Config, *, duration: Optional[float] = None,
         also the nominal model of the model-based laws).
     progress:
         Called as ``progress(done, total)`` about 100 times.
+    backend:
+        ``'auto'``, ``'numba'``, ``'python'`` or ``'numpy'`` for the
+        controller built here (module docstring); a given ``controller``
+        keeps its own.  The plant runs on the controller's backend when its
+        model and disturbance have kernels, else on numpy.
 
     """
     steps = _steps(cfg, duration)
     model = build_model(cfg) if model is None else model
     ref = build_reference(cfg)
-    ctrl = build_controller(cfg, reference=ref, model=model) if controller is None \
-        else controller
-    plant = Plant(model, cfg.torque_limits, build_disturbance(cfg), cfg.control_period,
-                  cfg.simulation.substeps)
+    ctrl = build_controller(cfg, reference=ref, model=model, backend=backend) \
+        if controller is None else controller
+    from .fastpath import disturbance_vector, model_vector
+    dist = build_disturbance(cfg)
+    plant_kernel = model_vector(model) is not None and disturbance_vector(dist) is not None
+    plant = Plant(model, cfg.torque_limits, dist, cfg.control_period, cfg.simulation.substeps,
+                  backend=ctrl.backend if plant_kernel else 'numpy')
     t = np.arange(steps) * cfg.control_period
     yd_grid = ref.evaluate(t)
 
@@ -224,7 +310,13 @@ def simulate(cfg: Config, *, duration: Optional[float] = None,
 
     q0 = np.asarray(cfg.simulation.q0, dtype=float)
     qd0 = np.asarray(cfg.simulation.qd0, dtype=float)
-    q, qd, tau, u, sat, diag = _run(ctrl, plant, q0, qd0, steps, yd_grid, disturb, progress)
+    fast = ctrl.batch is None and ctrl._engine is not None and plant._engine is not None \
+        and ctrl.backend == plant.backend
+    if fast:
+        q, qd, tau, u, sat, diag = _run_kernels(ctrl, plant, q0, qd0, steps, yd_grid, progress)
+    else:
+        q, qd, tau, u, sat, diag = _run(ctrl, plant, q0, qd0, steps, yd_grid, disturb,
+                                        progress)
     return SimResult(t, q, qd, tau, u, sat, diag, tuple(cfg.joints), cfg.control_period,
                      cfg.law, cfg.torque_limits, [cfg])
 
@@ -246,15 +338,52 @@ def _batched_model(configs: Sequence[Config]) -> RobotModel:
     return replace(first, **arrays)  # type: ignore[arg-type]
 
 
+def _run_batch_kernels(ctrl: Controller, model_p: np.ndarray, limits: TorqueLimits,
+                       dists: List[np.ndarray], substeps: int, q0: np.ndarray,
+                       qd0: np.ndarray, steps: int,
+                       yd_grid: Tuple[np.ndarray, np.ndarray, np.ndarray],
+                       progress: Optional[Callable[[int, int], None]]):
+    """:func:`_run` of a batch as one compiled loop (``batch_loop``), same results."""
+    from .fastpath import limits_vector
+    eng = ctrl._engine
+    nb, n = q0.shape
+    measured = getattr(ctrl.params, 'velocity_source', 'difference') == 'measured'
+    ctrl.reset(0.0, q0, qd0 if measured else None)
+    grids = [np.ascontiguousarray(g, dtype=float).ravel() for g in yd_grid]
+    dist = np.zeros((nb, max(len(d) for d in dists)))
+    for b, d in enumerate(dists):
+        dist[b, :len(d)] = d
+    out_q, out_qd = np.empty(steps * nb * n), np.empty(steps * nb * n)
+    out_o = np.empty(steps * nb * K.NROWS * n)
+    out_sat = np.empty(steps * nb * n, dtype=np.bool_)
+    work = np.zeros((nb, K.wsize(n)))
+    qs, vs, applied = q0.copy(), qd0.copy(), np.zeros((nb, n))
+    k = numba_kernels()
+    start = 0
+    for end in _chunks(steps, progress):
+        done = k.batch_loop(eng.law, eng.P, eng.MP, eng.S, grids[0], grids[1], grids[2],
+                            np.ascontiguousarray(model_p), limits_vector(limits), dist,
+                            ctrl.period, substeps, int(measured), n, nb, start, end, steps,
+                            out_q, out_qd, out_o, out_sat, work, qs, vs, applied)
+        if done < 0:
+            break
+        if progress is not None:
+            progress(end, steps)
+        start = end
+    return _kernel_outputs(out_q, out_qd, out_o, out_sat, (steps, nb), n)
+
+
 def simulate_batch(configs: Sequence[Config], *, duration: Optional[float] = None,
-                   progress: Optional[Callable[[int, int], None]] = None) -> SimResult:
+                   progress: Optional[Callable[[int, int], None]] = None,
+                   backend: str = 'auto') -> SimResult:
     """
     Run ``B = len(configs)`` closed loops at once (arrays ``(K, B, n)``).
 
     The members must share the law, the joints, the control period, the
     duration, the limits, the string/boolean options and the plant's gravity
     and friction modes; gains, plant masses and lengths, references,
-    disturbances and initial states may differ.
+    disturbances and initial states may differ.  ``backend``: ``'auto'``
+    (numba when installed, else numpy), ``'numba'`` or ``'numpy'``.
     """
     if not configs:
         raise ConfigError('simulate_batch: expected at least one configuration')
@@ -277,20 +406,33 @@ def simulate_batch(configs: Sequence[Config], *, duration: Optional[float] = Non
     idx = np.array([uniq_refs.index(r) for r in refs])
     yd_grid = tuple(np.stack([g[i] for g in ref_grids], axis=0)[idx].transpose(1, 0, 2)
                     for i in range(3))
-    ctrl = build_controller(cfg, reference=None, model=model, batch=configs)
     dists = [build_disturbance(c) for c in configs]
+    q0 = np.array([c.simulation.q0 for c in configs], dtype=float)
+    qd0 = np.array([c.simulation.qd0 for c in configs], dtype=float)
+    from .fastpath import disturbance_vector, model_rows
+    model_p = model_rows(model, len(configs))
+    dist_p = [disturbance_vector(d) for d in dists]
+    has_kernel = model_p is not None and all(d is not None for d in dist_p)
+    resolved = resolve_backend(backend, batch=True, has_kernel=has_kernel)
+    ctrl = build_controller(cfg, reference=None, model=model, batch=configs,
+                            backend='numpy' if resolved == 'numpy' else backend)
+    if ctrl.backend == 'numba' and model_p is not None:
+        q, qd, tau, u, sat, diag = _run_batch_kernels(
+            ctrl, model_p, cfg.torque_limits, [d for d in dist_p if d is not None],
+            substeps_for(cfg.control_period, cfg.simulation.substeps), q0, qd0, steps, yd_grid,
+            progress)
+        return SimResult(t, q, qd, tau, u, sat, diag, tuple(cfg.joints), cfg.control_period,
+                         cfg.law, cfg.torque_limits, list(configs))
     uniq_d = list(dict.fromkeys(dists))
     d_idx = np.array([uniq_d.index(d) for d in dists])
     plant = Plant(model, cfg.torque_limits, uniq_d[0], cfg.control_period,
-                  cfg.simulation.substeps)
+                  cfg.simulation.substeps, backend='numpy')
 
     def disturb(k, tk):
         times = plant.stage_times(tk)
         vals = np.stack([d(times) for d in uniq_d], axis=0)   # (U, 2S+1, n)
         return vals[d_idx].transpose(1, 0, 2)                 # (2S+1, B, n)
 
-    q0 = np.array([c.simulation.q0 for c in configs], dtype=float)
-    qd0 = np.array([c.simulation.qd0 for c in configs], dtype=float)
     q, qd, tau, u, sat, diag = _run(ctrl, plant, q0, qd0, steps, yd_grid, disturb, progress)
     return SimResult(t, q, qd, tau, u, sat, diag, tuple(cfg.joints), cfg.control_period,
                      cfg.law, cfg.torque_limits, list(configs))

@@ -5,6 +5,15 @@ A controller owns fixed parameters (a frozen dataclass), an explicit mutable
 state (also a dataclass, inspectable and copyable) and one :meth:`step` per
 control period ``L``.  Arrays are ``(n,)`` for one robot or ``(B, n)`` for a
 batch of ``B`` independent closed loops run in lock-step by the simulator.
+
+Each controller runs on a backend (:mod:`tdectl_ros.core.backend`): the
+numpy code of its class (``'numpy'``, the reference implementation) or the
+scalar kernels of :mod:`tdectl_ros.core.kernels` (``'python'``, ``'numba'``),
+chosen at construction (``backend='auto'``: the fastest available) and
+reported by :attr:`Controller.backend`.  On a kernel backend the state lives
+in a flat vector; :attr:`Controller.state` then returns a fresh copy as the
+law's dataclass (assigning a dataclass loads it), and :meth:`snapshot` is
+unchanged.
 """
 
 from abc import ABC, abstractmethod
@@ -58,7 +67,13 @@ class StepResult:
     saturated:
         Boolean mask, true where ``tau_cmd`` lies outside the limits.
     diagnostics:
-        The :data:`DIAGNOSTIC_SIGNALS`, each shaped like ``u``.
+        The :data:`DIAGNOSTIC_SIGNALS`, each shaped like ``u`` (a mapping;
+        on the kernel backends a read-only view of the step's buffer).
+
+    The arrays of one result belong to it: no later step writes into them
+    (on the kernel backends they are views into one buffer allocated for
+    this step alone), so a caller may keep a result or its ``u`` as long as
+    it likes.
 
     """
 
@@ -85,6 +100,9 @@ class Controller(ABC):
         Control period ``L`` in s (also the TDE delay).
     batch:
         ``None`` for a single robot, else the batch size ``B``.
+    backend:
+        ``'auto'`` (default), ``'numba'``, ``'python'`` or ``'numpy'``
+        (:mod:`tdectl_ros.core.backend`); the one chosen is :attr:`backend`.
 
     """
 
@@ -92,7 +110,9 @@ class Controller(ABC):
     name: str = ''
 
     def __init__(self, params: Any, reference: Optional[Reference], limits: TorqueLimits,
-                 period: float, *, batch: Optional[int] = None):
+                 period: float, *, batch: Optional[int] = None, backend: str = 'auto'):
+        self._engine: Any = None
+        self._state: Any = None
         if not (np.isfinite(period) and period > 0):
             raise ConfigError(f'control_period: expected a finite value > 0 s, got {period}')
         self.n_joints = limits.n_joints
@@ -105,7 +125,39 @@ class Controller(ABC):
         self.batch = batch
         self.params = params
         self._check_params(params)
-        self.state: Any = None
+        from ..fastpath import make_law_engine
+        #: The backend this controller runs on: ``'numba'``, ``'python'`` or ``'numpy'``.
+        self.backend: str
+        self.backend, self._engine = make_law_engine(self, backend)
+
+    @property
+    def state(self) -> Any:
+        """
+        The law's state dataclass (``None`` before :meth:`reset`).
+
+        On a kernel backend this is a fresh copy on every access (changing it
+        changes nothing; assign a dataclass to load one).
+        """
+        if self._engine is not None:
+            return self._engine.get_state()
+        return self._state
+
+    @state.setter
+    def state(self, value: Any) -> None:
+        if self._engine is not None:
+            self._engine.set_state(value)
+        else:
+            self._state = value
+
+    def warm_up(self) -> float:
+        """
+        Compile or load this controller's kernels now; return the seconds it took.
+
+        Construction already does it; calling it at configure time makes the
+        cost explicit and measurable.  No step compiles anything afterwards.
+        """
+        from ..backend import warm_up
+        return warm_up(self.backend)
 
     @property
     def _shape(self) -> Tuple[int, ...]:
@@ -129,6 +181,10 @@ class Controller(ABC):
                               f'got {type(params).__name__}')
         self._check_params(params)
         self.params = params
+        if self._engine is not None and not self._engine.repack():
+            self._state = self._engine.get_state()     # these parameters need numpy
+            self._engine = None
+            self.backend = 'numpy'
 
     def reset(self, t: float, q, qd=None, u_prev=None) -> None:
         """
@@ -177,6 +233,8 @@ class Controller(ABC):
         interval, used only with ``u_prev_source='measured'``.  Inputs are
         validated (shape and finiteness) before they can reach the state.
         """
+        if self._engine is not None:
+            return self._engine.step(t, q, qd, u_meas)
         if self.state is None:
             raise RuntimeError('controller.step() called before reset()')
         if self.reference is None:

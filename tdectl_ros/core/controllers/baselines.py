@@ -72,6 +72,8 @@ class ClassicTDC(Controller):
 
     def step_arrays(self, t, q, qd, yd, yd_dot, yd_ddot, u_meas=None) -> StepResult:
         """``tau = u_{k-1} - Mbar acc + Mbar (yd_ddot + Kd edot + Kp e)``."""
+        if self._engine is not None:
+            return self._engine.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
         p = self.params
         s = self.state
         x2, acc, u_tde = s.tde.estimates(
@@ -114,17 +116,19 @@ class PDController(Controller):
     name = 'pd'
 
     def __init__(self, params, reference, limits, period, *, model: Optional[RobotModel] = None,
-                 batch=None):
+                 batch=None, backend: str = 'auto'):
         if params.gravity_compensation and model is None:
             raise ConfigError('options.gravity_compensation: needs a robot model (plant.*)')
         self.model = model
-        super().__init__(params, reference, limits, period, batch=batch)
+        super().__init__(params, reference, limits, period, batch=batch, backend=backend)
 
     def _initial_state(self, t, q, qd, u_prev):
         return PDState(t - self.period, q - self.period * qd)
 
     def step_arrays(self, t, q, qd, yd, yd_dot, yd_ddot, u_meas=None) -> StepResult:
         """``tau = Kp (yd - q) + Kd (yd_dot - x2) [+ G(q)]``."""
+        if self._engine is not None:
+            return self._engine.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
         p = self.params
         s = self.state
         h = sample_interval(t - s.t, self.period)
@@ -175,11 +179,12 @@ class ModelBackstepping(Controller):
 
     name = 'model_backstepping'
 
-    def __init__(self, params, reference, limits, period, *, model: RobotModel, batch=None):
+    def __init__(self, params, reference, limits, period, *, model: RobotModel, batch=None,
+                 backend: str = 'auto'):
         if model is None:
             raise ConfigError('law model_backstepping: needs a robot model (plant.*)')
         self.model = model
-        super().__init__(params, reference, limits, period, batch=batch)
+        super().__init__(params, reference, limits, period, batch=batch, backend=backend)
 
     def _initial_state(self, t, q, qd, u_prev):
         rho = np.broadcast_to(self.params.rho0, q.shape).astype(float).copy()
@@ -188,6 +193,8 @@ class ModelBackstepping(Controller):
 
     def step_arrays(self, t, q, qd, yd, yd_dot, yd_ddot, u_meas=None) -> StepResult:
         """One period of the model-based law (see the module docstring)."""
+        if self._engine is not None:
+            return self._engine.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
         p = self.params
         s = self.state
         L = self.period

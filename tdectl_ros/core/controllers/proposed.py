@@ -156,6 +156,8 @@ class BacksteppingTDE(Controller):
                     yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
                     u_meas: Optional[np.ndarray] = None) -> StepResult:
         """One control period (see the module docstring for the equations)."""
+        if self._engine is not None:
+            return self._engine.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
         p = self.params
         c = self._d
         s = self.state

@@ -1,0 +1,1037 @@
+"""
+Scalar per-step kernels of the laws, the plants, the references and the disturbances.
+
+One source, two executors.  Every function here is plain Python over
+indexable containers of floats: explicit loops over joint indices, ``math``
+only, no numpy call, no allocation, no object.  CPython runs them as they are
+on lists (the ``python`` backend); numba compiles the very same functions for
+float64 arrays (the ``numba`` backend, :mod:`tdectl_ros.core.backend`).  The
+numpy classes in :mod:`tdectl_ros.core.controllers` and
+:mod:`tdectl_ros.core.model` stay the reference implementation; each kernel
+repeats their floating-point operations in the same order, so the two agree
+to rounding (``math.tanh`` and ``math.exp`` may differ from numpy's SIMD
+versions in the last bit; ``sin`` and ``cos`` agree exactly), which the
+property tests in ``test/core/test_kernels.py`` check to 1e-12.
+
+This file must import nothing but :mod:`math` and define every constant its
+kernels read: numba freezes global values into the compiled code, and the
+on-disk cache of the compiled kernels is keyed by a hash of this file's bytes
+(:mod:`tdectl_ros.core.backend`), which is then a complete key.
+
+Flat layouts (``n`` joints, per-joint blocks joint-major):
+
+* law parameters ``P``: header of :data:`HDR` entries (``H_*``), then ``n``
+  blocks of :data:`PW` (``J_*``); the model of a model-based law in ``MP``;
+* law state ``S``: ``[t, t_2]`` then ``n`` blocks of :data:`SW` (``S_*``);
+* step output ``O``: :data:`NROWS` rows of ``n``: ``R_TAU``, ``R_U``, then
+  the diagnostics in the order of ``DIAGNOSTIC_SIGNALS`` (NaN where a law
+  lacks the signal); ``SAT`` the saturation flags;
+* references ``R``, disturbances ``D``, models ``MP``, limits ``LIM``: see
+  the ``REF_*``, ``DIST_*``, ``MODEL_*`` and ``LIM_*`` constants.
+
+Status codes returned by the steps: :data:`OK`, :data:`ERR_INTERVAL` (the
+sample is not newer than the previous one: nothing was changed) and, from
+:func:`checked_step`, :data:`ERR_Q`, :data:`ERR_QD`, :data:`ERR_UMEAS` (a
+non-finite input: nothing was changed).
+"""
+
+import math
+
+# -- status codes -------------------------------------------------------------------------
+OK = 0
+ERR_INTERVAL = 1
+ERR_Q = 2
+ERR_QD = 3
+ERR_UMEAS = 4
+
+# -- law identifiers ----------------------------------------------------------------------
+LAW_BACKSTEPPING = 0      # proposed, tde_backstepping, aux_backstepping
+LAW_TDC = 1
+LAW_PD = 2
+LAW_MODEL_BACKSTEPPING = 3
+
+# -- law parameter header -----------------------------------------------------------------
+H_L = 0          # control period L, s
+H_VEL = 1        # 1: velocity_source measured
+H_UPREV = 2      # u_prev source: 0 applied, 1 commanded, 2 measured
+H_FILT = 3       # 1: acceleration/u_prev filter on
+H_GRAV = 4       # pd: 1 = add the model gravity
+H_MINV2 = 5      # |Mbar^-1|^2
+H_OBS = 6        # 1: observer on
+H_AUX = 7        # auxiliary system: 0 off, 1 no_norm_term, 2 full
+H_ADAPT = 8      # 1: adaptive bound on
+H_COMP = 9       # compensation: 0 none, 1 paper, 2 derived
+H_EXACT = 10     # 1: exact integration of z, lambda; 0: explicit Euler
+HDR = 12
+
+# -- law parameters per joint (block of PW) -----------------------------------------------
+J_LO = 0         # effort limits and the torque closest to zero inside them
+J_HI = 1
+J_SAFE = 2
+J_FILT = 3       # filter coefficient 1 - exp(-2 pi fc L)
+J_MBAR = 4
+J_K1 = 5
+J_K2 = 6
+J_P1 = 7
+J_P2 = 8
+J_J = 9
+J_SIGMA = 10
+J_INV_MBAR = 11
+J_EXP_J = 12
+J_EXP_P1 = 13
+J_GAIN_P1 = 14
+J_P2_MBAR = 15
+J_THETA_GAIN = 16
+J_THETA_LEAK = 17
+J_COMP_GAIN = 18
+J_KP = 19
+J_KD = 20
+J_GAMMA = 21     # model_backstepping
+J_BETA = 22
+PW = 24
+
+# -- law state ----------------------------------------------------------------------------
+S_T = 0          # time of q_{k-1}
+S_T2 = 1         # time of q_{k-2}
+S_Q1 = 0         # per joint: q_{k-1}
+S_Q2 = 1         # q_{k-2}
+S_UPREV = 2      # torque applied during the previous period (TDE)
+S_ACCF = 3       # filtered acceleration
+S_UF = 4         # filtered u_prev
+S_Z = 5          # observer state
+S_LAM1 = 6       # auxiliary states (model_backstepping too)
+S_LAM2 = 7
+S_THETA = 8      # adaptive bound (model_backstepping: rho)
+SHDR = 2
+SW = 9
+
+# -- step output rows ---------------------------------------------------------------------
+R_TAU = 0
+R_U = 1
+R_YD = 2
+R_YD_DOT = 3
+R_ERROR = 4
+R_QD_EST = 5
+R_ACC_EST = 6
+R_E1 = 7
+R_E2 = 8
+R_D_HAT = 9
+R_LAMBDA1 = 10
+R_LAMBDA2 = 11
+R_THETA_HAT = 12
+NROWS = 13
+
+# -- references: [kind, step_time] then per joint (a, b, c, d) ------------------------------
+REF_SINUSOID = 0      # (offset, sin amplitude, cos amplitude, omega)
+REF_CONSTANT = 1      # (value, -, -, -)
+REF_STEP = 2          # (initial, height, -, -)
+REF_HDR = 2
+REF_W = 4
+
+# -- disturbances: [kind, scale, width] then per joint (bias, (A, w, phi) x width) ----------
+DIST_NONE = 0
+DIST_SINSUM = 1
+DIST_HDR = 3
+
+# -- models -------------------------------------------------------------------------------
+MODEL_NONE = 0
+MODEL_TWO_LINK = 1    # [kind, gravity (0 corrected, 1 as printed), friction, m1, m2, r1, r2,
+#                        g, c]
+MODEL_OMNI = 2        # [kind, -, friction, c, a0, a2, a3, b, m22, m33, k2, k3,
+#                        n_active, active x 3, locked x 3]
+FRIC_POSITION = 0
+FRIC_VELOCITY = 1
+FRIC_NONE = 2
+TL_GRAV = 1
+TL_FRIC = 2
+TL_M1 = 3
+TL_M2 = 4
+TL_R1 = 5
+TL_R2 = 6
+TL_G = 7
+TL_C = 8
+OM_FRIC = 2
+OM_C = 3
+OM_A0 = 4
+OM_NACT = 12
+OM_ACT = 13
+OM_LOCK = 16
+MODEL_LEN = 19
+
+# -- plant limits: per joint (lo, hi, safe) -----------------------------------------------
+LIM_W = 3
+
+# -- scratch ------------------------------------------------------------------------------
+#: Length of the scratch array ``W`` for ``n`` joints is ``wsize(n)``.
+W_PER_JOINT = 40
+W_FIXED = 96
+
+
+def wsize(n):
+    """Return the scratch length every kernel needs for ``n`` joints."""
+    return W_FIXED + W_PER_JOINT * n + 4 * n * n
+
+
+# =========================================================================================
+# small helpers
+# =========================================================================================
+def clip1(x, lo, hi, safe):
+    """Return ``min(max(x, lo), hi)``; NaN gives ``safe`` (as ``TorqueLimits.clip``)."""
+    if x != x:
+        return safe
+    if x < lo:
+        return lo
+    if x > hi:
+        return hi
+    return x
+
+
+def snap(dt, period):
+    """Return ``period`` when ``dt`` is within 1 ns of it, else ``dt`` (``sample_interval``)."""
+    if abs(dt - period) <= 1e-9:
+        return period
+    return dt
+
+
+def all_finite(x, n):
+    """Return True when the first ``n`` entries of ``x`` are finite."""
+    for i in range(n):
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
+def solve_small(A, a0, b, b0, n, x, x0):
+    """
+    Solve ``A y = b`` by Gaussian elimination with partial pivoting.
+
+    ``A`` is ``n x n`` row-major at ``A[a0:]`` (overwritten), ``b`` at
+    ``b[b0:]`` (overwritten), the solution goes to ``x[x0:x0 + n]``.
+    """
+    for c in range(n):
+        piv = c
+        best = abs(A[a0 + c * n + c])
+        for r in range(c + 1, n):
+            v = abs(A[a0 + r * n + c])
+            if v > best:
+                best = v
+                piv = r
+        if piv != c:
+            for k in range(n):
+                tmp = A[a0 + c * n + k]
+                A[a0 + c * n + k] = A[a0 + piv * n + k]
+                A[a0 + piv * n + k] = tmp
+            tmp = b[b0 + c]
+            b[b0 + c] = b[b0 + piv]
+            b[b0 + piv] = tmp
+        d = A[a0 + c * n + c]
+        for r in range(c + 1, n):
+            f = A[a0 + r * n + c] / d
+            if f != 0.0:
+                for k in range(c + 1, n):
+                    A[a0 + r * n + k] = A[a0 + r * n + k] - f * A[a0 + c * n + k]
+                b[b0 + r] = b[b0 + r] - f * b[b0 + c]
+    for r in range(n - 1, -1, -1):
+        acc = b[b0 + r]
+        for k in range(r + 1, n):
+            acc = acc - A[a0 + r * n + k] * x[x0 + k]
+        x[x0 + r] = acc / A[a0 + r * n + r]
+
+
+# =========================================================================================
+# references and disturbances
+# =========================================================================================
+def ref_eval(R, n, t, yd, ydd, yddd):
+    """Write ``(yd, yd_dot, yd_ddot)`` at time ``t`` (as ``Reference.evaluate``)."""
+    kind = R[0]
+    for i in range(n):
+        b = REF_HDR + REF_W * i
+        if kind == REF_SINUSOID:
+            off = R[b]
+            a = R[b + 1]
+            c = R[b + 2]
+            w = R[b + 3]
+            s = math.sin(w * t)
+            co = math.cos(w * t)
+            yd[i] = off + a * s + c * co
+            ydd[i] = w * (a * co - c * s)
+            yddd[i] = -w * w * (a * s + c * co)
+        elif kind == REF_CONSTANT:
+            yd[i] = R[b] + 0.0 * t
+            ydd[i] = 0.0
+            yddd[i] = 0.0
+        else:
+            yd[i] = R[b] + R[b + 1] * (1.0 if t >= R[1] else 0.0)
+            ydd[i] = 0.0
+            yddd[i] = 0.0
+
+
+def dist_eval(D, n, t, out, o):
+    """Write the disturbance torque ``d(t)`` to ``out[o:o + n]``."""
+    if D[0] == DIST_NONE:
+        for i in range(n):
+            out[o + i] = 0.0
+        return
+    scale = D[1]
+    width = int(D[2])
+    for i in range(n):
+        b = DIST_HDR + i * (1 + 3 * width)
+        s = 0.0
+        for k in range(width):
+            term = D[b + 1 + 3 * k] * math.sin(D[b + 2 + 3 * k] * t + D[b + 3 + 3 * k])
+            s = term if k == 0 else s + term
+        out[o + i] = scale * (D[b] + s)
+
+
+# =========================================================================================
+# robot models
+# =========================================================================================
+def friction(MP, q, qd, n, out, o):
+    """Friction torque ``c sin(q)``, ``c sin(qd)`` or 0 to ``out[o:o + n]``."""
+    kind = MP[0]
+    mode = MP[TL_FRIC] if kind == MODEL_TWO_LINK else MP[OM_FRIC]
+    c = MP[TL_C] if kind == MODEL_TWO_LINK else MP[OM_C]
+    for i in range(n):
+        if mode == FRIC_POSITION:
+            out[o + i] = c * math.sin(q[i])
+        elif mode == FRIC_VELOCITY:
+            out[o + i] = c * math.sin(qd[i])
+        else:
+            out[o + i] = 0.0
+
+
+def tl_gravity(MP, q, out, o):
+    """Two-link gravity torque (``TwoLinkArm.gravity``)."""
+    m1 = MP[TL_M1]
+    m2 = MP[TL_M2]
+    r1 = MP[TL_R1]
+    r2 = MP[TL_R2]
+    g = MP[TL_G]
+    g2 = m2 * r2 * g * math.cos(q[0] + q[1])
+    if MP[TL_GRAV] == 0.0:
+        g1 = (m1 + m2) * r1 * g * math.cos(q[0]) + g2
+    else:
+        g1 = (m1 + m2) * r1 * r1 * g * math.cos(q[1]) + g2
+    out[o] = g1
+    out[o + 1] = g2
+
+
+def tl_mass(MP, q, M, m0):
+    """Two-link inertia matrix, row-major to ``M[m0:m0 + 4]``."""
+    m1 = MP[TL_M1]
+    m2 = MP[TL_M2]
+    r1 = MP[TL_R1]
+    r2 = MP[TL_R2]
+    c2 = math.cos(q[1])
+    a = m2 * r2 * r2
+    b = m2 * r1 * r2 * c2
+    m12 = a + b
+    M[m0] = (m1 + m2) * r1 * r1 + a + 2.0 * b
+    M[m0 + 1] = m12
+    M[m0 + 2] = m12
+    M[m0 + 3] = a + 0.0 * c2
+
+
+def tl_bias(MP, q, qd, out, o, W, w0):
+    """Two-link ``C qd + G + F`` (``TwoLinkArm.bias``); scratch ``W[w0:w0 + 4]``."""
+    h = MP[TL_M2] * MP[TL_R1] * MP[TL_R2] * math.sin(q[1])
+    c1 = -h * qd[1] * (2.0 * qd[0] + qd[1])
+    c2 = h * qd[0] * qd[0]
+    tl_gravity(MP, q, W, w0)
+    friction(MP, q, qd, 2, W, w0 + 2)
+    out[o] = c1 + W[w0] + W[w0 + 2]
+    out[o + 1] = c2 + W[w0 + 1] + W[w0 + 3]
+
+
+def tl_forward(MP, q, qd, u, u0, d, d0, out, o, W, w0):
+    """Two-link joint acceleration by Cramer's rule (``TwoLinkArm.forward_dynamics``)."""
+    m1 = MP[TL_M1]
+    m2 = MP[TL_M2]
+    r1 = MP[TL_R1]
+    r2 = MP[TL_R2]
+    g = MP[TL_G]
+    q1 = q[0]
+    q2 = q[1]
+    v1 = qd[0]
+    v2 = qd[1]
+    s2 = math.sin(q2)
+    c2 = math.cos(q2)
+    a = m2 * r2 * r2
+    k = m2 * r1 * r2
+    b = k * c2
+    h = k * s2
+    m11 = (m1 + m2) * r1 * r1 + a + 2.0 * b
+    m12 = a + b
+    g2 = m2 * r2 * g * math.cos(q1 + q2)
+    if MP[TL_GRAV] == 0.0:
+        g1 = (m1 + m2) * r1 * g * math.cos(q1) + g2
+    else:
+        g1 = (m1 + m2) * r1 * r1 * g * c2 + g2
+    friction(MP, q, qd, 2, W, w0)
+    rhs0 = u[u0] - W[w0] + d[d0]
+    rhs1 = u[u0 + 1] - W[w0 + 1] + d[d0 + 1]
+    f1 = rhs0 + h * v2 * (2.0 * v1 + v2) - g1
+    f2 = rhs1 - h * v1 * v1 - g2
+    det = m11 * a - m12 * m12
+    out[o] = (a * f1 - m12 * f2) / det
+    out[o + 1] = (m11 * f2 - m12 * f1) / det
+
+
+def om_angles(MP, q, W, w0):
+    """Return the raw ``(theta2, theta3)`` of the Omni; full angles to ``W[w0:w0 + 3]``."""
+    for k in range(3):
+        W[w0 + k] = MP[OM_LOCK + k]
+    na = int(MP[OM_NACT])
+    for ia in range(na):
+        W[w0 + int(MP[OM_ACT + ia])] = q[ia]
+    th2 = W[w0 + 1]
+    return th2, W[w0 + 1] + W[w0 + 2]
+
+
+def om_full_mass(MP, th2, th3, M, m0):
+    """Omni ``M_q = T^T M_theta T`` for the 3 base joints, row-major to ``M[m0:m0 + 9]``."""
+    a0 = MP[OM_A0]
+    a2 = MP[OM_A0 + 1]
+    a3 = MP[OM_A0 + 2]
+    b = MP[OM_A0 + 3]
+    m11 = a0 + a2 * math.cos(2 * th2) + a3 * math.cos(2 * th3) \
+        + b * math.cos(th2) * math.sin(th3)
+    m23 = -0.5 * b * math.sin(th2 - th3)
+    m22 = MP[OM_A0 + 4] + 0.0 * m11
+    m33 = MP[OM_A0 + 5] + 0.0 * m11
+    M[m0] = m11
+    M[m0 + 1] = 0.0
+    M[m0 + 2] = 0.0
+    M[m0 + 3] = 0.0
+    M[m0 + 4] = (m22 + m23) + (m23 + m33)
+    M[m0 + 5] = m23 + m33
+    M[m0 + 6] = 0.0
+    M[m0 + 7] = m23 + m33
+    M[m0 + 8] = m33
+
+
+def om_mass(MP, q, n, M, m0, W, w0):
+    """Omni inertia matrix of the active joints, row-major to ``M[m0:m0 + n * n]``."""
+    th2, th3 = om_angles(MP, q, W, w0)
+    om_full_mass(MP, th2, th3, W, w0 + 3)
+    for ia in range(n):
+        i = int(MP[OM_ACT + ia])
+        for ja in range(n):
+            M[m0 + ia * n + ja] = W[w0 + 3 + 3 * i + int(MP[OM_ACT + ja])]
+
+
+def om_gravity(MP, q, n, out, o, W, w0):
+    """Omni gravity torque of the active joints."""
+    th2, th3 = om_angles(MP, q, W, w0)
+    g1 = MP[OM_A0 + 6] * math.cos(th2)
+    g2 = MP[OM_A0 + 7] * math.sin(th3)
+    W[w0 + 3] = 0.0
+    W[w0 + 4] = g1 + g2
+    W[w0 + 5] = g2
+    for ia in range(n):
+        out[o + ia] = W[w0 + 3 + int(MP[OM_ACT + ia])]
+
+
+def om_dm(i, j, k, s11_1, s23_1, s11_2, s23_2):
+    """Return ``dM_q[i, j] / dq_k`` of the Omni (full base-joint indices)."""
+    if k == 0:
+        return 0.0
+    s11 = s11_1 if k == 1 else s11_2
+    s23 = s23_1 if k == 1 else s23_2
+    if i == 0 and j == 0:
+        return s11
+    if i == 1 and j == 1:
+        return s23 + s23
+    if (i == 1 and j == 2) or (i == 2 and j == 1):
+        return s23
+    return 0.0
+
+
+def om_bias(MP, q, qd, n, out, o, W, w0):
+    """Omni ``C qd + G + F`` of the active joints (Christoffel symbols of ``M``)."""
+    th2, th3 = om_angles(MP, q, W, w0)
+    a2 = MP[OM_A0 + 1]
+    a3 = MP[OM_A0 + 2]
+    b = MP[OM_A0 + 3]
+    d2_11 = -2 * a2 * math.sin(2 * th2) - b * math.sin(th2) * math.sin(th3)
+    d2_23 = -0.5 * b * math.cos(th2 - th3)
+    d3_11 = -2 * a3 * math.sin(2 * th3) + b * math.cos(th2) * math.cos(th3)
+    d3_23 = 0.5 * b * math.cos(th2 - th3)
+    s11_1 = d2_11 + d3_11      # d/dq_shoulder = d/dtheta2 + d/dtheta3
+    s23_1 = d2_23 + d3_23
+    for ia in range(n):
+        i = int(MP[OM_ACT + ia])
+        cq = 0.0
+        for ja in range(n):
+            j = int(MP[OM_ACT + ja])
+            cij = 0.0
+            for ka in range(n):
+                k = int(MP[OM_ACT + ka])
+                gam = 0.5 * (om_dm(i, j, k, s11_1, s23_1, d3_11, d3_23)
+                             + om_dm(i, k, j, s11_1, s23_1, d3_11, d3_23)
+                             - om_dm(j, k, i, s11_1, s23_1, d3_11, d3_23))
+                cij = cij + gam * qd[ka]
+            cq = cq + cij * qd[ja]
+        W[w0 + 6 + ia] = cq
+    om_gravity(MP, q, n, W, w0 + 9, W, w0 + 12)
+    friction(MP, q, qd, n, W, w0 + 18)
+    for ia in range(n):
+        out[o + ia] = W[w0 + 6 + ia] + W[w0 + 9 + ia] + W[w0 + 18 + ia]
+
+
+def model_mass(MP, q, n, M, m0, W, w0):
+    """Inertia matrix of the model ``MP``, row-major to ``M[m0:m0 + n * n]``."""
+    if MP[0] == MODEL_TWO_LINK:
+        tl_mass(MP, q, M, m0)
+    else:
+        om_mass(MP, q, n, M, m0, W, w0)
+
+
+def model_bias(MP, q, qd, n, out, o, W, w0):
+    """``C qd + G + F`` of the model ``MP``."""
+    if MP[0] == MODEL_TWO_LINK:
+        tl_bias(MP, q, qd, out, o, W, w0)
+    else:
+        om_bias(MP, q, qd, n, out, o, W, w0)
+
+
+def model_gravity(MP, q, n, out, o, W, w0):
+    """Gravity torque of the model ``MP``."""
+    if MP[0] == MODEL_TWO_LINK:
+        tl_gravity(MP, q, out, o)
+    else:
+        om_gravity(MP, q, n, out, o, W, w0)
+
+
+def model_forward(MP, q, qd, u, u0, d, d0, n, out, o, W, w0):
+    """Joint acceleration ``M^-1 (u + d - C qd - G - F)`` of the model ``MP``."""
+    if MP[0] == MODEL_TWO_LINK:
+        tl_forward(MP, q, qd, u, u0, d, d0, out, o, W, w0)
+        return
+    # generic (RobotModel.forward_dynamics): rhs = u - bias + d, then a linear solve
+    m0 = w0
+    r0 = w0 + n * n
+    s0 = r0 + n
+    model_bias(MP, q, qd, n, W, r0, W, s0)
+    for i in range(n):
+        W[r0 + i] = u[u0 + i] - W[r0 + i] + d[d0 + i]
+    model_mass(MP, q, n, W, m0, W, s0)
+    solve_small(W, m0, W, r0, n, out, o)
+
+
+# =========================================================================================
+# the plant: RK4 under a held torque
+# =========================================================================================
+def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
+    """
+    Advance ``(q, qd)`` from ``t`` to ``t + L`` under the held torque ``u`` (``Plant.step``).
+
+    The new state goes to ``qo``, ``qdo`` (which may be ``q``, ``qd``).
+    """
+    # scratch: u clipped, d at three stages, k1v..k4v, k2q..k4q, the stage positions
+    wu = 0
+    wd0 = n
+    wdm = 2 * n
+    wd1 = 3 * n
+    wq = 4 * n
+    wv = 5 * n
+    k1v = 6 * n
+    k2q = 7 * n
+    k2v = 8 * n
+    k3q = 9 * n
+    k3v = 10 * n
+    k4q = 11 * n
+    k4v = 12 * n
+    wfree = 13 * n
+    for i in range(n):
+        W[wu + i] = clip1(u[i], LIM[LIM_W * i], LIM[LIM_W * i + 1], LIM[LIM_W * i + 2])
+        W[wq + i] = q[i]
+        W[wv + i] = qd[i]
+    h = period / nsub
+    two_s = 2 * nsub
+    for s in range(nsub):
+        dist_eval(D, n, t + period * ((2 * s) / two_s), W, wd0)
+        dist_eval(D, n, t + period * ((2 * s + 1) / two_s), W, wdm)
+        dist_eval(D, n, t + period * ((2 * s + 2) / two_s), W, wd1)
+        qs = W[wq:wq + n]
+        vs = W[wv:wv + n]
+        model_forward(MP, qs, vs, W, wu, W, wd0, n, W, k1v, W, wfree + 2 * n)
+        for i in range(n):
+            W[k2q + i] = vs[i] + 0.5 * h * W[k1v + i]
+            W[wfree + i] = qs[i] + 0.5 * h * vs[i]
+        model_forward(MP, W[wfree:wfree + n], W[k2q:k2q + n], W, wu, W, wdm, n, W, k2v,
+                      W, wfree + 2 * n)
+        for i in range(n):
+            W[k3q + i] = vs[i] + 0.5 * h * W[k2v + i]
+            W[wfree + i] = qs[i] + 0.5 * h * W[k2q + i]
+        model_forward(MP, W[wfree:wfree + n], W[k3q:k3q + n], W, wu, W, wdm, n, W, k3v,
+                      W, wfree + 2 * n)
+        for i in range(n):
+            W[k4q + i] = vs[i] + h * W[k3v + i]
+            W[wfree + i] = qs[i] + h * W[k3q + i]
+        model_forward(MP, W[wfree:wfree + n], W[k4q:k4q + n], W, wu, W, wd1, n, W, k4v,
+                      W, wfree + 2 * n)
+        for i in range(n):
+            W[wq + i] = qs[i] + (h / 6.0) * (vs[i] + 2.0 * W[k2q + i] + 2.0 * W[k3q + i]
+                                             + W[k4q + i])
+            W[wv + i] = vs[i] + (h / 6.0) * (W[k1v + i] + 2.0 * W[k2v + i]
+                                             + 2.0 * W[k3v + i] + W[k4v + i])
+    for i in range(n):
+        qo[i] = W[wq + i]
+        qdo[i] = W[wv + i]
+
+
+# =========================================================================================
+# the laws
+# =========================================================================================
+def nan_rows(O, o0, n, rows_from, rows_to):
+    """Fill output rows ``[rows_from, rows_to)`` with NaN."""
+    for r in range(rows_from, rows_to):
+        for i in range(n):
+            O[o0 + r * n + i] = math.nan
+
+
+def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, O, o0, W):
+    """
+    TDE estimates of ``TDEState.estimates``: ``x2`` and ``acc`` to the output rows.
+
+    ``u_{k-1}`` (filtered when the filter is on) goes to ``W[0:n]``.  Returns
+    the sample interval ``h1``; nothing is changed when it is not > 0.
+    """
+    period = P[H_L]
+    h1 = snap(t - S[S_T], period)
+    if not h1 > 0.0:
+        return h1
+    h2 = snap(S[S_T] - S[S_T2], period)
+    meas_v = P[H_VEL] != 0.0 and has_qd != 0
+    meas_u = P[H_UPREV] == 2.0 and has_um != 0
+    filt_on = P[H_FILT] != 0.0
+    uniform = h1 == period and h2 == period
+    for i in range(n):
+        s = SHDR + SW * i
+        qi = q[i]
+        q1 = S[s + S_Q1]
+        q2 = S[s + S_Q2]
+        if meas_v:
+            x2 = qd[i]
+        else:
+            x2 = (qi - q1) / h1
+        if uniform:
+            acc = (qi - 2.0 * q1 + q2) / (period * period)
+        else:
+            acc = 2.0 * ((qi - q1) / h1 - (q1 - q2) / h2) / (h1 + h2)
+        up = um[i] if meas_u else S[s + S_UPREV]
+        if filt_on:
+            a = P[HDR + PW * i + J_FILT]
+            acc = S[s + S_ACCF] + a * (acc - S[s + S_ACCF])
+            up = S[s + S_UF] + a * (up - S[s + S_UF])
+            S[s + S_ACCF] = acc
+            S[s + S_UF] = up
+        O[o0 + R_QD_EST * n + i] = x2
+        O[o0 + R_ACC_EST * n + i] = acc
+        W[i] = up
+    return h1
+
+
+def tde_advance(P, S, t, q, n, O, o0):
+    """Shift the TDE delay line after a step (``TDEState.advance``)."""
+    commanded = P[H_UPREV] == 1.0
+    for i in range(n):
+        s = SHDR + SW * i
+        S[s + S_Q2] = S[s + S_Q1]
+        S[s + S_Q1] = q[i]
+        S[s + S_UPREV] = O[o0 + R_TAU * n + i] if commanded else O[o0 + R_U * n + i]
+    S[S_T2] = S[S_T]
+    S[S_T] = t
+
+
+def bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0, SAT, s0, W):
+    """One period of the TDE backstepping family (``BacksteppingTDE.step_arrays``)."""
+    h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, O, o0, W)
+    if not h1 > 0.0:
+        return ERR_INTERVAL
+    period = P[H_L]
+    observer = P[H_OBS] != 0.0
+    comp = P[H_COMP]
+    aux = P[H_AUX]
+    adaptive = P[H_ADAPT] != 0.0
+    exact = P[H_EXACT] != 0.0
+    dsum = 0.0
+    for i in range(n):
+        b = HDR + PW * i
+        s = SHDR + SW * i
+        x2 = O[o0 + R_QD_EST * n + i]
+        acc = O[o0 + R_ACC_EST * n + i]
+        lam1 = S[s + S_LAM1]
+        lam2 = S[s + S_LAM2]
+        theta = S[s + S_THETA]
+        p1 = P[b + J_P1]
+        k1 = P[b + J_K1]
+        y_dot = ydd[r0 + i]
+        d_hat = S[s + S_Z] + P[b + J_J] * x2 if observer else 0.0
+        e = q[i] - yd[r0 + i]
+        e1 = e - lam1
+        lam1dot = lam2 - p1 * lam1
+        alpha = y_dot - k1 * e1 - p1 * lam1
+        e2 = x2 - alpha - lam2
+        alpha_dot = yddd[r0 + i] - k1 * (x2 - y_dot) + (k1 - p1) * lam1dot
+        tau = W[i] + P[b + J_MBAR] * (alpha_dot - P[b + J_K2] * e2 - e1 - acc - d_hat) \
+            - P[b + J_P2] * lam2
+        if comp == 1.0:
+            tau = tau + P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * lam2 * theta
+        elif comp == 2.0:
+            tau = tau - P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * abs(lam2) * theta
+        lo = P[b + J_LO]
+        hi = P[b + J_HI]
+        u = clip1(tau, lo, hi, P[b + J_SAFE])
+        dtau = u - tau
+        dsum = dsum + dtau * dtau
+        O[o0 + R_TAU * n + i] = tau
+        O[o0 + R_U * n + i] = u
+        O[o0 + R_YD * n + i] = yd[r0 + i]
+        O[o0 + R_YD_DOT * n + i] = y_dot
+        O[o0 + R_ERROR * n + i] = e
+        O[o0 + R_E1 * n + i] = e1
+        O[o0 + R_E2 * n + i] = e2
+        O[o0 + R_D_HAT * n + i] = d_hat if observer else math.nan
+        O[o0 + R_LAMBDA1 * n + i] = lam1
+        O[o0 + R_LAMBDA2 * n + i] = lam2
+        O[o0 + R_THETA_HAT * n + i] = theta if adaptive else math.nan
+        SAT[s0 + i] = tau > hi or tau < lo
+    minv2 = P[H_MINV2]
+    for i in range(n):
+        b = HDR + PW * i
+        s = SHDR + SW * i
+        x2 = O[o0 + R_QD_EST * n + i]
+        acc = O[o0 + R_ACC_EST * n + i]
+        tau = O[o0 + R_TAU * n + i]
+        u = O[o0 + R_U * n + i]
+        e2 = O[o0 + R_E2 * n + i]
+        lam1 = S[s + S_LAM1]
+        lam2 = S[s + S_LAM2]
+        inv_mbar = P[b + J_INV_MBAR]
+        if observer:
+            jg = P[b + J_J]
+            z = S[s + S_Z]
+            w = (u - W[i]) * inv_mbar + acc + jg * x2
+            if exact:
+                S[s + S_Z] = -w + P[b + J_EXP_J] * (z + w)
+            else:
+                S[s + S_Z] = z - period * jg * (z + w)
+        if aux != 0.0:
+            rate = P[b + J_P2_MBAR]
+            if aux == 2.0:
+                rate = rate + minv2 * dsum
+            forcing = (u - tau) * inv_mbar
+            if exact:
+                S[s + S_LAM1] = P[b + J_EXP_P1] * lam1 + P[b + J_GAIN_P1] * lam2
+                e_a = math.exp(-rate * period)
+                S[s + S_LAM2] = e_a * lam2 + (1.0 - e_a) / rate * forcing
+            else:
+                S[s + S_LAM1] = lam1 + period * (lam2 - P[b + J_P1] * lam1)
+                S[s + S_LAM2] = lam2 + period * (forcing - rate * lam2)
+        if adaptive:
+            lam_term = lam2 if comp == 1.0 else abs(lam2)
+            S[s + S_THETA] = P[b + J_THETA_LEAK] * S[s + S_THETA] \
+                + P[b + J_THETA_GAIN] * abs(e2) * lam_term
+    tde_advance(P, S, t, q, n, O, o0)
+    return OK
+
+
+def tdc_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0, SAT, s0, W):
+    """One period of classic TDC (``ClassicTDC.step_arrays``)."""
+    h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, O, o0, W)
+    if not h1 > 0.0:
+        return ERR_INTERVAL
+    for i in range(n):
+        b = HDR + PW * i
+        x2 = O[o0 + R_QD_EST * n + i]
+        acc = O[o0 + R_ACC_EST * n + i]
+        mbar = P[b + J_MBAR]
+        y_dot = ydd[r0 + i]
+        e = q[i] - yd[r0 + i]
+        tau = W[i] - mbar * acc + mbar * (yddd[r0 + i] - P[b + J_KD] * (x2 - y_dot)
+                                          - P[b + J_KP] * e)
+        lo = P[b + J_LO]
+        hi = P[b + J_HI]
+        O[o0 + R_TAU * n + i] = tau
+        O[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
+        O[o0 + R_YD * n + i] = yd[r0 + i]
+        O[o0 + R_YD_DOT * n + i] = y_dot
+        O[o0 + R_ERROR * n + i] = e
+        SAT[s0 + i] = tau > hi or tau < lo
+    nan_rows(O, o0, n, R_E1, NROWS)
+    tde_advance(P, S, t, q, n, O, o0)
+    return OK
+
+
+def pd_step(P, MP, S, t, q, qd, has_qd, yd, ydd, r0, n, O, o0, SAT, s0, W):
+    """One period of joint PD (``PDController.step_arrays``)."""
+    h = snap(t - S[S_T], P[H_L])
+    if not h > 0.0:
+        return ERR_INTERVAL
+    meas_v = P[H_VEL] != 0.0 and has_qd != 0
+    grav = P[H_GRAV] != 0.0
+    if grav:
+        model_gravity(MP, q, n, W, 0, W, n)
+    for i in range(n):
+        b = HDR + PW * i
+        s = SHDR + SW * i
+        x2 = qd[i] if meas_v else (q[i] - S[s + S_Q1]) / h
+        y_dot = ydd[r0 + i]
+        e = q[i] - yd[r0 + i]
+        tau = -P[b + J_KP] * e - P[b + J_KD] * (x2 - y_dot)
+        if grav:
+            tau = tau + W[i]
+        lo = P[b + J_LO]
+        hi = P[b + J_HI]
+        O[o0 + R_TAU * n + i] = tau
+        O[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
+        O[o0 + R_YD * n + i] = yd[r0 + i]
+        O[o0 + R_YD_DOT * n + i] = y_dot
+        O[o0 + R_ERROR * n + i] = e
+        O[o0 + R_QD_EST * n + i] = x2
+        SAT[s0 + i] = tau > hi or tau < lo
+        S[s + S_Q1] = q[i]
+    nan_rows(O, o0, n, R_ACC_EST, NROWS)
+    S[S_T] = t
+    return OK
+
+
+def mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, O, o0, SAT, s0, W):
+    """One period of model-based backstepping (``ModelBackstepping.step_arrays``)."""
+    period = P[H_L]
+    h = snap(t - S[S_T], period)
+    if not h > 0.0:
+        return ERR_INTERVAL
+    meas_v = P[H_VEL] != 0.0 and has_qd != 0
+    # scratch: x2 (n), v (n), M (n*n), cg (n), friction (n), lhs (n*n), rhs (n), free
+    wx = 0
+    wv = n
+    wm = 2 * n
+    wc = 2 * n + n * n
+    wf = 3 * n + n * n
+    wl = 4 * n + n * n
+    wr = 4 * n + 2 * n * n
+    wfree = 5 * n + 2 * n * n
+    for i in range(n):
+        s = SHDR + SW * i
+        W[wx + i] = qd[i] if meas_v else (q[i] - S[s + S_Q1]) / h
+    x2v = W[wx:wx + n]
+    for i in range(n):
+        b = HDR + PW * i
+        s = SHDR + SW * i
+        x2 = W[wx + i]
+        lam1 = S[s + S_LAM1]
+        lam2 = S[s + S_LAM2]
+        k1 = P[b + J_K1]
+        p1 = P[b + J_P1]
+        y_dot = ydd[r0 + i]
+        e = q[i] - yd[r0 + i]
+        e1 = e - lam1
+        alpha = -k1 * e1 + y_dot - p1 * lam1
+        e2 = x2 - alpha - lam2
+        alpha_dot = yddd[r0 + i] - k1 * (x2 - y_dot) + (k1 - p1) * (-p1 * lam1 + lam2)
+        W[wv + i] = -P[b + J_K2] * e2 - e1 + alpha_dot \
+            - S[s + S_THETA] * math.tanh(P[b + J_SIGMA] * e2)
+        O[o0 + R_YD * n + i] = yd[r0 + i]
+        O[o0 + R_YD_DOT * n + i] = y_dot
+        O[o0 + R_ERROR * n + i] = e
+        O[o0 + R_QD_EST * n + i] = x2
+        O[o0 + R_E1 * n + i] = e1
+        O[o0 + R_E2 * n + i] = e2
+        O[o0 + R_LAMBDA1 * n + i] = lam1
+        O[o0 + R_LAMBDA2 * n + i] = lam2
+        O[o0 + R_THETA_HAT * n + i] = S[s + S_THETA]
+        O[o0 + R_ACC_EST * n + i] = math.nan
+        O[o0 + R_D_HAT * n + i] = math.nan
+    model_mass(MP, q, n, W, wm, W, wfree)
+    model_bias(MP, q, x2v, n, W, wc, W, wfree)
+    friction(MP, q, x2v, n, W, wf)
+    for i in range(n):
+        b = HDR + PW * i
+        s = SHDR + SW * i
+        mv = 0.0
+        for j in range(n):
+            mv = mv + W[wm + i * n + j] * W[wv + j]
+        tau = mv + (W[wc + i] - W[wf + i]) - P[b + J_P2] * S[s + S_LAM2]
+        lo = P[b + J_LO]
+        hi = P[b + J_HI]
+        u = clip1(tau, lo, hi, P[b + J_SAFE])
+        O[o0 + R_TAU * n + i] = tau
+        O[o0 + R_U * n + i] = u
+        SAT[s0 + i] = tau > hi or tau < lo
+    for i in range(n):
+        b = HDR + PW * i
+        s = SHDR + SW * i
+        lam2 = S[s + S_LAM2]
+        mv = 0.0
+        for j in range(n):
+            mij = W[wm + i * n + j]
+            mv = mv + mij * S[SHDR + SW * j + S_LAM2]
+            W[wl + i * n + j] = mij + period * P[b + J_P2] if i == j else mij + 0.0
+        dtau = O[o0 + R_U * n + i] - O[o0 + R_TAU * n + i]
+        W[wr + i] = mv + period * dtau
+        e_p1 = P[b + J_EXP_P1]
+        S[s + S_LAM1] = e_p1 * S[s + S_LAM1] + (1.0 - e_p1) / P[b + J_P1] * lam2
+    solve_small(W, wl, W, wr, n, W, wfree)
+    for i in range(n):
+        b = HDR + PW * i
+        s = SHDR + SW * i
+        S[s + S_LAM2] = W[wfree + i]
+        rho = S[s + S_THETA]
+        e2 = O[o0 + R_E2 * n + i]
+        S[s + S_THETA] = rho + period * P[b + J_GAMMA] * (abs(e2) - P[b + J_BETA] * rho)
+        S[s + S_Q1] = q[i]
+    S[S_T] = t
+    return OK
+
+
+def law_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0,
+             SAT, s0, W):
+    """Step the law ``law`` (a ``LAW_*`` identifier); returns a status code."""
+    if law == LAW_BACKSTEPPING:
+        return bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0,
+                       SAT, s0, W)
+    if law == LAW_TDC:
+        return tdc_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0,
+                        SAT, s0, W)
+    if law == LAW_PD:
+        return pd_step(P, MP, S, t, q, qd, has_qd, yd, ydd, r0, n, O, o0, SAT, s0, W)
+    return mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, O, o0, SAT, s0, W)
+
+
+def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, O, SAT, W):
+    """
+    Validate the inputs, evaluate the reference at ``t`` and step the law (``Controller.step``).
+
+    Returns :data:`ERR_Q`, :data:`ERR_QD` or :data:`ERR_UMEAS` for a
+    non-finite input, before anything is changed.
+    """
+    if not all_finite(q, n):
+        return ERR_Q
+    if has_qd != 0 and not all_finite(qd, n):
+        return ERR_QD
+    if has_um != 0 and not all_finite(um, n):
+        return ERR_UMEAS
+    wr = W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n
+    yd = W[wr:wr + n]
+    ydd = W[wr + n:wr + 2 * n]
+    yddd = W[wr + 2 * n:wr + 3 * n]
+    ref_eval(R, n, t, yd, ydd, yddd)
+    return law_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, 0, um, has_um, n, O, 0,
+                    SAT, 0, W)
+
+
+def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb, O, SAT, W):
+    """
+    Step ``nb`` members of a batch (rows ``P[b]``, ``S[b]``, ``q[b]``, ...).
+
+    The reference rows are ``yd[b * n:(b + 1) * n]``; member ``b`` writes its
+    output rows at ``b * NROWS * n`` and its flags at ``b * n``.  The members
+    share the sample time, so an interval error stops at the first member,
+    before any state changed.
+    """
+    for b in range(nb):
+        status = law_step(law, P[b], MP[b], S[b], t, q[b], qd[b], has_qd, yd, ydd, yddd, b * n,
+                          um[b], has_um, n, O, b * NROWS * n, SAT, b * n, W[b])
+        if status != OK:
+            return status
+    return OK
+
+
+# =========================================================================================
+# offline closed loops (``simulate``, ``simulate_batch``)
+# =========================================================================================
+def closed_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measured, n,
+                k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied):
+    """
+    Run steps ``k0 <= k < k1`` of one offline closed loop (the loop of ``simulate``).
+
+    ``qs``, ``vs`` hold the plant state at step ``k0`` and ``applied`` the
+    torque the robot reports (zero at the start); all three are updated.  The
+    reference rows are ``yd[k * n:(k + 1) * n]`` (and the derivatives);
+    outputs per step ``k``: ``out_q``, ``out_qd`` at ``k * n``, the step output
+    rows at ``k * NROWS * n``, the saturation flags at ``k * n``.  Returns
+    ``k1``, or ``-(k + 1)`` when no position is finite any more after step
+    ``k``: the rows after ``k`` up to ``steps`` are then NaN (flags false), as
+    in ``simulate``.
+    """
+    wl = W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n      # the law's scratch ends here
+    for k in range(k0, k1):
+        t = k * period
+        o0 = k * NROWS * n
+        law_step(law, P, MPc, S, t, qs, vs, measured, yd, ydd, yddd, k * n, applied, 1, n,
+                 out_o, o0, out_sat, k * n, W)
+        for i in range(n):
+            out_q[k * n + i] = qs[i]
+            out_qd[k * n + i] = vs[i]
+            W[wl + i] = out_o[o0 + R_U * n + i]
+        plant_step(MPp, LIM, D, t, period, nsub, qs, vs, W[wl:wl + n], n, W, qs, vs)
+        finite = False
+        for i in range(n):
+            applied[i] = clip1(W[wl + i], LIM[LIM_W * i], LIM[LIM_W * i + 1],
+                               LIM[LIM_W * i + 2])
+            if math.isfinite(qs[i]):
+                finite = True
+        if not finite:
+            for kk in range(k + 1, steps):
+                for i in range(n):
+                    out_q[kk * n + i] = math.nan
+                    out_qd[kk * n + i] = math.nan
+                    out_sat[kk * n + i] = False
+                for r in range(NROWS):
+                    for i in range(n):
+                        out_o[kk * NROWS * n + r * n + i] = math.nan
+            return -(k + 1)
+    return k1
+
+
+def batch_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measured, n, nb,
+               k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied):
+    """
+    Run steps ``k0 <= k < k1`` of ``nb`` closed loops in lock-step (``simulate_batch``).
+
+    Member ``b`` has the rows ``P[b]``, ``MPc[b]``, ``S[b]``, ``MPp[b]``,
+    ``D[b]`` and the work rows ``W[b]``, ``qs[b]``, ``vs[b]``, ``applied[b]``
+    (as in :func:`closed_loop`); inputs and outputs are laid out
+    ``(K, B, ...)`` flat.  Returns ``k1``, or ``-(k + 1)`` when no position of
+    any member is finite after step ``k`` (NaN from there on, as in
+    ``simulate_batch``).
+    """
+    wl = W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n
+    for k in range(k0, k1):
+        t = k * period
+        finite = False
+        for b in range(nb):
+            row = k * nb + b
+            o0 = row * NROWS * n
+            Wb = W[b]
+            qb = qs[b]
+            vb = vs[b]
+            ab = applied[b]
+            law_step(law, P[b], MPc[b], S[b], t, qb, vb, measured, yd, ydd, yddd, row * n, ab,
+                     1, n, out_o, o0, out_sat, row * n, Wb)
+            for i in range(n):
+                out_q[row * n + i] = qb[i]
+                out_qd[row * n + i] = vb[i]
+                Wb[wl + i] = out_o[o0 + R_U * n + i]
+            plant_step(MPp[b], LIM, D[b], t, period, nsub, qb, vb, Wb[wl:wl + n], n, Wb, qb, vb)
+            for i in range(n):
+                ab[i] = clip1(Wb[wl + i], LIM[LIM_W * i], LIM[LIM_W * i + 1],
+                              LIM[LIM_W * i + 2])
+                if math.isfinite(qb[i]):
+                    finite = True
+        if not finite:
+            for kk in range(k + 1, steps):
+                for b in range(nb):
+                    row = kk * nb + b
+                    for i in range(n):
+                        out_q[row * n + i] = math.nan
+                        out_qd[row * n + i] = math.nan
+                        out_sat[row * n + i] = False
+                    for r in range(NROWS):
+                        for i in range(n):
+                            out_o[row * NROWS * n + r * n + i] = math.nan
+            return -(k + 1)
+    return k1
