@@ -122,7 +122,8 @@ def numba_kernels() -> types.SimpleNamespace:
 
     Returns a namespace with the compiled entry points ``checked_step``,
     ``law_step``, ``batch_step``, ``plant_step``, ``closed_loop`` and
-    ``batch_loop``, and ``compile_seconds``.
+    ``batch_loop``, ``compile_seconds``, and ``helpers``: the lower-level
+    kernels (compiled for the types of their first call; for tests).
 
     Raises
     ------
@@ -153,8 +154,7 @@ def numba_kernels() -> types.SimpleNamespace:
             else numba.njit(**opts)(fn)
         return ns[name]
 
-    for name in _HELPERS:
-        jit(name)
+    helpers = types.SimpleNamespace(**{name: jit(name) for name in _HELPERS})
     i = int64
     law = jit('law_step', i(i, f1, f1, f1, float64, r1, r1, i, r1, r1, r1, i, r1, i, i, f1, i,
                             b1, i, f1))
@@ -169,7 +169,7 @@ def numba_kernels() -> types.SimpleNamespace:
                                      i, f1, b1, f2))
     return types.SimpleNamespace(checked_step=checked, law_step=law, batch_step=batch_step,
                                  plant_step=plant, closed_loop=loop, batch_loop=batch_loop,
-                                 compile_seconds=time.perf_counter() - t0)
+                                 helpers=helpers, compile_seconds=time.perf_counter() - t0)
 
 
 def warm_up(backend: str = 'auto') -> float:

@@ -217,7 +217,8 @@ def _pack_backstepping(ctrl: Any) -> Optional[Tuple[np.ndarray, np.ndarray]]:
                          (K.J_INV_MBAR, c.inv_mbar), (K.J_EXP_J, c.exp_j),
                          (K.J_EXP_P1, c.exp_p1), (K.J_GAIN_P1, c.gain_p1),
                          (K.J_P2_MBAR, c.p2_mbar), (K.J_THETA_GAIN, c.theta_gain),
-                         (K.J_THETA_LEAK, c.theta_leak), (K.J_COMP_GAIN, c.comp_gain)):
+                         (K.J_THETA_LEAK, c.theta_leak), (K.J_COMP_GAIN, c.comp_gain),
+                         (K.J_EXP_A0, np.exp(-c.p2_mbar * ctrl.period))):
         _put(P, n, field, value)
     return P, _no_model(pre)
 
@@ -463,6 +464,7 @@ class _LawEngine:
 
     def _reference_step(self, t: Any, q: Any, qd: Any, u_meas: Any) -> StepResult:
         """Validate with numpy and evaluate a reference that has no kernel."""
+        assert self.ctrl.reference is not None
         n = self.n
         q = as_vector(q, n, 'q')
         qd = None if qd is None else as_vector(qd, n, 'qd')
@@ -483,7 +485,7 @@ class _PythonEngine(_LawEngine):
         self.k = python_kernels()
         super().__init__(ctrl, spec, packed)
         self.W = [0.0] * K.wsize(self.n)
-        self.O = [0.0] * (K.NROWS * self.n)
+        self.OUT = [0.0] * (K.NROWS * self.n)
         self.SAT = [False] * self.n
 
     def _vec(self, arr):
@@ -495,10 +497,10 @@ class _PythonEngine(_LawEngine):
         return as_vector(x, self.n, name).tolist()
 
     def _out(self) -> StepResult:
-        return _result(np.array(self.O).reshape(K.NROWS, self.n), np.array(self.SAT))
+        return _result(np.array(self.OUT).reshape(K.NROWS, self.n), np.array(self.SAT))
 
     def step(self, t, q, qd=None, u_meas=None) -> StepResult:
-        """Checked step (``Controller.step``)."""
+        """Step with validated inputs and the reference evaluated (``Controller.step``)."""
         if self.S is None:
             raise RuntimeError('controller.step() called before reset()')
         if self.R is None:
@@ -510,7 +512,7 @@ class _PythonEngine(_LawEngine):
         uml = ql if u_meas is None else self._list(u_meas, 'u_meas')
         t = float(t)
         code = self.k.checked_step(self.law, self.P, self.MP, self.S, self.R, t, ql, qdl,
-                                   qd is not None, uml, u_meas is not None, self.n, self.O,
+                                   qd is not None, uml, u_meas is not None, self.n, self.OUT,
                                    self.SAT, self.W)
         if code:
             self._fail(code, t, q, qd, u_meas)
@@ -528,7 +530,7 @@ class _PythonEngine(_LawEngine):
                                np.asarray(yd, dtype=float).tolist(),
                                np.asarray(yd_dot, dtype=float).tolist(),
                                np.asarray(yd_ddot, dtype=float).tolist(), 0, uml,
-                               u_meas is not None, self.n, self.O, 0, self.SAT, 0, self.W)
+                               u_meas is not None, self.n, self.OUT, 0, self.SAT, 0, self.W)
         if code:
             self._fail(code, t, q, qd, u_meas)
         return self._out()
@@ -561,7 +563,7 @@ class _NumbaEngine(_LawEngine):
         return as_vector(x, self.n, name)
 
     def step(self, t, q, qd=None, u_meas=None) -> StepResult:
-        """Checked step (``Controller.step``)."""
+        """Step with validated inputs and the reference evaluated (``Controller.step``)."""
         if self.S is None:
             raise RuntimeError('controller.step() called before reset()')
         if self.R is None:
@@ -576,8 +578,8 @@ class _NumbaEngine(_LawEngine):
         sat = np.empty(n, dtype=np.bool_)
         t = float(t)
         code = self.k.checked_step(self.law, self.P, self.MP, self.S, self.R, t, qa, qda,
-                                   0 if qd is None else 1, uma, 0 if u_meas is None else 1, n, out, sat,
-                                   self.W)
+                                   0 if qd is None else 1, uma, 0 if u_meas is None else 1, n,
+                                   out, sat, self.W)
         if code:
             self._fail(code, t, q, qd, u_meas)
         return _result(out.reshape(K.NROWS, n), sat)
@@ -620,7 +622,7 @@ class _NumbaBatchEngine(_LawEngine):
         return np.broadcast_to(np.asarray(x, dtype=float), self.shape)
 
     def step(self, t, q, qd=None, u_meas=None) -> StepResult:
-        """Checked step: numpy validation, then :meth:`step_arrays`."""
+        """Validate with numpy, evaluate the reference, then :meth:`step_arrays`."""
         if self.S is None:
             raise RuntimeError('controller.step() called before reset()')
         if self.ctrl.reference is None:
@@ -687,6 +689,11 @@ class _PlantEngine:
         self.substeps = plant.substeps
         self.numba = backend == 'numba'
         lim = limits_vector(plant.limits)
+        self.k: Any
+        self.MP: Any
+        self.LIM: Any
+        self.D: Any
+        self.W: Any
         if self.numba:
             self.k = numba_kernels()
             self.MP, self.LIM, self.D = (np.ascontiguousarray(v) for v in (MP, lim, D))

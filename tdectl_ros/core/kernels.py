@@ -23,7 +23,7 @@ Flat layouts (``n`` joints, per-joint blocks joint-major):
 * law parameters ``P``: header of :data:`HDR` entries (``H_*``), then ``n``
   blocks of :data:`PW` (``J_*``); the model of a model-based law in ``MP``;
 * law state ``S``: ``[t, t_2]`` then ``n`` blocks of :data:`SW` (``S_*``);
-* step output ``O``: :data:`NROWS` rows of ``n``: ``R_TAU``, ``R_U``, then
+* step output ``OUT``: :data:`NROWS` rows of ``n``: ``R_TAU``, ``R_U``, then
   the diagnostics in the order of ``DIAGNOSTIC_SIGNALS`` (NaN where a law
   lacks the signal); ``SAT`` the saturation flags;
 * references ``R``, disturbances ``D``, models ``MP``, limits ``LIM``: see
@@ -88,6 +88,7 @@ J_KP = 19
 J_KD = 20
 J_GAMMA = 21     # model_backstepping
 J_BETA = 22
+J_EXP_A0 = 23    # exp(-p2 Mbar^-1 L): exp(-a L) while the deviation term is zero
 PW = 24
 
 # -- law state ----------------------------------------------------------------------------
@@ -584,14 +585,14 @@ def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
 # =========================================================================================
 # the laws
 # =========================================================================================
-def nan_rows(O, o0, n, rows_from, rows_to):
+def nan_rows(OUT, o0, n, rows_from, rows_to):
     """Fill output rows ``[rows_from, rows_to)`` with NaN."""
     for r in range(rows_from, rows_to):
         for i in range(n):
-            O[o0 + r * n + i] = math.nan
+            OUT[o0 + r * n + i] = math.nan
 
 
-def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, O, o0, W):
+def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W):
     """
     TDE estimates of ``TDEState.estimates``: ``x2`` and ``acc`` to the output rows.
 
@@ -627,27 +628,27 @@ def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, O, o0, W):
             up = S[s + S_UF] + a * (up - S[s + S_UF])
             S[s + S_ACCF] = acc
             S[s + S_UF] = up
-        O[o0 + R_QD_EST * n + i] = x2
-        O[o0 + R_ACC_EST * n + i] = acc
+        OUT[o0 + R_QD_EST * n + i] = x2
+        OUT[o0 + R_ACC_EST * n + i] = acc
         W[i] = up
     return h1
 
 
-def tde_advance(P, S, t, q, n, O, o0):
+def tde_advance(P, S, t, q, n, OUT, o0):
     """Shift the TDE delay line after a step (``TDEState.advance``)."""
     commanded = P[H_UPREV] == 1.0
     for i in range(n):
         s = SHDR + SW * i
         S[s + S_Q2] = S[s + S_Q1]
         S[s + S_Q1] = q[i]
-        S[s + S_UPREV] = O[o0 + R_TAU * n + i] if commanded else O[o0 + R_U * n + i]
+        S[s + S_UPREV] = OUT[o0 + R_TAU * n + i] if commanded else OUT[o0 + R_U * n + i]
     S[S_T2] = S[S_T]
     S[S_T] = t
 
 
-def bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0, SAT, s0, W):
+def bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, SAT, s0, W):
     """One period of the TDE backstepping family (``BacksteppingTDE.step_arrays``)."""
-    h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, O, o0, W)
+    h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W)
     if not h1 > 0.0:
         return ERR_INTERVAL
     period = P[H_L]
@@ -660,8 +661,8 @@ def bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0, SAT
     for i in range(n):
         b = HDR + PW * i
         s = SHDR + SW * i
-        x2 = O[o0 + R_QD_EST * n + i]
-        acc = O[o0 + R_ACC_EST * n + i]
+        x2 = OUT[o0 + R_QD_EST * n + i]
+        acc = OUT[o0 + R_ACC_EST * n + i]
         lam1 = S[s + S_LAM1]
         lam2 = S[s + S_LAM2]
         theta = S[s + S_THETA]
@@ -686,27 +687,27 @@ def bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0, SAT
         u = clip1(tau, lo, hi, P[b + J_SAFE])
         dtau = u - tau
         dsum = dsum + dtau * dtau
-        O[o0 + R_TAU * n + i] = tau
-        O[o0 + R_U * n + i] = u
-        O[o0 + R_YD * n + i] = yd[r0 + i]
-        O[o0 + R_YD_DOT * n + i] = y_dot
-        O[o0 + R_ERROR * n + i] = e
-        O[o0 + R_E1 * n + i] = e1
-        O[o0 + R_E2 * n + i] = e2
-        O[o0 + R_D_HAT * n + i] = d_hat if observer else math.nan
-        O[o0 + R_LAMBDA1 * n + i] = lam1
-        O[o0 + R_LAMBDA2 * n + i] = lam2
-        O[o0 + R_THETA_HAT * n + i] = theta if adaptive else math.nan
+        OUT[o0 + R_TAU * n + i] = tau
+        OUT[o0 + R_U * n + i] = u
+        OUT[o0 + R_YD * n + i] = yd[r0 + i]
+        OUT[o0 + R_YD_DOT * n + i] = y_dot
+        OUT[o0 + R_ERROR * n + i] = e
+        OUT[o0 + R_E1 * n + i] = e1
+        OUT[o0 + R_E2 * n + i] = e2
+        OUT[o0 + R_D_HAT * n + i] = d_hat if observer else math.nan
+        OUT[o0 + R_LAMBDA1 * n + i] = lam1
+        OUT[o0 + R_LAMBDA2 * n + i] = lam2
+        OUT[o0 + R_THETA_HAT * n + i] = theta if adaptive else math.nan
         SAT[s0 + i] = tau > hi or tau < lo
     minv2 = P[H_MINV2]
     for i in range(n):
         b = HDR + PW * i
         s = SHDR + SW * i
-        x2 = O[o0 + R_QD_EST * n + i]
-        acc = O[o0 + R_ACC_EST * n + i]
-        tau = O[o0 + R_TAU * n + i]
-        u = O[o0 + R_U * n + i]
-        e2 = O[o0 + R_E2 * n + i]
+        x2 = OUT[o0 + R_QD_EST * n + i]
+        acc = OUT[o0 + R_ACC_EST * n + i]
+        tau = OUT[o0 + R_TAU * n + i]
+        u = OUT[o0 + R_U * n + i]
+        e2 = OUT[o0 + R_E2 * n + i]
         lam1 = S[s + S_LAM1]
         lam2 = S[s + S_LAM2]
         inv_mbar = P[b + J_INV_MBAR]
@@ -725,7 +726,8 @@ def bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0, SAT
             forcing = (u - tau) * inv_mbar
             if exact:
                 S[s + S_LAM1] = P[b + J_EXP_P1] * lam1 + P[b + J_GAIN_P1] * lam2
-                e_a = math.exp(-rate * period)
+                # the same number numpy's exp gives whenever the deviation term is zero
+                e_a = P[b + J_EXP_A0] if rate == P[b + J_P2_MBAR] else math.exp(-rate * period)
                 S[s + S_LAM2] = e_a * lam2 + (1.0 - e_a) / rate * forcing
             else:
                 S[s + S_LAM1] = lam1 + period * (lam2 - P[b + J_P1] * lam1)
@@ -734,19 +736,19 @@ def bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0, SAT
             lam_term = lam2 if comp == 1.0 else abs(lam2)
             S[s + S_THETA] = P[b + J_THETA_LEAK] * S[s + S_THETA] \
                 + P[b + J_THETA_GAIN] * abs(e2) * lam_term
-    tde_advance(P, S, t, q, n, O, o0)
+    tde_advance(P, S, t, q, n, OUT, o0)
     return OK
 
 
-def tdc_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0, SAT, s0, W):
+def tdc_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, SAT, s0, W):
     """One period of classic TDC (``ClassicTDC.step_arrays``)."""
-    h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, O, o0, W)
+    h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W)
     if not h1 > 0.0:
         return ERR_INTERVAL
     for i in range(n):
         b = HDR + PW * i
-        x2 = O[o0 + R_QD_EST * n + i]
-        acc = O[o0 + R_ACC_EST * n + i]
+        x2 = OUT[o0 + R_QD_EST * n + i]
+        acc = OUT[o0 + R_ACC_EST * n + i]
         mbar = P[b + J_MBAR]
         y_dot = ydd[r0 + i]
         e = q[i] - yd[r0 + i]
@@ -754,18 +756,18 @@ def tdc_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0, SA
                                           - P[b + J_KP] * e)
         lo = P[b + J_LO]
         hi = P[b + J_HI]
-        O[o0 + R_TAU * n + i] = tau
-        O[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
-        O[o0 + R_YD * n + i] = yd[r0 + i]
-        O[o0 + R_YD_DOT * n + i] = y_dot
-        O[o0 + R_ERROR * n + i] = e
+        OUT[o0 + R_TAU * n + i] = tau
+        OUT[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
+        OUT[o0 + R_YD * n + i] = yd[r0 + i]
+        OUT[o0 + R_YD_DOT * n + i] = y_dot
+        OUT[o0 + R_ERROR * n + i] = e
         SAT[s0 + i] = tau > hi or tau < lo
-    nan_rows(O, o0, n, R_E1, NROWS)
-    tde_advance(P, S, t, q, n, O, o0)
+    nan_rows(OUT, o0, n, R_E1, NROWS)
+    tde_advance(P, S, t, q, n, OUT, o0)
     return OK
 
 
-def pd_step(P, MP, S, t, q, qd, has_qd, yd, ydd, r0, n, O, o0, SAT, s0, W):
+def pd_step(P, MP, S, t, q, qd, has_qd, yd, ydd, r0, n, OUT, o0, SAT, s0, W):
     """One period of joint PD (``PDController.step_arrays``)."""
     h = snap(t - S[S_T], P[H_L])
     if not h > 0.0:
@@ -785,20 +787,20 @@ def pd_step(P, MP, S, t, q, qd, has_qd, yd, ydd, r0, n, O, o0, SAT, s0, W):
             tau = tau + W[i]
         lo = P[b + J_LO]
         hi = P[b + J_HI]
-        O[o0 + R_TAU * n + i] = tau
-        O[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
-        O[o0 + R_YD * n + i] = yd[r0 + i]
-        O[o0 + R_YD_DOT * n + i] = y_dot
-        O[o0 + R_ERROR * n + i] = e
-        O[o0 + R_QD_EST * n + i] = x2
+        OUT[o0 + R_TAU * n + i] = tau
+        OUT[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
+        OUT[o0 + R_YD * n + i] = yd[r0 + i]
+        OUT[o0 + R_YD_DOT * n + i] = y_dot
+        OUT[o0 + R_ERROR * n + i] = e
+        OUT[o0 + R_QD_EST * n + i] = x2
         SAT[s0 + i] = tau > hi or tau < lo
         S[s + S_Q1] = q[i]
-    nan_rows(O, o0, n, R_ACC_EST, NROWS)
+    nan_rows(OUT, o0, n, R_ACC_EST, NROWS)
     S[S_T] = t
     return OK
 
 
-def mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, O, o0, SAT, s0, W):
+def mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, OUT, o0, SAT, s0, W):
     """One period of model-based backstepping (``ModelBackstepping.step_arrays``)."""
     period = P[H_L]
     h = snap(t - S[S_T], period)
@@ -834,17 +836,17 @@ def mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, O, o0, SAT, s0, W)
         alpha_dot = yddd[r0 + i] - k1 * (x2 - y_dot) + (k1 - p1) * (-p1 * lam1 + lam2)
         W[wv + i] = -P[b + J_K2] * e2 - e1 + alpha_dot \
             - S[s + S_THETA] * math.tanh(P[b + J_SIGMA] * e2)
-        O[o0 + R_YD * n + i] = yd[r0 + i]
-        O[o0 + R_YD_DOT * n + i] = y_dot
-        O[o0 + R_ERROR * n + i] = e
-        O[o0 + R_QD_EST * n + i] = x2
-        O[o0 + R_E1 * n + i] = e1
-        O[o0 + R_E2 * n + i] = e2
-        O[o0 + R_LAMBDA1 * n + i] = lam1
-        O[o0 + R_LAMBDA2 * n + i] = lam2
-        O[o0 + R_THETA_HAT * n + i] = S[s + S_THETA]
-        O[o0 + R_ACC_EST * n + i] = math.nan
-        O[o0 + R_D_HAT * n + i] = math.nan
+        OUT[o0 + R_YD * n + i] = yd[r0 + i]
+        OUT[o0 + R_YD_DOT * n + i] = y_dot
+        OUT[o0 + R_ERROR * n + i] = e
+        OUT[o0 + R_QD_EST * n + i] = x2
+        OUT[o0 + R_E1 * n + i] = e1
+        OUT[o0 + R_E2 * n + i] = e2
+        OUT[o0 + R_LAMBDA1 * n + i] = lam1
+        OUT[o0 + R_LAMBDA2 * n + i] = lam2
+        OUT[o0 + R_THETA_HAT * n + i] = S[s + S_THETA]
+        OUT[o0 + R_ACC_EST * n + i] = math.nan
+        OUT[o0 + R_D_HAT * n + i] = math.nan
     model_mass(MP, q, n, W, wm, W, wfree)
     model_bias(MP, q, x2v, n, W, wc, W, wfree)
     friction(MP, q, x2v, n, W, wf)
@@ -858,8 +860,8 @@ def mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, O, o0, SAT, s0, W)
         lo = P[b + J_LO]
         hi = P[b + J_HI]
         u = clip1(tau, lo, hi, P[b + J_SAFE])
-        O[o0 + R_TAU * n + i] = tau
-        O[o0 + R_U * n + i] = u
+        OUT[o0 + R_TAU * n + i] = tau
+        OUT[o0 + R_U * n + i] = u
         SAT[s0 + i] = tau > hi or tau < lo
     for i in range(n):
         b = HDR + PW * i
@@ -870,7 +872,7 @@ def mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, O, o0, SAT, s0, W)
             mij = W[wm + i * n + j]
             mv = mv + mij * S[SHDR + SW * j + S_LAM2]
             W[wl + i * n + j] = mij + period * P[b + J_P2] if i == j else mij + 0.0
-        dtau = O[o0 + R_U * n + i] - O[o0 + R_TAU * n + i]
+        dtau = OUT[o0 + R_U * n + i] - OUT[o0 + R_TAU * n + i]
         W[wr + i] = mv + period * dtau
         e_p1 = P[b + J_EXP_P1]
         S[s + S_LAM1] = e_p1 * S[s + S_LAM1] + (1.0 - e_p1) / P[b + J_P1] * lam2
@@ -880,28 +882,28 @@ def mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, O, o0, SAT, s0, W)
         s = SHDR + SW * i
         S[s + S_LAM2] = W[wfree + i]
         rho = S[s + S_THETA]
-        e2 = O[o0 + R_E2 * n + i]
+        e2 = OUT[o0 + R_E2 * n + i]
         S[s + S_THETA] = rho + period * P[b + J_GAMMA] * (abs(e2) - P[b + J_BETA] * rho)
         S[s + S_Q1] = q[i]
     S[S_T] = t
     return OK
 
 
-def law_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0,
+def law_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0,
              SAT, s0, W):
     """Step the law ``law`` (a ``LAW_*`` identifier); returns a status code."""
     if law == LAW_BACKSTEPPING:
-        return bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0,
+        return bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0,
                        SAT, s0, W)
     if law == LAW_TDC:
-        return tdc_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, O, o0,
+        return tdc_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0,
                         SAT, s0, W)
     if law == LAW_PD:
-        return pd_step(P, MP, S, t, q, qd, has_qd, yd, ydd, r0, n, O, o0, SAT, s0, W)
-    return mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, O, o0, SAT, s0, W)
+        return pd_step(P, MP, S, t, q, qd, has_qd, yd, ydd, r0, n, OUT, o0, SAT, s0, W)
+    return mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, OUT, o0, SAT, s0, W)
 
 
-def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, O, SAT, W):
+def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W):
     """
     Validate the inputs, evaluate the reference at ``t`` and step the law (``Controller.step``).
 
@@ -919,11 +921,11 @@ def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, O, SAT, W):
     ydd = W[wr + n:wr + 2 * n]
     yddd = W[wr + 2 * n:wr + 3 * n]
     ref_eval(R, n, t, yd, ydd, yddd)
-    return law_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, 0, um, has_um, n, O, 0,
+    return law_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, 0, um, has_um, n, OUT, 0,
                     SAT, 0, W)
 
 
-def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb, O, SAT, W):
+def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb, OUT, SAT, W):
     """
     Step ``nb`` members of a batch (rows ``P[b]``, ``S[b]``, ``q[b]``, ...).
 
@@ -934,7 +936,7 @@ def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb
     """
     for b in range(nb):
         status = law_step(law, P[b], MP[b], S[b], t, q[b], qd[b], has_qd, yd, ydd, yddd, b * n,
-                          um[b], has_um, n, O, b * NROWS * n, SAT, b * n, W[b])
+                          um[b], has_um, n, OUT, b * NROWS * n, SAT, b * n, W[b])
         if status != OK:
             return status
     return OK

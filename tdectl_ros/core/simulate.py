@@ -22,10 +22,10 @@ configuration; a law, model, reference or disturbance without a kernel runs
 on numpy.
 """
 
-from dataclasses import dataclass, field, replace
 import array
+from dataclasses import dataclass, field, replace
 import math
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -222,7 +222,17 @@ def _run_kernels(ctrl: Controller, plant: Plant, q0: np.ndarray, qd0: np.ndarray
                  progress: Optional[Callable[[int, int], None]]):
     """:func:`_run` of one robot as one kernel loop (``closed_loop``), same results."""
     eng, peng = ctrl._engine, plant._engine
+    assert eng is not None and peng is not None
     n = q0.shape[-1]
+    k: Any
+    out_q: Any
+    out_qd: Any
+    out_o: Any
+    out_sat: Any
+    work: Any
+    qs: Any
+    vs: Any
+    applied: Any
     measured = getattr(ctrl.params, 'velocity_source', 'difference') == 'measured'
     ctrl.reset(0.0, q0, qd0 if measured else None)      # as the controller node does
     grids = [np.ascontiguousarray(g, dtype=float).ravel() for g in yd_grid]

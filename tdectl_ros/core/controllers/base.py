@@ -133,7 +133,7 @@ class Controller(ABC):
     @property
     def state(self) -> Any:
         """
-        The law's state dataclass (``None`` before :meth:`reset`).
+        Return the law's state dataclass (``None`` before :meth:`reset`).
 
         On a kernel backend this is a fresh copy on every access (changing it
         changes nothing; assign a dataclass to load one).

@@ -1,0 +1,128 @@
+"""The public controller API on the kernel backends: results, state, parameters, errors."""
+
+import numpy as np
+import pytest
+
+from tdectl_ros.core import build_controller, DIAGNOSTIC_SIGNALS
+from tdectl_ros.core.backend import numba_module
+from tdectl_ros.core.build import law_params
+from tdectl_ros.core.errors import ShapeError, TimingError
+
+BACKENDS = ('python', 'numba') if numba_module() is not None else ('python',)
+
+
+@pytest.fixture(params=BACKENDS)
+def fast_backend(request):
+    return request.param
+
+
+def test_a_kept_result_is_never_overwritten(recommended, fast_backend):
+    ctrl = build_controller(recommended, backend=fast_backend)
+    ctrl.reset(0.0, [0.55, 0.55])
+    first = ctrl.step(0.0, [0.55, 0.55])
+    kept = (first.tau_cmd.copy(), first.u.copy(), first.saturated.copy(),
+            {k: v.copy() for k, v in first.diagnostics.items()})
+    for k in range(1, 5):
+        later = ctrl.step(k * 1e-3, [0.55 + 0.01 * k, 0.5])
+        assert not np.shares_memory(later.u, first.u)
+    np.testing.assert_array_equal(first.tau_cmd, kept[0])
+    np.testing.assert_array_equal(first.u, kept[1])
+    np.testing.assert_array_equal(first.saturated, kept[2])
+    for name in DIAGNOSTIC_SIGNALS:
+        np.testing.assert_array_equal(first.diagnostics[name], kept[3][name])
+
+
+def test_diagnostics_behave_as_a_mapping(recommended, fast_backend):
+    ctrl = build_controller(recommended.with_params({'law': 'tdc'}), backend=fast_backend)
+    ctrl.reset(0.0, [0.5, 0.5])
+    res = ctrl.step(0.0, [0.5, 0.5])
+    assert tuple(res.diagnostics) == DIAGNOSTIC_SIGNALS
+    assert set(dict(res.diagnostics)) == set(DIAGNOSTIC_SIGNALS)
+    assert 'e2' in res.diagnostics and 'nope' not in res.diagnostics
+    assert np.all(np.isnan(res.diagnostics['e2']))              # TDC has no e2
+    np.testing.assert_array_equal(res.diagnostics['error'], res.diagnostics['yd'] * -1.0 + 0.5)
+    with pytest.raises(KeyError):
+        res.diagnostics['nope']
+
+
+def test_state_is_an_inspectable_copy_and_can_be_loaded(recommended, fast_backend):
+    fast = build_controller(recommended, backend=fast_backend)
+    ref = build_controller(recommended, backend='numpy')
+    for c in (fast, ref):
+        c.reset(0.0, [0.55, 0.55])
+        for k in range(20):
+            c.step(k * 1e-3, [0.55 + 1e-3 * k, 0.55])
+    snap = fast.snapshot()
+    snap.lambda2[:] = 99.0                     # changing a copy changes nothing
+    fast.state.theta[:] = 99.0
+    np.testing.assert_array_equal(fast.state.lambda2, ref.state.lambda2)
+    np.testing.assert_array_equal(fast.state.theta, ref.state.theta)
+    # loading a state: both continue from the numpy controller's state
+    fast.state = ref.snapshot()
+    a = ref.step(0.02, [0.58, 0.55])
+    b = fast.step(0.02, [0.58, 0.55])
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-12)
+
+
+def test_set_params_repacks_and_keeps_the_state(recommended, fast_backend):
+    fast = build_controller(recommended, backend=fast_backend)
+    ref = build_controller(recommended, backend='numpy')
+    new = law_params(recommended.with_params({'gains.k2': [35.0, 30.0]}))
+    for c in (fast, ref):
+        c.reset(0.0, [0.5, 0.5])
+        c.step(0.0, [0.5, 0.5])
+        c.set_params(new)
+    assert fast.backend == fast_backend
+    a, b = ref.step(1e-3, [0.51, 0.5]), fast.step(1e-3, [0.51, 0.5])
+    np.testing.assert_allclose(b.tau_cmd, a.tau_cmd, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match='expected BacksteppingParams'):
+        fast.set_params(law_params(recommended.with_params({'law': 'tdc'})))
+
+
+def _error(fn):
+    with pytest.raises(Exception) as info:
+        fn()
+    return type(info.value), str(info.value)
+
+
+def test_validation_errors_are_the_reference_ones(recommended, fast_backend):
+    ctrls = {b: build_controller(recommended, backend=b) for b in ('numpy', fast_backend)}
+    calls = [
+        lambda c: c.step(0.0, [0.0, 0.0]),                       # before reset
+        lambda c: c.reset(0.0, [0.5, 0.5]),
+        lambda c: c.step(0.0, [0.0, 0.0, 0.0]),                  # shape
+        lambda c: c.step(0.0, np.array([0.0, np.nan])),          # finiteness
+        lambda c: c.step(0.0, [0.5, 0.5], [0.0, np.inf]),        # qd finiteness
+        lambda c: c.step(0.0, [0.5, 0.5], None, [[1.0, 2.0]]),   # u_meas shape
+        lambda c: c.step(0.0, [0.5, 0.5]),
+        lambda c: c.step(0.0, [0.5, 0.5]),                       # repeated sample time
+        lambda c: c.step(-1e-3, np.array([0.5, 0.5])),           # older sample
+    ]
+    for i, call in enumerate(calls):
+        outcome = {}
+        for b, c in ctrls.items():
+            try:
+                call(c)
+                outcome[b] = None
+            except (RuntimeError, ValueError) as err:
+                outcome[b] = (type(err), str(err))
+        assert outcome['numpy'] == outcome[fast_backend], (i, outcome)
+    assert outcome['numpy'][0] is TimingError
+    np.testing.assert_array_equal(ctrls['numpy'].state.tde.q_1, ctrls[fast_backend].state.tde.q_1)
+    assert _error(lambda: ctrls[fast_backend].step(0.0, [np.nan, 0.0]))[0] is ShapeError
+
+
+def test_composed_tracker_step_arrays_keeps_its_signature(recommended, fast_backend):
+    # A law built around a BacksteppingTDE steps it with a planned reference.
+    tracker = build_controller(recommended, backend=fast_backend)
+    ref = build_controller(recommended, backend='numpy')
+    for c in (tracker, ref):
+        c.reset(0.0, [0.55, 0.55])
+    for k in range(10):
+        t = k * 1e-3
+        plan = (np.array([0.5, 0.6]) + 1e-3 * k, np.array([0.1, 0.0]), np.array([0.0, 0.2]))
+        q, um = np.array([0.55 + 1e-4 * k, 0.55]), np.array([1.0, 0.5])
+        a = ref.step_arrays(t, q, None, *plan, um)
+        b = tracker.step_arrays(t, q, None, *plan, u_meas=um)
+        np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.diagnostics['yd'], plan[0], rtol=0, atol=0)
