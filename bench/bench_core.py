@@ -1,103 +1,77 @@
 """
-Benchmark the control core: one controller step, an offline run, a batch.
+Benchmark the control core on its three backends, side by side in one run.
 
 Run:  python bench/bench_core.py [--quick]
 
-Side by side in one run:
-* one step of the proposed law (2 joints) vs a naive per-step numpy
-  implementation of the same equations (dense matrices, ``inv``, ``norm`` and
-  ``exp`` recomputed every step);
-* the paper's case 1 offline (T = 10 s, L = 0.1 ms: 100 000 steps);
-* a batch of 256 configurations x 10 s at L = 1 ms vs a loop of single runs
-  (the loop is timed on a subset and scaled, stated in the output).
-Medians of repeated timings; ratios are what to compare across machines.
+Backends (tdectl_ros.core.backend): ``numpy`` (the reference implementation),
+``python`` (the scalar kernels in CPython) and ``numba`` (the same kernels
+compiled; skipped with a note when numba is not installed).  Measured:
+
+* numba's compile time (a cold cache in a fresh process) and its warm-up
+  from the on-disk cache (another fresh process);
+* one ``Controller.step`` of every law, 2 joints (``config/recommended.yaml``;
+  input validation and the reference included), median of 5 blocks;
+* the paper's case 1 offline (T = 10 s, L = 0.1 ms: 100 000 steps, RK4);
+* a batch of 256 configurations x 10 s at L = 1 ms (``simulate_batch``);
+* how far the kernel results are from numpy's, and, for scale, how far a
+  one-ulp change of ``q0`` moves the numba result itself.
+
+Ratios are against the numpy backend in the same run.
 """
 
 import argparse
+import os
 from pathlib import Path
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 
 from machine import describe
 import numpy as np
 
 from tdectl_ros.core import build_controller, load_config, simulate, simulate_batch
+from tdectl_ros.core.backend import numba_module
+from tdectl_ros.core.config import LAWS
 
 ROOT = Path(__file__).resolve().parents[1]
+WARM_UP = ('import time; t0 = time.perf_counter(); from tdectl_ros.core import backend; '
+           'backend.warm_up("numba"); print(time.perf_counter() - t0)')
 
 
-class NaiveProposed:
-    """Textbook transcription of the corrected step with dense matrices (the baseline)."""
-
-    def __init__(self, cfg):
-        g = cfg.gains
-        self.mbar = np.diag(g.mbar)
-        self.k1, self.k2 = np.diag(g.k1), np.diag(g.k2)
-        self.p1, self.p2, self.j = np.diag(g.p1), np.diag(g.p2), np.diag(g.j)
-        self.mu, self.beta, self.sigma = g.mu, g.beta, g.sigma
-        self.lo = np.array(cfg.limits.effort_min)
-        self.hi = np.array(cfg.limits.effort_max)
-        self.L = cfg.control_period
-        self.ref = (np.array(cfg.reference.sin_amplitude), np.array(cfg.reference.omega))
-        n = len(g.mbar)
-        self.q1 = self.q2 = None
-        self.u_prev = np.zeros(n)
-        self.z = np.zeros(n)
-        self.lam1 = np.zeros(n)
-        self.lam2 = np.zeros(n)
-        self.theta = np.array(g.theta0)
-
-    def step(self, t, q):
-        if self.q1 is None:
-            self.q1 = self.q2 = q.copy()
-        a, w = self.ref
-        yd = a * np.sin(w * t) + a * np.cos(w * t)
-        yd_dot = a * w * (np.cos(w * t) - np.sin(w * t))
-        yd_ddot = -a * w * w * (np.sin(w * t) + np.cos(w * t))
-        L = self.L
-        minv = np.linalg.inv(self.mbar)
-        x2 = (q - self.q1) / L
-        acc = (q - 2 * self.q1 + self.q2) / L ** 2
-        d_hat = self.z + self.j @ x2
-        e1 = q - yd - self.lam1
-        alpha = -self.k1 @ e1 + yd_dot - self.p1 @ self.lam1
-        e2 = x2 - alpha - self.lam2
-        alpha_dot = yd_ddot - self.k1 @ (x2 - yd_dot) + (self.k1 - self.p1) @ (
-            -self.p1 @ self.lam1 + self.lam2)
-        nrm2 = np.linalg.norm(minv, 2) ** 2
-        comp = -self.mbar @ np.diag(np.tanh(self.sigma * e2)) @ np.abs(self.lam2) * \
-            self.theta * self.mu * nrm2
-        tau = self.u_prev - self.mbar @ (acc + d_hat) + self.mbar @ (
-            -self.k2 @ e2 - e1 + alpha_dot) - self.p2 @ self.lam2 + comp
-        u = np.clip(tau, self.lo, self.hi)
-        dtau = u - tau
-        wv = minv @ (u - self.u_prev) + acc + self.j @ x2
-        ej = np.diag(np.exp(-np.diag(self.j) * L))
-        self.z = -wv + ej @ (self.z + wv)
-        rate = np.diag(minv @ self.p2) + nrm2 * np.linalg.norm(dtau) ** 2
-        ea = np.exp(-rate * L)
-        ep = np.exp(-np.diag(self.p1) * L)
-        lam1 = ep * self.lam1 + (1 - ep) / np.diag(self.p1) * self.lam2
-        self.lam2 = ea * self.lam2 + (1 - ea) / rate * (minv @ dtau)
-        self.lam1 = lam1
-        self.theta = self.theta + L * self.mu * (self.mu * np.abs(e2) * nrm2 *
-                                                 np.abs(self.lam2) - self.beta * self.theta)
-        self.q2, self.q1, self.u_prev = self.q1, q, u
-        return u
+def numba_warm_up_seconds():
+    """Return (cold compile s, cached load s), each measured in a fresh process."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        runs = [float(subprocess.run([sys.executable, '-c', WARM_UP], env=env, check=True,
+                                     capture_output=True, text=True).stdout)
+                for _ in range(2)]
+    return runs[0], runs[1]
 
 
-def time_steps(step, n):
-    """Median time of one call over ``n`` calls, in 5 repeated blocks, s."""
-    rng = np.random.default_rng(0)
-    qs = 0.55 + 1e-3 * rng.standard_normal((n, 2))
-    blocks = []
-    for b in range(5):
+def time_steps(ctrl, qs, blocks=5):
+    """Median over ``blocks`` of the mean time of one ``ctrl.step`` over ``len(qs)`` calls, s."""
+    n = len(qs)
+    ctrl.reset(0.0, qs[0])
+    out = []
+    for b in range(blocks):
         t0 = time.perf_counter()
         for k in range(n):
-            step((b * n + k) * 1e-3, qs[k])     # sample times keep increasing
-        blocks.append((time.perf_counter() - t0) / n)
-    return statistics.median(blocks)
+            ctrl.step((b * n + k) * 1e-3, qs[k])      # sample times keep increasing
+        out.append((time.perf_counter() - t0) / n)
+    return statistics.median(out)
+
+
+def timed(fn):
+    """Return (seconds, result) of one call."""
+    t0 = time.perf_counter()
+    result = fn()
+    return time.perf_counter() - t0, result
+
+
+def fmt_ratio(base, value):
+    return f'{base / value:.1f}x' if value > 0 else '-'
 
 
 def main():
@@ -106,41 +80,76 @@ def main():
     args = parser.parse_args()
     rec = load_config(ROOT / 'config' / 'recommended.yaml')
     case1 = load_config(ROOT / 'config' / 'paper_case1.yaml')
+    have_numba = numba_module() is not None
+    backends = ('numpy', 'python', 'numba') if have_numba else ('numpy', 'python')
     print(describe())
     print(f'command: python bench/bench_core.py{" --quick" if args.quick else ""}')
+    if not have_numba:
+        print('numba is not installed: pip install "tdectl_ros[fast]" (numba rows skipped)')
+    else:
+        cold, cached = numba_warm_up_seconds()
+        print(f'| numba warm_up(), fresh process | cold cache (compile) {cold:.1f} s | '
+              f'on-disk cache {cached:.2f} s |')
 
-    ctrl = build_controller(rec)
-    ctrl.reset(0.0, [0.55, 0.55])
-    naive = NaiveProposed(rec)
+    # (a) one Controller.step of every law
     n = 2000 if args.quick else 20000
-    t_core = time_steps(ctrl.step, n)
-    t_naive = time_steps(naive.step, n)
-    print(f'| one step, proposed, 2 joints | {t_core * 1e6:.1f} us | naive dense numpy '
-          f'{t_naive * 1e6:.1f} us | ratio {t_naive / t_core:.2f}x |')
+    rng = np.random.default_rng(0)
+    qs = 0.55 + 1e-3 * rng.standard_normal((n, 2))
+    print('\n| law | ' + ' | '.join(f'{b} us/step' for b in backends) + ' | ' +
+          ' | '.join(f'{b} vs numpy' for b in backends[1:]) + ' |')
+    for law in LAWS:
+        cfg = rec.with_params({'law': law, 'options.gravity_compensation': True})
+        times = {}
+        for b in backends:
+            ctrl = build_controller(cfg, backend=b)
+            assert ctrl.backend == b, (law, b, ctrl.backend)
+            steps = qs[: n // 10] if b == 'numpy' else qs      # numpy: fewer calls, same median
+            times[b] = time_steps(ctrl, steps)
+        print(f'| {law} | ' + ' | '.join(f'{times[b] * 1e6:.2f}' for b in backends) + ' | ' +
+              ' | '.join(fmt_ratio(times['numpy'], times[b]) for b in backends[1:]) + ' |')
 
+    # (b) paper case 1 offline
     T = 1.0 if args.quick else 10.0
-    t0 = time.perf_counter()
-    simulate(case1, duration=T)
-    t_case1 = time.perf_counter() - t0
     steps = int(round(T / case1.control_period))
-    print(f'| paper case 1 offline, {steps} steps (L = 0.1 ms) | {t_case1:.2f} s | '
-          f'{t_case1 / steps * 1e6:.0f} us/step |')
+    runs = {b: timed(lambda b=b: simulate(case1, duration=T, backend=b)) for b in backends}
+    print(f'\n| paper case 1 offline, {steps} steps at L = 0.1 ms | ' +
+          ' | '.join(f'{b} {runs[b][0]:.2f} s' for b in backends) + ' | ' +
+          ' | '.join(f'{b} {fmt_ratio(runs["numpy"][0], runs[b][0])}' for b in backends[1:]) +
+          ' |')
+    ref = runs['numpy'][1]
+    for b in backends[1:]:
+        r = runs[b][1]
+        print(f'|   {b} vs numpy | max |dq| {np.max(np.abs(r.q - ref.q)):.2e} rad | '
+              f'max |du| {np.max(np.abs(r.u - ref.u)):.2e} N m |')
+    last = backends[-1]
+    q0 = np.nextafter(np.array(case1.simulation.q0), np.inf)
+    ulp = simulate(case1.with_params({'simulation.q0': q0.tolist()}), duration=T, backend=last)
+    print(f'|   {last} with q0 + 1 ulp vs {last} | max |dq| '
+          f'{np.max(np.abs(ulp.q - runs[last][1].q)):.2e} rad | '
+          f'max |du| {np.max(np.abs(ulp.u - runs[last][1].u)):.2e} N m |')
+    rec_runs = {b: simulate(rec, duration=T, backend=b) for b in backends}
+    for b in backends[1:]:
+        print(f'|   recommended.yaml {T:g} s, {b} vs numpy | max |dq| '
+              f'{np.max(np.abs(rec_runs[b].q - rec_runs["numpy"].q)):.2e} rad | max |du| '
+              f'{np.max(np.abs(rec_runs[b].u - rec_runs["numpy"].u)):.2e} N m |')
 
+    # (c) batch
     B = 32 if args.quick else 256
     Tb = 1.0 if args.quick else 10.0
     rng = np.random.default_rng(42)
     configs = [rec.with_params({'gains.k2': [float(k), float(k)], 'gains.j': [float(j)] * 2})
                for k, j in zip(rng.uniform(5, 40, B), rng.uniform(20, 200, B))]
-    t0 = time.perf_counter()
-    simulate_batch(configs, duration=Tb)
-    t_batch = time.perf_counter() - t0
-    subset = 4
-    t0 = time.perf_counter()
-    for cfg in configs[:subset]:
-        simulate(cfg, duration=Tb)
-    t_loop = (time.perf_counter() - t0) / subset * B
-    print(f'| batch {B} x {Tb:g} s at L = 1 ms | {t_batch:.2f} s | loop of single runs '
-          f'{t_loop:.1f} s (timed on {subset}, scaled) | ratio {t_loop / t_batch:.1f}x |')
+    batch_backends = [b for b in backends if b != 'python']
+    bruns = {b: timed(lambda b=b: simulate_batch(configs, duration=Tb, backend=b))
+             for b in batch_backends}
+    print(f'\n| batch {B} x {Tb:g} s at L = 1 ms | ' +
+          ' | '.join(f'{b} {bruns[b][0]:.2f} s' for b in batch_backends) + ' | ' +
+          ' | '.join(f'{b} {fmt_ratio(bruns["numpy"][0], bruns[b][0])}'
+                     for b in batch_backends[1:]) + ' |')
+    for b in batch_backends[1:]:
+        print(f'|   {b} vs numpy | max |dq| '
+              f'{np.max(np.abs(bruns[b][1].q - bruns["numpy"][1].q)):.2e} rad |')
+    print(f'\nload average at the end {os.getloadavg()[0]:.2f}')
     return 0
 
 

@@ -24,9 +24,11 @@ signature, so a call with other types fails instead of compiling.
 The compiled code is cached on disk (numba's ``cache=True``).  That cache is
 valid by construction: numba (>= 0.68, the version the ``fast`` extra
 requires) keys every entry by the SHA-256 of the source file's content, the
-numba version, the function's bytecode and the CPU, and
-:mod:`tdectl_ros.core.kernels` holds every compiled function and every
-constant they read (it imports only :mod:`math`), so any change to the
+numba version, the function's bytecode, its signature and the CPU, and
+:mod:`tdectl_ros.core.kernels` holds every compiled function, every
+constant they read (it imports only :mod:`math`) and the compiler options
+(:data:`~tdectl_ros.core.kernels.JIT_OPTIONS`; numba's key does not include
+options, so they must not live anywhere else), so any change to the
 compiled code changes that file and invalidates the cache.
 """
 
@@ -34,13 +36,13 @@ import functools
 import os
 import time
 import types
-from typing import Any, Optional
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 from . import kernels as _k
 from .errors import ConfigError
 
-__all__ = ['BACKENDS', 'numba_module', 'numba_kernels', 'python_kernels', 'resolve_backend',
-           'warm_up', 'INSTALL_HINT']
+__all__ = ['BACKENDS', 'GROUPS', 'numba_module', 'numba_kernels', 'python_kernels',
+           'resolve_backend', 'warm_up', 'INSTALL_HINT']
 
 BACKENDS = ('auto', 'numba', 'python', 'numpy')
 
@@ -52,9 +54,21 @@ _HELPERS = (
     'clip1', 'snap', 'all_finite', 'solve_small', 'ref_eval', 'dist_eval', 'friction',
     'tl_gravity', 'tl_mass', 'tl_bias', 'tl_forward', 'om_angles', 'om_full_mass', 'om_mass',
     'om_gravity', 'om_dm', 'om_bias', 'model_mass', 'model_bias', 'model_gravity',
-    'model_forward', 'nan_rows', 'tde_front', 'tde_advance', 'bs_step', 'tdc_step', 'pd_step',
-    'mb_step',
+    'generic_forward', 'model_forward', 'nan_rows', 'tde_front', 'tde_advance', 'bs_step',
+    'tdc_step', 'pd_step', 'mb_step',
 )
+
+#: Entry points compiled together, for one kind of user: a controller (``step``),
+#: a batch controller, a plant, ``simulate``, ``simulate_batch``.
+GROUPS: Dict[str, Tuple[str, ...]] = {
+    'step': ('law_step', 'checked_step'),
+    'batch_step': ('batch_step',),
+    'plant': ('plant_step',),
+    'simulate': ('closed_loop',),
+    'batch': ('batch_loop',),
+}
+_DEPENDS: Dict[str, Tuple[str, ...]] = {
+    'batch_step': ('step',), 'simulate': ('step', 'plant'), 'batch': ('step', 'plant')}
 
 
 def numba_module() -> Optional[types.ModuleType]:
@@ -115,14 +129,73 @@ def python_kernels() -> types.ModuleType:
     return _k
 
 
-@functools.lru_cache(maxsize=None)
-def numba_kernels() -> types.SimpleNamespace:
-    """
-    Compile (or load from numba's cache) the kernels, once per process.
+def _jit(numba: types.ModuleType, ns: Dict[str, Any], name: str, signature: Any) -> Any:
+    """Wrap kernel ``name`` with numba in ``ns`` (callees resolve from ``ns``)."""
+    src = getattr(_k, name)
+    fn = types.FunctionType(src.__code__, ns, name, src.__defaults__, src.__closure__)
+    fn.__doc__ = src.__doc__
+    jit = numba.njit(**_k.JIT_OPTIONS) if signature is None \
+        else numba.njit(signature, **_k.JIT_OPTIONS)
+    ns[name] = jit(fn)
+    return ns[name]
 
-    Returns a namespace with the compiled entry points ``checked_step``,
-    ``law_step``, ``batch_step``, ``plant_step``, ``closed_loop`` and
-    ``batch_loop``, ``compile_seconds``, and ``helpers``: the lower-level
+
+def _signatures() -> Dict[str, Any]:
+    """Return the explicit signature of every entry point."""
+    from numba import boolean, float64, int64, types as nt, void
+    f1 = float64[:]
+    f2 = float64[:, :]
+    b1 = boolean[:]
+    r1 = nt.Array(float64, 1, 'A', readonly=True)       # inputs a caller may pass read-only
+    r2 = nt.Array(float64, 2, 'A', readonly=True)
+    i = int64
+    return {
+        'law_step': i(i, f1, f1, f1, float64, r1, r1, i, r1, r1, r1, i, r1, i, i, f1, i, b1, i,
+                      f1),
+        'checked_step': i(i, f1, f1, f1, f1, float64, r1, r1, i, r1, i, i, f1, b1, f1),
+        'batch_step': i(i, f2, f2, f2, float64, r2, r2, i, r1, r1, r1, r2, i, i, i, f1, b1, f2),
+        'plant_step': void(f1, f1, f1, float64, float64, i, r1, r1, r1, i, f1, f1, f1),
+        'closed_loop': i(i, f1, f1, f1, r1, r1, r1, f1, f1, f1, float64, i, i, i, i, i, i, f1,
+                         f1, f1, b1, f1, f1, f1, f1),
+        'batch_loop': i(i, f2, f2, f2, r1, r1, r1, f2, f1, f2, float64, i, i, i, i, i, i, i, f1,
+                        f1, f1, b1, f2, f2, f2, f2),
+    }
+
+
+@functools.lru_cache(maxsize=None)
+def _namespace() -> Dict[str, Any]:
+    """Return the kernels' namespace with every helper wrapped by numba (typed lazily)."""
+    numba = numba_module()
+    if numba is None:
+        raise ConfigError(INSTALL_HINT)
+    ns = dict(vars(_k))
+    for name in _HELPERS:
+        _jit(numba, ns, name, None)
+    return ns
+
+
+@functools.lru_cache(maxsize=None)
+def _compiled(group: str) -> Tuple[float, Dict[str, Any]]:
+    """Compile (or load) the entry points of ``group``; return (seconds, dispatchers)."""
+    seconds = sum(_compiled(dep)[0] for dep in _DEPENDS.get(group, ()))
+    ns = _namespace()
+    numba = numba_module()
+    assert numba is not None              # _namespace() raised otherwise
+    signatures = _signatures()
+    t0 = time.perf_counter()
+    entries = {name: _jit(numba, ns, name, signatures[name]) for name in GROUPS[group]}
+    return seconds + time.perf_counter() - t0, entries
+
+
+def numba_kernels(*groups: str) -> types.SimpleNamespace:
+    """
+    Compile (or load from numba's cache) the kernels of ``groups``, once per process.
+
+    ``groups`` are keys of :data:`GROUPS` (default: all).  Returns a namespace
+    with the compiled entry points of those groups (``checked_step``,
+    ``law_step``, ``batch_step``, ``plant_step``, ``closed_loop``,
+    ``batch_loop``), ``compile_seconds`` (the time their first compilation
+    or cache load took in this process) and ``helpers``: the lower-level
     kernels (compiled for the types of their first call; for tests).
 
     Raises
@@ -131,58 +204,31 @@ def numba_kernels() -> types.SimpleNamespace:
         When numba is missing (message: :data:`INSTALL_HINT`).
 
     """
-    numba = numba_module()
-    if numba is None:
-        raise ConfigError(INSTALL_HINT)
-    from numba import boolean, float64, int64, types as nt
-    f1 = float64[:]
-    f2 = float64[:, :]
-    b1 = boolean[:]
-    r1 = nt.Array(float64, 1, 'A', readonly=True)       # inputs a caller may pass read-only
-    r2 = nt.Array(float64, 2, 'A', readonly=True)
-    t0 = time.perf_counter()
-    # Copies of the kernels in a namespace where each callee name is its compiled
-    # version: numba resolves the calls at compile time from this namespace.
-    ns = dict(vars(_k))
-
-    def jit(name: str, signature: Any = None):
-        src = getattr(_k, name)
-        fn = types.FunctionType(src.__code__, ns, name, src.__defaults__, src.__closure__)
-        fn.__doc__ = src.__doc__
-        opts = {'cache': True, 'nogil': True}
-        ns[name] = numba.njit(signature, **opts)(fn) if signature is not None \
-            else numba.njit(**opts)(fn)
-        return ns[name]
-
-    helpers = types.SimpleNamespace(**{name: jit(name) for name in _HELPERS})
-    i = int64
-    law = jit('law_step', i(i, f1, f1, f1, float64, r1, r1, i, r1, r1, r1, i, r1, i, i, f1, i,
-                            b1, i, f1))
-    checked = jit('checked_step', i(i, f1, f1, f1, f1, float64, r1, r1, i, r1, i, i, f1, b1, f1))
-    plant = jit('plant_step', numba.void(f1, f1, f1, float64, float64, i, r1, r1, r1, i, f1, f1,
-                                         f1))
-    loop = jit('closed_loop', i(i, f1, f1, f1, r1, r1, r1, f1, f1, f1, float64, i, i, i, i, i,
-                                i, f1, f1, f1, b1, f1, f1, f1, f1))
-    batch_loop = jit('batch_loop', i(i, f2, f2, f2, r1, r1, r1, f2, f1, f2, float64, i, i, i, i,
-                                     i, i, i, f1, f1, f1, b1, f2, f2, f2, f2))
-    batch_step = jit('batch_step', i(i, f2, f2, f2, float64, r2, r2, i, r1, r1, r1, r2, i, i,
-                                     i, f1, b1, f2))
-    return types.SimpleNamespace(checked_step=checked, law_step=law, batch_step=batch_step,
-                                 plant_step=plant, closed_loop=loop, batch_loop=batch_loop,
-                                 helpers=helpers, compile_seconds=time.perf_counter() - t0)
+    entries: Dict[str, Any] = {}
+    seconds = 0.0
+    for group in groups or tuple(GROUPS):
+        spent, compiled = _compiled(group)
+        seconds += spent
+        entries.update(compiled)
+    ns = _namespace()
+    helpers = types.SimpleNamespace(**{name: ns[name] for name in _HELPERS})
+    return types.SimpleNamespace(**entries, helpers=helpers, compile_seconds=seconds)
 
 
-def warm_up(backend: str = 'auto') -> float:
+def warm_up(backend: str = 'auto', groups: Sequence[str] = ()) -> float:
     """
     Prepare ``backend`` before any control loop starts; return the seconds it took.
 
-    For numba this compiles every kernel (or loads it from the cache) in this
-    process; ``auto`` without numba, ``python`` and ``numpy`` need nothing
-    (0.0 is returned).  Call it at configure time: afterwards no step compiles.
+    For numba this compiles the kernels of ``groups`` (default: all of
+    :data:`GROUPS`) or loads them from the cache, once per process;
+    ``auto`` without numba, ``python`` and ``numpy`` need nothing (0.0 is
+    returned).  Building a numba-backed controller or plant compiles what it
+    needs at construction; calling this at configure time makes the cost
+    explicit.  Afterwards no step compiles anything.
     """
     resolved = resolve_backend(backend)
     if resolved != 'numba':
         return 0.0
     t0 = time.perf_counter()
-    numba_kernels()
+    numba_kernels(*groups)
     return time.perf_counter() - t0

@@ -55,7 +55,8 @@ class Diagnostics(Mapping):
 
     def __getitem__(self, key: str) -> np.ndarray:
         """Return the signal ``key`` (a view into the step's own buffer)."""
-        return self._rows[..., _ROW[key], :]
+        rows = self._rows
+        return rows[_ROW[key]] if rows.ndim == 2 else rows[:, _ROW[key]]
 
     def __iter__(self) -> Iterator[str]:
         """Iterate over :data:`DIAGNOSTIC_SIGNALS`."""
@@ -70,9 +71,26 @@ class Diagnostics(Mapping):
         return repr(dict(self))
 
 
-def _result(rows: np.ndarray, sat: np.ndarray) -> StepResult:
-    """Build a :class:`StepResult` over ``rows`` (``(..., NROWS, n)``) without copying."""
-    return StepResult(rows[..., K.R_TAU, :], rows[..., K.R_U, :], sat, Diagnostics(rows))
+def _result(rows: np.ndarray, sat: np.ndarray, _new: Callable = object.__new__) -> StepResult:
+    """
+    Build a :class:`StepResult` over ``rows`` (``(NROWS, n)`` or ``(B, NROWS, n)``).
+
+    Nothing is copied.  The fields are stored directly, skipping the frozen
+    dataclass's ``__init__`` (one ``object.__setattr__`` per field, half the
+    cost of a fast step's Python overhead); the object is the same frozen
+    :class:`StepResult` afterwards.
+    """
+    res = _new(StepResult)
+    fields_ = res.__dict__
+    if rows.ndim == 2:
+        fields_['tau_cmd'] = rows[K.R_TAU]
+        fields_['u'] = rows[K.R_U]
+    else:
+        fields_['tau_cmd'] = rows[:, K.R_TAU]
+        fields_['u'] = rows[:, K.R_U]
+    fields_['saturated'] = sat
+    fields_['diagnostics'] = Diagnostics(rows)
+    return res
 
 
 # -- packing ------------------------------------------------------------------------------
@@ -549,7 +567,7 @@ class _NumbaEngine(_LawEngine):
     backend = 'numba'
 
     def __init__(self, ctrl, spec, packed):
-        self.k = numba_kernels()
+        self.k = numba_kernels('step')
         super().__init__(ctrl, spec, packed)
         self.W = np.zeros(K.wsize(self.n))
         self.olen = K.NROWS * self.n
@@ -610,7 +628,7 @@ class _NumbaBatchEngine(_LawEngine):
     backend = 'numba'
 
     def __init__(self, ctrl, spec, packed):
-        self.k = numba_kernels()
+        self.k = numba_kernels('batch_step')
         super().__init__(ctrl, spec, packed)
         self.nb = ctrl._shape[0]
         self.W = np.zeros((self.nb, K.wsize(self.n)))
@@ -695,7 +713,7 @@ class _PlantEngine:
         self.D: Any
         self.W: Any
         if self.numba:
-            self.k = numba_kernels()
+            self.k = numba_kernels('plant')
             self.MP, self.LIM, self.D = (np.ascontiguousarray(v) for v in (MP, lim, D))
             self.W = np.zeros(K.wsize(self.n))
         else:

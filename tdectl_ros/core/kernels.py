@@ -37,6 +37,12 @@ non-finite input: nothing was changed).
 
 import math
 
+#: Options of ``numba.njit`` for every kernel.  They live here, not in the backend,
+#: because numba's cache key does not include them: a change must change this file.
+#: ``error_model='numpy'``: a division by zero gives inf/NaN as in the numpy
+#: reference, instead of raising.
+JIT_OPTIONS = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
+
 # -- status codes -------------------------------------------------------------------------
 OK = 0
 ERR_INTERVAL = 1
@@ -508,8 +514,12 @@ def model_forward(MP, q, qd, u, u0, d, d0, n, out, o, W, w0):
     """Joint acceleration ``M^-1 (u + d - C qd - G - F)`` of the model ``MP``."""
     if MP[0] == MODEL_TWO_LINK:
         tl_forward(MP, q, qd, u, u0, d, d0, out, o, W, w0)
-        return
-    # generic (RobotModel.forward_dynamics): rhs = u - bias + d, then a linear solve
+    else:
+        generic_forward(MP, q, qd, u, u0, d, d0, n, out, o, W, w0)
+
+
+def generic_forward(MP, q, qd, u, u0, d, d0, n, out, o, W, w0):
+    """``RobotModel.forward_dynamics``: ``rhs = u - bias + d``, then a linear solve."""
     m0 = w0
     r0 = w0 + n * n
     s0 = r0 + n

@@ -237,7 +237,7 @@ def _run_kernels(ctrl: Controller, plant: Plant, q0: np.ndarray, qd0: np.ndarray
     ctrl.reset(0.0, q0, qd0 if measured else None)      # as the controller node does
     grids = [np.ascontiguousarray(g, dtype=float).ravel() for g in yd_grid]
     if ctrl.backend == 'numba':
-        k = numba_kernels()
+        k = numba_kernels('simulate')
         out_q, out_qd = np.empty(steps * n), np.empty(steps * n)
         out_o = np.empty(steps * K.NROWS * n)
         out_sat = np.empty(steps * n, dtype=np.bool_)
@@ -368,7 +368,7 @@ def _run_batch_kernels(ctrl: Controller, model_p: np.ndarray, limits: TorqueLimi
     out_sat = np.empty(steps * nb * n, dtype=np.bool_)
     work = np.zeros((nb, K.wsize(n)))
     qs, vs, applied = q0.copy(), qd0.copy(), np.zeros((nb, n))
-    k = numba_kernels()
+    k = numba_kernels('batch')
     start = 0
     for end in _chunks(steps, progress):
         done = k.batch_loop(eng.law, eng.P, eng.MP, eng.S, grids[0], grids[1], grids[2],

@@ -157,7 +157,7 @@ class Controller(ABC):
         cost explicit and measurable.  No step compiles anything afterwards.
         """
         from ..backend import warm_up
-        return warm_up(self.backend)
+        return warm_up(self.backend, ('step',) if self.batch is None else ('batch_step',))
 
     @property
     def _shape(self) -> Tuple[int, ...]:
