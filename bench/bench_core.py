@@ -16,7 +16,10 @@ compiled; skipped with a note when numba is not installed).  Measured:
 * how far the kernel results are from numpy's, and, for scale, how far a
   one-ulp change of ``q0`` moves the numba result itself.
 
-Ratios are against the numpy backend in the same run.
+Ratios are against the numpy backend in the same run.  Every time is given
+as wall time and as this process's CPU time (``time.process_time``): on a
+machine shared with other jobs the wall time also counts the time the
+process waited for a core, the CPU time does not.
 """
 
 import argparse
@@ -51,27 +54,34 @@ def numba_warm_up_seconds():
 
 
 def time_steps(ctrl, qs, blocks=5):
-    """Median over ``blocks`` of the mean time of one ``ctrl.step`` over ``len(qs)`` calls, s."""
+    """Return the medians over ``blocks`` of one ``ctrl.step`` (wall s, CPU s)."""
     n = len(qs)
     ctrl.reset(0.0, qs[0])
-    out = []
+    wall, cpu = [], []
     for b in range(blocks):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(n):
             ctrl.step((b * n + k) * 1e-3, qs[k])      # sample times keep increasing
-        out.append((time.perf_counter() - t0) / n)
-    return statistics.median(out)
+        wall.append((time.perf_counter() - t0) / n)
+        cpu.append((time.process_time() - c0) / n)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def timed(fn):
-    """Return (seconds, result) of one call."""
-    t0 = time.perf_counter()
+    """Return ((wall s, CPU s), result) of one call."""
+    t0, c0 = time.perf_counter(), time.process_time()
     result = fn()
-    return time.perf_counter() - t0, result
+    return (time.perf_counter() - t0, time.process_time() - c0), result
 
 
-def fmt_ratio(base, value):
-    return f'{base / value:.1f}x' if value > 0 else '-'
+def fmt_times(pair, unit=1.0, digits=2):
+    """Format (wall, CPU) as ``wall (CPU)``."""
+    return f'{pair[0] * unit:.{digits}f} ({pair[1] * unit:.{digits}f})'
+
+
+def ratios(base, pair):
+    """Format the ratios of wall and CPU times against ``base``."""
+    return f'{base[0] / pair[0]:.1f}x ({base[1] / pair[1]:.1f}x)'
 
 
 def main():
@@ -95,7 +105,8 @@ def main():
     n = 2000 if args.quick else 20000
     rng = np.random.default_rng(0)
     qs = 0.55 + 1e-3 * rng.standard_normal((n, 2))
-    print('\n| law | ' + ' | '.join(f'{b} us/step' for b in backends) + ' | ' +
+    print('\nwall time (CPU time) in each cell')
+    print('| law | ' + ' | '.join(f'{b} us/step' for b in backends) + ' | ' +
           ' | '.join(f'{b} vs numpy' for b in backends[1:]) + ' |')
     for law in LAWS:
         cfg = rec.with_params({'law': law, 'options.gravity_compensation': True})
@@ -105,16 +116,16 @@ def main():
             assert ctrl.backend == b, (law, b, ctrl.backend)
             steps = qs[: n // 10] if b == 'numpy' else qs      # numpy: fewer calls, same median
             times[b] = time_steps(ctrl, steps)
-        print(f'| {law} | ' + ' | '.join(f'{times[b] * 1e6:.2f}' for b in backends) + ' | ' +
-              ' | '.join(fmt_ratio(times['numpy'], times[b]) for b in backends[1:]) + ' |')
+        print(f'| {law} | ' + ' | '.join(fmt_times(times[b], 1e6) for b in backends) + ' | ' +
+              ' | '.join(ratios(times['numpy'], times[b]) for b in backends[1:]) + ' |')
 
     # (b) paper case 1 offline
     T = 1.0 if args.quick else 10.0
     steps = int(round(T / case1.control_period))
     runs = {b: timed(lambda b=b: simulate(case1, duration=T, backend=b)) for b in backends}
     print(f'\n| paper case 1 offline, {steps} steps at L = 0.1 ms | ' +
-          ' | '.join(f'{b} {runs[b][0]:.2f} s' for b in backends) + ' | ' +
-          ' | '.join(f'{b} {fmt_ratio(runs["numpy"][0], runs[b][0])}' for b in backends[1:]) +
+          ' | '.join(f'{b} {fmt_times(runs[b][0])} s' for b in backends) + ' | ' +
+          ' | '.join(f'{b} {ratios(runs["numpy"][0], runs[b][0])}' for b in backends[1:]) +
           ' |')
     ref = runs['numpy'][1]
     for b in backends[1:]:
@@ -143,8 +154,8 @@ def main():
     bruns = {b: timed(lambda b=b: simulate_batch(configs, duration=Tb, backend=b))
              for b in batch_backends}
     print(f'\n| batch {B} x {Tb:g} s at L = 1 ms | ' +
-          ' | '.join(f'{b} {bruns[b][0]:.2f} s' for b in batch_backends) + ' | ' +
-          ' | '.join(f'{b} {fmt_ratio(bruns["numpy"][0], bruns[b][0])}'
+          ' | '.join(f'{b} {fmt_times(bruns[b][0])} s' for b in batch_backends) + ' | ' +
+          ' | '.join(f'{b} {ratios(bruns["numpy"][0], bruns[b][0])}'
                      for b in batch_backends[1:]) + ' |')
     for b in batch_backends[1:]:
         print(f'|   {b} vs numpy | max |dq| '

@@ -5,8 +5,13 @@ Robot models, references and disturbances, saturation, the proposed
 controller and its baselines behind one interface, the fixed-step
 closed-loop simulator (single and batched), metrics, the Lemma 1 checker and
 the validated configuration.  Nothing here imports ROS.
+
+Controllers, plants and simulations run on a backend (``backend='auto'``,
+``'numba'``, ``'python'``, ``'numpy'``; see :mod:`tdectl_ros.core.backend`);
+:func:`warm_up` prepares the compiled one before a loop starts.
 """
 
+from .backend import BACKENDS, warm_up
 from .build import build_controller, build_disturbance, build_model, build_reference
 from .config import Config, load_config, load_params_file, param_table
 from .controllers.base import Controller, DIAGNOSTIC_SIGNALS, StepResult
@@ -18,9 +23,9 @@ from .simulate import Plant, SimResult, simulate, simulate_batch
 from .stability import check_lemma1, Lemma1Report, workspace_grid
 
 __all__ = [
-    'Config', 'ConfigError', 'Controller', 'CoreError', 'DIAGNOSTIC_SIGNALS', 'Lemma1Report',
-    'Metrics', 'Plant', 'RobotModel', 'ShapeError', 'SimResult', 'StepResult', 'TorqueLimits',
+    'BACKENDS', 'Config', 'ConfigError', 'Controller', 'CoreError', 'DIAGNOSTIC_SIGNALS',
+    'Lemma1Report', 'Metrics', 'Plant', 'RobotModel', 'ShapeError', 'SimResult', 'StepResult', 'TorqueLimits',
     'TwoLinkArm', 'build_controller', 'build_disturbance', 'build_model', 'build_reference',
     'check_lemma1', 'compute_metrics', 'format_table', 'load_config', 'load_params_file',
-    'param_table', 'simulate', 'simulate_batch', 'workspace_grid',
+    'param_table', 'simulate', 'simulate_batch', 'warm_up', 'workspace_grid',
 ]

@@ -480,6 +480,26 @@ class _LawEngine:
             check_interval(sample_interval(t - float(self.S[K.S_T]), self.ctrl.period), t)
         raise RuntimeError(f'kernel status {code}: expected an error above')  # pragma: no cover
 
+    def _inputs(self, q: Any, qd: Any, u_meas: Any) -> Tuple[Any, Any, Any]:
+        """
+        Return the inputs as float64 ``(n,)`` arrays (``None`` stays ``None``).
+
+        Arrays of the right type and shape pass through (their finiteness is
+        checked by the kernel, in the reference's order); anything else goes
+        through the reference validation, which raises its first error in
+        the order q, qd, u_meas.
+        """
+        shape = self.shape
+        if (type(q) is np.ndarray and q.dtype is _F64 and q.shape == shape
+                and (qd is None or (type(qd) is np.ndarray and qd.dtype is _F64
+                                    and qd.shape == shape))
+                and (u_meas is None or (type(u_meas) is np.ndarray and u_meas.dtype is _F64
+                                        and u_meas.shape == shape))):
+            return q, qd, u_meas
+        n = self.n
+        return (as_vector(q, n, 'q'), None if qd is None else as_vector(qd, n, 'qd'),
+                None if u_meas is None else as_vector(u_meas, n, 'u_meas'))
+
     def _reference_step(self, t: Any, q: Any, qd: Any, u_meas: Any) -> StepResult:
         """Validate with numpy and evaluate a reference that has no kernel."""
         assert self.ctrl.reference is not None
@@ -509,11 +529,6 @@ class _PythonEngine(_LawEngine):
     def _vec(self, arr):
         return np.asarray(arr, dtype=float).tolist()
 
-    def _list(self, x: Any, name: str) -> list:
-        if type(x) is np.ndarray and x.dtype is _F64 and x.shape == self.shape:
-            return x.tolist()
-        return as_vector(x, self.n, name).tolist()
-
     def _out(self) -> StepResult:
         return _result(np.array(self.OUT).reshape(K.NROWS, self.n), np.array(self.SAT))
 
@@ -525,9 +540,10 @@ class _PythonEngine(_LawEngine):
             if self.ctrl.reference is None:
                 raise RuntimeError('controller has no reference; use step_arrays()')
             return self._reference_step(t, q, qd, u_meas)
-        ql = self._list(q, 'q')
-        qdl = ql if qd is None else self._list(qd, 'qd')
-        uml = ql if u_meas is None else self._list(u_meas, 'u_meas')
+        q, qd, u_meas = self._inputs(q, qd, u_meas)
+        ql = q.tolist()
+        qdl = ql if qd is None else qd.tolist()
+        uml = ql if u_meas is None else u_meas.tolist()
         t = float(t)
         code = self.k.checked_step(self.law, self.P, self.MP, self.S, self.R, t, ql, qdl,
                                    qd is not None, uml, u_meas is not None, self.n, self.OUT,
@@ -575,11 +591,6 @@ class _NumbaEngine(_LawEngine):
     def _vec(self, arr):
         return np.ascontiguousarray(arr, dtype=float)
 
-    def _arr(self, x: Any, name: str) -> np.ndarray:
-        if type(x) is np.ndarray and x.dtype is _F64 and x.shape == self.shape:
-            return x
-        return as_vector(x, self.n, name)
-
     def step(self, t, q, qd=None, u_meas=None) -> StepResult:
         """Step with validated inputs and the reference evaluated (``Controller.step``)."""
         if self.S is None:
@@ -588,9 +599,9 @@ class _NumbaEngine(_LawEngine):
             if self.ctrl.reference is None:
                 raise RuntimeError('controller has no reference; use step_arrays()')
             return self._reference_step(t, q, qd, u_meas)
-        qa = self._arr(q, 'q')
-        qda = qa if qd is None else self._arr(qd, 'qd')
-        uma = qa if u_meas is None else self._arr(u_meas, 'u_meas')
+        qa, qd, u_meas = self._inputs(q, qd, u_meas)
+        qda = qa if qd is None else qd
+        uma = qa if u_meas is None else u_meas
         n = self.n
         out = np.empty(self.olen)
         sat = np.empty(n, dtype=np.bool_)

@@ -94,6 +94,9 @@ def test_validation_errors_are_the_reference_ones(recommended, fast_backend):
         lambda c: c.step(0.0, np.array([0.0, np.nan])),          # finiteness
         lambda c: c.step(0.0, [0.5, 0.5], [0.0, np.inf]),        # qd finiteness
         lambda c: c.step(0.0, [0.5, 0.5], None, [[1.0, 2.0]]),   # u_meas shape
+        lambda c: c.step(0.0, np.array([np.nan, 0.5]), [1.0]),   # two bad inputs: q first
+        lambda c: c.step(0.0, np.array([0.5, 0.5]), np.array([np.nan, 0.0]),
+                         np.array([np.inf, 0.0])),              # qd before u_meas
         lambda c: c.step(0.0, [0.5, 0.5]),
         lambda c: c.step(0.0, [0.5, 0.5]),                       # repeated sample time
         lambda c: c.step(-1e-3, np.array([0.5, 0.5])),           # older sample
