@@ -24,7 +24,8 @@ from .stability import check_lemma1, Lemma1Report, workspace_grid
 
 __all__ = [
     'BACKENDS', 'Config', 'ConfigError', 'Controller', 'CoreError', 'DIAGNOSTIC_SIGNALS',
-    'Lemma1Report', 'Metrics', 'Plant', 'RobotModel', 'ShapeError', 'SimResult', 'StepResult', 'TorqueLimits',
+    'Lemma1Report', 'Metrics', 'Plant', 'RobotModel', 'ShapeError', 'SimResult', 'StepResult',
+    'TorqueLimits',
     'TwoLinkArm', 'build_controller', 'build_disturbance', 'build_model', 'build_reference',
     'check_lemma1', 'compute_metrics', 'format_table', 'load_config', 'load_params_file',
     'param_table', 'simulate', 'simulate_batch', 'warm_up', 'workspace_grid',

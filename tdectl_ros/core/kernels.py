@@ -537,7 +537,10 @@ def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
     """
     Advance ``(q, qd)`` from ``t`` to ``t + L`` under the held torque ``u`` (``Plant.step``).
 
-    The new state goes to ``qo``, ``qdo`` (which may be ``q``, ``qd``).
+    The new state goes to ``qo``, ``qdo`` (which may be ``q``, ``qd``).  The
+    two-link arm's closed form is called directly rather than through
+    :func:`model_forward`: compiled, a dispatching call with array arguments
+    costs more than the arm's dynamics (plant step 1.0 -> 0.66 us here).
     """
     # scratch: u clipped, d at three stages, k1v..k4v, k2q..k4q, the stage positions
     wu = 0
@@ -554,6 +557,8 @@ def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
     k4q = 11 * n
     k4v = 12 * n
     wfree = 13 * n
+    ws = wfree + 2 * n
+    two_link = MP[0] == MODEL_TWO_LINK
     for i in range(n):
         W[wu + i] = clip1(u[i], LIM[LIM_W * i], LIM[LIM_W * i + 1], LIM[LIM_W * i + 2])
         W[wq + i] = q[i]
@@ -566,22 +571,34 @@ def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
         dist_eval(D, n, t + period * ((2 * s + 2) / two_s), W, wd1)
         qs = W[wq:wq + n]
         vs = W[wv:wv + n]
-        model_forward(MP, qs, vs, W, wu, W, wd0, n, W, k1v, W, wfree + 2 * n)
+        if two_link:
+            tl_forward(MP, qs, vs, W, wu, W, wd0, W, k1v, W, ws)
+        else:
+            generic_forward(MP, qs, vs, W, wu, W, wd0, n, W, k1v, W, ws)
         for i in range(n):
             W[k2q + i] = vs[i] + 0.5 * h * W[k1v + i]
             W[wfree + i] = qs[i] + 0.5 * h * vs[i]
-        model_forward(MP, W[wfree:wfree + n], W[k2q:k2q + n], W, wu, W, wdm, n, W, k2v,
-                      W, wfree + 2 * n)
+        if two_link:
+            tl_forward(MP, W[wfree:wfree + n], W[k2q:k2q + n], W, wu, W, wdm, W, k2v, W, ws)
+        else:
+            generic_forward(MP, W[wfree:wfree + n], W[k2q:k2q + n], W, wu, W, wdm, n, W, k2v,
+                            W, ws)
         for i in range(n):
             W[k3q + i] = vs[i] + 0.5 * h * W[k2v + i]
             W[wfree + i] = qs[i] + 0.5 * h * W[k2q + i]
-        model_forward(MP, W[wfree:wfree + n], W[k3q:k3q + n], W, wu, W, wdm, n, W, k3v,
-                      W, wfree + 2 * n)
+        if two_link:
+            tl_forward(MP, W[wfree:wfree + n], W[k3q:k3q + n], W, wu, W, wdm, W, k3v, W, ws)
+        else:
+            generic_forward(MP, W[wfree:wfree + n], W[k3q:k3q + n], W, wu, W, wdm, n, W, k3v,
+                            W, ws)
         for i in range(n):
             W[k4q + i] = vs[i] + h * W[k3v + i]
             W[wfree + i] = qs[i] + h * W[k3q + i]
-        model_forward(MP, W[wfree:wfree + n], W[k4q:k4q + n], W, wu, W, wd1, n, W, k4v,
-                      W, wfree + 2 * n)
+        if two_link:
+            tl_forward(MP, W[wfree:wfree + n], W[k4q:k4q + n], W, wu, W, wd1, W, k4v, W, ws)
+        else:
+            generic_forward(MP, W[wfree:wfree + n], W[k4q:k4q + n], W, wu, W, wd1, n, W, k4v,
+                            W, ws)
         for i in range(n):
             W[wq + i] = qs[i] + (h / 6.0) * (vs[i] + 2.0 * W[k2q + i] + 2.0 * W[k3q + i]
                                              + W[k4q + i])
