@@ -51,9 +51,9 @@ INSTALL_HINT = 'numba is not installed: pip install "tdectl_ros[fast]"'
 
 #: Kernels compiled lazily (typed from their callers) and cached.
 _HELPERS = (
-    'clip1', 'snap', 'all_finite', 'solve_small', 'ref_eval', 'dist_eval', 'friction',
-    'tl_gravity', 'tl_mass', 'tl_bias', 'tl_forward', 'om_angles', 'om_full_mass', 'om_mass',
-    'om_gravity', 'om_dm', 'om_bias', 'model_mass', 'model_bias', 'model_gravity',
+    'sin', 'cos', 'clip1', 'snap', 'all_finite', 'solve_small', 'ref_eval', 'dist_eval',
+    'friction', 'tl_gravity', 'tl_mass', 'tl_bias', 'tl_forward', 'om_angles', 'om_full_mass',
+    'om_mass', 'om_gravity', 'om_dm', 'om_bias', 'model_mass', 'model_bias', 'model_gravity',
     'generic_forward', 'model_forward', 'nan_rows', 'tde_front', 'tde_advance', 'bs_step',
     'tdc_step', 'pd_step', 'mb_step',
 )
@@ -134,8 +134,8 @@ def _jit(numba: types.ModuleType, ns: Dict[str, Any], name: str, signature: Any)
     src = getattr(_k, name)
     fn = types.FunctionType(src.__code__, ns, name, src.__defaults__, src.__closure__)
     fn.__doc__ = src.__doc__
-    jit = numba.njit(**_k.JIT_OPTIONS) if signature is None \
-        else numba.njit(signature, **_k.JIT_OPTIONS)
+    opts = dict(_k.JIT_OPTIONS, parallel=name in _k.PARALLEL)
+    jit = numba.njit(**opts) if signature is None else numba.njit(signature, **opts)
     ns[name] = jit(fn)
     return ns[name]
 
@@ -158,7 +158,7 @@ def _signatures() -> Dict[str, Any]:
         'closed_loop': i(i, f1, f1, f1, r1, r1, r1, f1, f1, f1, float64, i, i, i, i, i, i, f1,
                          f1, f1, b1, f1, f1, f1, f1),
         'batch_loop': i(i, f2, f2, f2, r1, r1, r1, f2, f1, f2, float64, i, i, i, i, i, i, i, f1,
-                        f1, f1, b1, f2, f2, f2, f2),
+                        f1, f1, b1, f2, f2, f2, f2, int64[:]),
     }
 
 
@@ -169,6 +169,7 @@ def _namespace() -> Dict[str, Any]:
     if numba is None:
         raise ConfigError(INSTALL_HINT)
     ns = dict(vars(_k))
+    ns['prange'] = numba.prange
     for name in _HELPERS:
         _jit(numba, ns, name, None)
     return ns

@@ -43,6 +43,11 @@ import math
 #: reference, instead of raising.
 JIT_OPTIONS = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
 
+#: Kernels compiled with ``parallel=True``: their ``prange`` loops (independent
+#: batch members) run on numba's threads.  CPython runs ``prange`` as ``range``.
+PARALLEL = ('batch_loop',)
+prange = range
+
 # -- status codes -------------------------------------------------------------------------
 OK = 0
 ERR_INTERVAL = 1
@@ -182,6 +187,16 @@ def wsize(n):
 # =========================================================================================
 # small helpers
 # =========================================================================================
+def sin(x):
+    """``math.sin`` with IEEE semantics: NaN for an infinite argument (CPython raises)."""
+    return math.sin(x) if -math.inf < x < math.inf else math.nan
+
+
+def cos(x):
+    """``math.cos`` with IEEE semantics: NaN for an infinite argument (CPython raises)."""
+    return math.cos(x) if -math.inf < x < math.inf else math.nan
+
+
 def clip1(x, lo, hi, safe):
     """Return ``min(max(x, lo), hi)``; NaN gives ``safe`` (as ``TorqueLimits.clip``)."""
     if x != x:
@@ -258,8 +273,8 @@ def ref_eval(R, n, t, yd, ydd, yddd):
             a = R[b + 1]
             c = R[b + 2]
             w = R[b + 3]
-            s = math.sin(w * t)
-            co = math.cos(w * t)
+            s = sin(w * t)
+            co = cos(w * t)
             yd[i] = off + a * s + c * co
             ydd[i] = w * (a * co - c * s)
             yddd[i] = -w * w * (a * s + c * co)
@@ -285,7 +300,7 @@ def dist_eval(D, n, t, out, o):
         b = DIST_HDR + i * (1 + 3 * width)
         s = 0.0
         for k in range(width):
-            term = D[b + 1 + 3 * k] * math.sin(D[b + 2 + 3 * k] * t + D[b + 3 + 3 * k])
+            term = D[b + 1 + 3 * k] * sin(D[b + 2 + 3 * k] * t + D[b + 3 + 3 * k])
             s = term if k == 0 else s + term
         out[o + i] = scale * (D[b] + s)
 
@@ -300,9 +315,9 @@ def friction(MP, q, qd, n, out, o):
     c = MP[TL_C] if kind == MODEL_TWO_LINK else MP[OM_C]
     for i in range(n):
         if mode == FRIC_POSITION:
-            out[o + i] = c * math.sin(q[i])
+            out[o + i] = c * sin(q[i])
         elif mode == FRIC_VELOCITY:
-            out[o + i] = c * math.sin(qd[i])
+            out[o + i] = c * sin(qd[i])
         else:
             out[o + i] = 0.0
 
@@ -314,11 +329,11 @@ def tl_gravity(MP, q, out, o):
     r1 = MP[TL_R1]
     r2 = MP[TL_R2]
     g = MP[TL_G]
-    g2 = m2 * r2 * g * math.cos(q[0] + q[1])
+    g2 = m2 * r2 * g * cos(q[0] + q[1])
     if MP[TL_GRAV] == 0.0:
-        g1 = (m1 + m2) * r1 * g * math.cos(q[0]) + g2
+        g1 = (m1 + m2) * r1 * g * cos(q[0]) + g2
     else:
-        g1 = (m1 + m2) * r1 * r1 * g * math.cos(q[1]) + g2
+        g1 = (m1 + m2) * r1 * r1 * g * cos(q[1]) + g2
     out[o] = g1
     out[o + 1] = g2
 
@@ -329,7 +344,7 @@ def tl_mass(MP, q, M, m0):
     m2 = MP[TL_M2]
     r1 = MP[TL_R1]
     r2 = MP[TL_R2]
-    c2 = math.cos(q[1])
+    c2 = cos(q[1])
     a = m2 * r2 * r2
     b = m2 * r1 * r2 * c2
     m12 = a + b
@@ -341,7 +356,7 @@ def tl_mass(MP, q, M, m0):
 
 def tl_bias(MP, q, qd, out, o, W, w0):
     """Two-link ``C qd + G + F`` (``TwoLinkArm.bias``); scratch ``W[w0:w0 + 4]``."""
-    h = MP[TL_M2] * MP[TL_R1] * MP[TL_R2] * math.sin(q[1])
+    h = MP[TL_M2] * MP[TL_R1] * MP[TL_R2] * sin(q[1])
     c1 = -h * qd[1] * (2.0 * qd[0] + qd[1])
     c2 = h * qd[0] * qd[0]
     tl_gravity(MP, q, W, w0)
@@ -361,17 +376,17 @@ def tl_forward(MP, q, qd, u, u0, d, d0, out, o, W, w0):
     q2 = q[1]
     v1 = qd[0]
     v2 = qd[1]
-    s2 = math.sin(q2)
-    c2 = math.cos(q2)
+    s2 = sin(q2)
+    c2 = cos(q2)
     a = m2 * r2 * r2
     k = m2 * r1 * r2
     b = k * c2
     h = k * s2
     m11 = (m1 + m2) * r1 * r1 + a + 2.0 * b
     m12 = a + b
-    g2 = m2 * r2 * g * math.cos(q1 + q2)
+    g2 = m2 * r2 * g * cos(q1 + q2)
     if MP[TL_GRAV] == 0.0:
-        g1 = (m1 + m2) * r1 * g * math.cos(q1) + g2
+        g1 = (m1 + m2) * r1 * g * cos(q1) + g2
     else:
         g1 = (m1 + m2) * r1 * r1 * g * c2 + g2
     friction(MP, q, qd, 2, W, w0)
@@ -401,9 +416,9 @@ def om_full_mass(MP, th2, th3, M, m0):
     a2 = MP[OM_A0 + 1]
     a3 = MP[OM_A0 + 2]
     b = MP[OM_A0 + 3]
-    m11 = a0 + a2 * math.cos(2 * th2) + a3 * math.cos(2 * th3) \
-        + b * math.cos(th2) * math.sin(th3)
-    m23 = -0.5 * b * math.sin(th2 - th3)
+    m11 = a0 + a2 * cos(2 * th2) + a3 * cos(2 * th3) \
+        + b * cos(th2) * sin(th3)
+    m23 = -0.5 * b * sin(th2 - th3)
     m22 = MP[OM_A0 + 4] + 0.0 * m11
     m33 = MP[OM_A0 + 5] + 0.0 * m11
     M[m0] = m11
@@ -430,8 +445,8 @@ def om_mass(MP, q, n, M, m0, W, w0):
 def om_gravity(MP, q, n, out, o, W, w0):
     """Omni gravity torque of the active joints."""
     th2, th3 = om_angles(MP, q, W, w0)
-    g1 = MP[OM_A0 + 6] * math.cos(th2)
-    g2 = MP[OM_A0 + 7] * math.sin(th3)
+    g1 = MP[OM_A0 + 6] * cos(th2)
+    g2 = MP[OM_A0 + 7] * sin(th3)
     W[w0 + 3] = 0.0
     W[w0 + 4] = g1 + g2
     W[w0 + 5] = g2
@@ -460,10 +475,10 @@ def om_bias(MP, q, qd, n, out, o, W, w0):
     a2 = MP[OM_A0 + 1]
     a3 = MP[OM_A0 + 2]
     b = MP[OM_A0 + 3]
-    d2_11 = -2 * a2 * math.sin(2 * th2) - b * math.sin(th2) * math.sin(th3)
-    d2_23 = -0.5 * b * math.cos(th2 - th3)
-    d3_11 = -2 * a3 * math.sin(2 * th3) + b * math.cos(th2) * math.cos(th3)
-    d3_23 = 0.5 * b * math.cos(th2 - th3)
+    d2_11 = -2 * a2 * sin(2 * th2) - b * sin(th2) * sin(th3)
+    d2_23 = -0.5 * b * cos(th2 - th3)
+    d3_11 = -2 * a3 * sin(2 * th3) + b * cos(th2) * cos(th3)
+    d3_23 = 0.5 * b * cos(th2 - th3)
     s11_1 = d2_11 + d3_11      # d/dq_shoulder = d/dtheta2 + d/dtheta3
     s23_1 = d2_23 + d3_23
     for ia in range(n):
@@ -1017,28 +1032,31 @@ def closed_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measur
 
 
 def batch_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measured, n, nb,
-               k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied):
+               k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied, dead):
     """
-    Run steps ``k0 <= k < k1`` of ``nb`` closed loops in lock-step (``simulate_batch``).
+    Run steps ``k0 <= k < k1`` of ``nb`` independent closed loops (``simulate_batch``).
 
     Member ``b`` has the rows ``P[b]``, ``MPc[b]``, ``S[b]``, ``MPp[b]``,
     ``D[b]`` and the work rows ``W[b]``, ``qs[b]``, ``vs[b]``, ``applied[b]``
     (as in :func:`closed_loop`); inputs and outputs are laid out
-    ``(K, B, ...)`` flat.  Returns ``k1``, or ``-(k + 1)`` when no position of
-    any member is finite after step ``k`` (NaN from there on, as in
-    ``simulate_batch``).
+    ``(K, B, ...)`` flat.  The members do not interact, so they run one after
+    the other (in parallel when compiled), each over all its steps; a member
+    whose positions are no longer finite goes on as the lock-step loop would
+    have it (NaN in, the safe torque out).  ``dead[b]`` (``-1`` at the start)
+    receives the first step after which no position of member ``b`` is
+    finite; the caller applies the batch rule (stop when every member is
+    dead).  Returns ``k1``.
     """
     wl = W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n
-    for k in range(k0, k1):
-        t = k * period
-        finite = False
-        for b in range(nb):
+    for b in prange(nb):
+        Wb = W[b]
+        qb = qs[b]
+        vb = vs[b]
+        ab = applied[b]
+        for k in range(k0, k1):
+            t = k * period
             row = k * nb + b
             o0 = row * NROWS * n
-            Wb = W[b]
-            qb = qs[b]
-            vb = vs[b]
-            ab = applied[b]
             law_step(law, P[b], MPc[b], S[b], t, qb, vb, measured, yd, ydd, yddd, row * n, ab,
                      1, n, out_o, o0, out_sat, row * n, Wb)
             for i in range(n):
@@ -1046,21 +1064,12 @@ def batch_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measure
                 out_qd[row * n + i] = vb[i]
                 Wb[wl + i] = out_o[o0 + R_U * n + i]
             plant_step(MPp[b], LIM, D[b], t, period, nsub, qb, vb, Wb[wl:wl + n], n, Wb, qb, vb)
+            finite = False
             for i in range(n):
                 ab[i] = clip1(Wb[wl + i], LIM[LIM_W * i], LIM[LIM_W * i + 1],
                               LIM[LIM_W * i + 2])
                 if math.isfinite(qb[i]):
                     finite = True
-        if not finite:
-            for kk in range(k + 1, steps):
-                for b in range(nb):
-                    row = kk * nb + b
-                    for i in range(n):
-                        out_q[row * n + i] = math.nan
-                        out_qd[row * n + i] = math.nan
-                        out_sat[row * n + i] = False
-                    for r in range(NROWS):
-                        for i in range(n):
-                            out_o[row * NROWS * n + r * n + i] = math.nan
-            return -(k + 1)
+            if not finite and dead[b] < 0:
+                dead[b] = k
     return k1

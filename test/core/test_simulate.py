@@ -1,0 +1,63 @@
+"""Offline loops on the kernel backends give the numbers of the numpy loops."""
+
+import numpy as np
+import pytest
+
+from tdectl_ros.core import simulate, simulate_batch
+from tdectl_ros.core.backend import numba_module
+
+needs_numba = pytest.mark.skipif(numba_module() is None, reason='numba is not installed')
+
+
+def _unstable(recommended, kd):
+    # TDC with a derivative gain far beyond what L = 1 ms allows: the discrete loop is
+    # unstable, positions overflow to inf and then NaN within ~20 steps (limits opened).
+    return recommended.with_params({'law': 'tdc', 'gains.kd': [kd, kd],
+                                    'limits.effort_min': [-1e9, -1e9],
+                                    'limits.effort_max': [1e9, 1e9]})
+
+
+def _same(a, b):
+    pairs = [(a.q, b.q), (a.qd, b.qd), (a.u, b.u), (a.tau_cmd, b.tau_cmd)]
+    pairs += [(a.diagnostics[k], b.diagnostics[k]) for k in a.diagnostics]
+    for x, y in pairs:
+        np.testing.assert_allclose(y, x, rtol=0, atol=1e-9, equal_nan=True)
+    np.testing.assert_array_equal(a.saturated, b.saturated)
+
+
+@needs_numba
+@pytest.mark.filterwarnings('ignore::RuntimeWarning')
+def test_numba_batch_follows_the_divergence_rule_of_the_numpy_batch(recommended):
+    # All members diverge: the loop stops after the last one dies, NaN from there on.
+    every = [_unstable(recommended, 3000.0), _unstable(recommended, 5000.0)]
+    a = simulate_batch(every, duration=0.5, backend='numpy')
+    b = simulate_batch(every, duration=0.5, backend='numba')
+    assert np.isnan(a.q[-1]).all() and np.isnan(a.u[-1]).all()
+    _same(a, b)
+    # One member diverges alone: it goes on with NaN (the safe torque applied), the
+    # other one is untouched.
+    one = [_unstable(recommended, 3000.0), _unstable(recommended, 20.0)]
+    a = simulate_batch(one, duration=0.5, backend='numpy')
+    b = simulate_batch(one, duration=0.5, backend='numba')
+    assert np.isnan(a.q[-1, 0]).all() and np.isfinite(a.q[:, 1]).all()
+    _same(a, b)
+
+
+@pytest.mark.filterwarnings('ignore::RuntimeWarning')
+def test_single_kernel_loop_follows_the_divergence_rule(recommended):
+    cfg = _unstable(recommended, 3000.0)
+    a = simulate(cfg, duration=0.2, backend='numpy')
+    b = simulate(cfg, duration=0.2, backend='python')
+    assert np.isnan(a.q[-1]).all()
+    _same(a, b)
+
+
+def test_progress_is_reported_as_by_the_numpy_loop(recommended):
+    calls = {}
+    for backend in ('numpy', 'python'):
+        seen = []
+        simulate(recommended, duration=0.25, backend=backend,
+                 progress=lambda done, total, seen=seen: seen.append((done, total)))
+        calls[backend] = seen
+    assert calls['python'] == calls['numpy']
+    assert calls['numpy'][0] == (1, 250) and calls['numpy'][-1] == (250, 250)
