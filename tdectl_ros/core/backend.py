@@ -134,8 +134,8 @@ def _jit(numba: types.ModuleType, ns: Dict[str, Any], name: str, signature: Any)
     src = getattr(_k, name)
     fn = types.FunctionType(src.__code__, ns, name, src.__defaults__, src.__closure__)
     fn.__doc__ = src.__doc__
-    opts = dict(_k.JIT_OPTIONS, parallel=name in _k.PARALLEL)
-    jit = numba.njit(**opts) if signature is None else numba.njit(signature, **opts)
+    jit = numba.njit(**_k.JIT_OPTIONS) if signature is None \
+        else numba.njit(signature, **_k.JIT_OPTIONS)
     ns[name] = jit(fn)
     return ns[name]
 
@@ -158,7 +158,7 @@ def _signatures() -> Dict[str, Any]:
         'closed_loop': i(i, f1, f1, f1, r1, r1, r1, f1, f1, f1, float64, i, i, i, i, i, i, f1,
                          f1, f1, b1, f1, f1, f1, f1),
         'batch_loop': i(i, f2, f2, f2, r1, r1, r1, f2, f1, f2, float64, i, i, i, i, i, i, i, f1,
-                        f1, f1, b1, f2, f2, f2, f2, int64[:]),
+                        f1, f1, b1, f2, f2, f2, f2),
     }
 
 
@@ -169,7 +169,6 @@ def _namespace() -> Dict[str, Any]:
     if numba is None:
         raise ConfigError(INSTALL_HINT)
     ns = dict(vars(_k))
-    ns['prange'] = numba.prange
     for name in _HELPERS:
         _jit(numba, ns, name, None)
     return ns

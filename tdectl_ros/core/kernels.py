@@ -43,11 +43,6 @@ import math
 #: reference, instead of raising.
 JIT_OPTIONS = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
 
-#: Kernels compiled with ``parallel=True``: their ``prange`` loops (independent
-#: batch members) run on numba's threads.  CPython runs ``prange`` as ``range``.
-PARALLEL = ('batch_loop',)
-prange = range
-
 # -- status codes -------------------------------------------------------------------------
 OK = 0
 ERR_INTERVAL = 1
@@ -1032,31 +1027,28 @@ def closed_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measur
 
 
 def batch_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measured, n, nb,
-               k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied, dead):
+               k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied):
     """
-    Run steps ``k0 <= k < k1`` of ``nb`` independent closed loops (``simulate_batch``).
+    Run steps ``k0 <= k < k1`` of ``nb`` closed loops in lock-step (``simulate_batch``).
 
     Member ``b`` has the rows ``P[b]``, ``MPc[b]``, ``S[b]``, ``MPp[b]``,
     ``D[b]`` and the work rows ``W[b]``, ``qs[b]``, ``vs[b]``, ``applied[b]``
     (as in :func:`closed_loop`); inputs and outputs are laid out
-    ``(K, B, ...)`` flat.  The members do not interact, so they run one after
-    the other (in parallel when compiled), each over all its steps; a member
-    whose positions are no longer finite goes on as the lock-step loop would
-    have it (NaN in, the safe torque out).  ``dead[b]`` (``-1`` at the start)
-    receives the first step after which no position of member ``b`` is
-    finite; the caller applies the batch rule (stop when every member is
-    dead).  Returns ``k1``.
+    ``(K, B, ...)`` flat.  Returns ``k1``, or ``-(k + 1)`` when no position of
+    any member is finite after step ``k`` (NaN from there on, as in
+    ``simulate_batch``).
     """
     wl = W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n
-    for b in prange(nb):
-        Wb = W[b]
-        qb = qs[b]
-        vb = vs[b]
-        ab = applied[b]
-        for k in range(k0, k1):
-            t = k * period
+    for k in range(k0, k1):
+        t = k * period
+        finite = False
+        for b in range(nb):
             row = k * nb + b
             o0 = row * NROWS * n
+            Wb = W[b]
+            qb = qs[b]
+            vb = vs[b]
+            ab = applied[b]
             law_step(law, P[b], MPc[b], S[b], t, qb, vb, measured, yd, ydd, yddd, row * n, ab,
                      1, n, out_o, o0, out_sat, row * n, Wb)
             for i in range(n):
@@ -1064,12 +1056,21 @@ def batch_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measure
                 out_qd[row * n + i] = vb[i]
                 Wb[wl + i] = out_o[o0 + R_U * n + i]
             plant_step(MPp[b], LIM, D[b], t, period, nsub, qb, vb, Wb[wl:wl + n], n, Wb, qb, vb)
-            finite = False
             for i in range(n):
                 ab[i] = clip1(Wb[wl + i], LIM[LIM_W * i], LIM[LIM_W * i + 1],
                               LIM[LIM_W * i + 2])
                 if math.isfinite(qb[i]):
                     finite = True
-            if not finite and dead[b] < 0:
-                dead[b] = k
+        if not finite:
+            for kk in range(k + 1, steps):
+                for b in range(nb):
+                    row = kk * nb + b
+                    for i in range(n):
+                        out_q[row * n + i] = math.nan
+                        out_qd[row * n + i] = math.nan
+                        out_sat[row * n + i] = False
+                    for r in range(NROWS):
+                        for i in range(n):
+                            out_o[row * NROWS * n + r * n + i] = math.nan
+            return -(k + 1)
     return k1

@@ -368,22 +368,14 @@ def _run_batch_kernels(ctrl: Controller, model_p: np.ndarray, limits: TorqueLimi
     out_sat = np.empty(steps * nb * n, dtype=np.bool_)
     work = np.zeros((nb, K.wsize(n)))
     qs, vs, applied = q0.copy(), qd0.copy(), np.zeros((nb, n))
-    dead = np.full(nb, -1, dtype=np.int64)
     k = numba_kernels('batch')
     start = 0
     for end in _chunks(steps, progress):
-        k.batch_loop(eng.law, eng.P, eng.MP, eng.S, grids[0], grids[1], grids[2],
-                     np.ascontiguousarray(model_p), limits_vector(limits), dist, ctrl.period,
-                     substeps, int(measured), n, nb, start, end, steps, out_q, out_qd, out_o,
-                     out_sat, work, qs, vs, applied, dead)
-        if np.all(dead >= 0):
-            # The lock-step loop stops after the step at which the last member died:
-            # NaN from there on, flags false (as _run does).
-            stop = int(dead.max()) + 1
-            out_q.reshape(steps, -1)[stop:] = np.nan
-            out_qd.reshape(steps, -1)[stop:] = np.nan
-            out_o.reshape(steps, -1)[stop:] = np.nan
-            out_sat.reshape(steps, -1)[stop:] = False
+        done = k.batch_loop(eng.law, eng.P, eng.MP, eng.S, grids[0], grids[1], grids[2],
+                            np.ascontiguousarray(model_p), limits_vector(limits), dist,
+                            ctrl.period, substeps, int(measured), n, nb, start, end, steps,
+                            out_q, out_qd, out_o, out_sat, work, qs, vs, applied)
+        if done < 0:
             break
         if progress is not None:
             progress(end, steps)
