@@ -15,11 +15,13 @@ Execution backends of the control core: which implementation runs a step.
 Setting the environment variable ``TDECTL_NUMBA=0`` makes ``auto`` ignore an
 installed numba (the pure-Python fallback then runs).
 
-Compilation happens once per process, in :func:`numba_kernels`, the first
-time a numba-backed object is built (or in :func:`warm_up`, which a node
-calls at configure time and which returns the seconds it took), never inside
-a control period: every entry point is compiled eagerly for its explicit
-signature, so a call with other types fails instead of compiling.
+Compilation happens once per process and group of entry points
+(:data:`GROUPS`: a controller needs ``step``, a plant ``plant``, ...), in
+:func:`numba_kernels`, when the first numba-backed object that needs the
+group is built (or in :func:`warm_up`, which a node calls at configure time
+and which returns the seconds it took), never inside a control period:
+every entry point is compiled eagerly for its explicit signature, so a call
+with other types fails instead of compiling.
 
 The compiled code is cached on disk (numba's ``cache=True``).  That cache is
 valid by construction: numba (>= 0.68, the version the ``fast`` extra
