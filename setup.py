@@ -58,6 +58,8 @@ ROS_REQUIRES = [
     'ros-jazzy-rosgraph-msgs',
     'ros-jazzy-diagnostic-msgs',
     'ros-jazzy-geometry-msgs',
+    'ros-jazzy-lifecycle-msgs',
+    'ros-jazzy-builtin-interfaces',
 ]
 BAG_REQUIRES = ['rosbags>=0.11', 'mcap', 'mcap-ros2-support']
 PLOT_REQUIRES = ['matplotlib']
@@ -101,12 +103,15 @@ setup(
     maintainer_email='maintainer@example.com',
     python_requires='>=3.10',
     packages=find_packages(include=[PACKAGE, PACKAGE + '.*']),
-    package_data={PACKAGE: ['py.typed']},
+    # the Foxglove/PlotJuggler layouts: in the package (pip) and in share/ (ROS)
+    package_data={PACKAGE: ['py.typed'], PACKAGE + '.layouts': ['*.json', '*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', _rel('config/*.yaml')),
         ('share/' + PACKAGE + '/launch', _rel('launch/*.py')),
+        ('share/' + PACKAGE + '/layouts',
+         _rel(PACKAGE + '/layouts/*.json') + _rel(PACKAGE + '/layouts/*.xml')),
     ],
     install_requires=['numpy>=1.26', 'pyyaml'],
     extras_require={
@@ -122,10 +127,12 @@ setup(
     cmdclass={'build_py': BuildPyWithConfig},
     entry_points={
         'console_scripts': [
-            'controller = tdectl_ros.ros.controller_node:main',
-            'sim_robot = tdectl_ros.ros.sim_node:main',
-            'recorder = tdectl_ros.ros.recorder_node:main',
-            'player = tdectl_ros.ros.player_node:main',
+            # thin wrappers: check the extras, then import the node module
+            'controller = tdectl_ros.entry:controller',
+            'sim_robot = tdectl_ros.entry:sim_robot',
+            'recorder = tdectl_ros.entry:recorder',
+            'player = tdectl_ros.entry:player',
+            'command_guard = tdectl_ros.entry:command_guard',
             'tdectl = tdectl_ros.cli:main',
         ],
     },

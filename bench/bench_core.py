@@ -36,7 +36,7 @@ import numpy as np
 
 from tdectl_ros.core import build_controller, load_config, simulate, simulate_batch
 from tdectl_ros.core.backend import numba_module
-from tdectl_ros.core.config import LAWS
+from tdectl_ros.core.laws import LAW_NAMES as LAWS
 
 ROOT = Path(__file__).resolve().parents[1]
 WARM_UP = ('import time; t0 = time.perf_counter(); from tdectl_ros.core import backend; '

@@ -403,7 +403,7 @@ _BACKSTEPPING = LawKernel(K.LAW_BACKSTEPPING, BacksteppingTDE, _pack_backsteppin
                           _bs_to_flat, _bs_from_flat)
 
 #: Law name -> kernel: the single lookup of the fast path (a test requires an
-#: entry for every name in ``core.config.LAWS`` and a law for every entry).
+#: entry for every name in ``core.laws.LAW_NAMES`` and a law for every entry).
 LAW_KERNELS: Dict[str, LawKernel] = {
     'proposed': _BACKSTEPPING,
     'tde_backstepping': _BACKSTEPPING,

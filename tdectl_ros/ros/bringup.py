@@ -1,17 +1,18 @@
 """
 Start ``sim_robot`` and ``controller`` (and optional extra nodes) in one process.
 
-:func:`run_closed_loop` is what ``tdectl demo`` calls: one
-``SingleThreadedExecutor`` spins every node until the simulator has run
-``duration`` seconds of simulated time, in lock-step (deterministic, as fast
-as the machine allows; reproduces :func:`tdectl_ros.core.simulate`) or in
+:func:`run_closed_loop` is what ``tdectl demo`` calls: one executor (rclpy's
+``EventsExecutor`` where available, :func:`tdectl_ros.ros.spin.make_executor`)
+spins every node until the simulator has run ``duration`` seconds of simulated
+time, in lock-step (deterministic, as fast as the machine allows; reproduces
+:func:`tdectl_ros.core.simulate`) or in
 real time (wall-clock paced, like a real robot).
 """
 
 from dataclasses import dataclass
 from pathlib import Path
 import time
-from typing import Any, Callable, Dict, Optional, Sequence, Union
+from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 
@@ -98,36 +99,37 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
     """
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
     from tdectl_ros.ros.controller_node import ControllerNode
     from tdectl_ros.ros.params import to_overrides
     from tdectl_ros.ros.sim_node import SimRobotNode
+    from tdectl_ros.ros.spin import make_executor
 
     cfg = config if isinstance(config, Config) else load_config(config)
     own = context is None
     if own:
         context = Context()
         rclpy.init(context=context)
-    nodes = []
-    executor = SingleThreadedExecutor(context=context)
+    nodes: List[Any] = []
+    executor = make_executor(context)
     try:
         # No parameter services: nothing outside this process can reach them,
         # and each service adds entities to every executor wait (measured: the
         # wait set build dominates a lock-step step).
-        common = {'sim.lockstep': bool(lockstep)}
+        common = {'loop.lockstep': bool(lockstep)}
         sim = SimRobotNode(context=context, parameter_overrides=to_overrides(
             cfg, {**common, 'sim.duration': float(duration)}), start_parameter_services=False)
         nodes.append(sim)
         ctrl = ControllerNode(context=context, parameter_overrides=to_overrides(
-            cfg, {**common, 'use_sim_time': bool(lockstep)}), start_parameter_services=False)
+            cfg, {**common, 'use_sim_time': bool(lockstep)}), start_parameter_services=False,
+            enable_communication_interface=False)
         nodes.append(ctrl)
         for extra in extra_nodes:
             nodes.append(extra(context) if callable(extra) and not hasattr(extra, 'context')
                          else extra)
         for node in nodes:
             executor.add_node(node)
-        total = sim.max_steps
+        total = int(sim.max_steps or 0)
         every = max(1, total // 100)
         limit = 60.0 + 3.0 * float(duration) if timeout is None else float(timeout)
         start = time.perf_counter()
@@ -145,10 +147,12 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
             executor.spin_once(timeout_sec=0.01)
         if progress is not None and sim.done:
             progress(total, total)
+        counters = dict(ctrl.loop.state.counters.as_dict()) if ctrl.loop is not None else {}
+        counters.update(ctrl.counters)
         ctrl.publish_safe_stop(wait=0.1)
         return ClosedLoopSummary(steps=sim.k, sim_time=sim.t, wall_time=wall,
                                  lockstep=bool(lockstep), completed=sim.done,
-                                 q_final=sim.q.copy(), controller_counters=dict(ctrl.counters))
+                                 q_final=sim.q.copy(), controller_counters=counters)
     finally:
         for node in nodes:
             executor.remove_node(node)

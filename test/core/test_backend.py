@@ -5,8 +5,8 @@ import pytest
 
 from tdectl_ros.core import backend, build_controller, Config, Plant, simulate, simulate_batch
 from tdectl_ros.core.build import build_disturbance, build_model
-from tdectl_ros.core.config import LAWS
 from tdectl_ros.core.errors import ConfigError
+from tdectl_ros.core.laws import LAW_NAMES as LAWS
 
 HAVE_NUMBA = backend.numba_module() is not None
 needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason='numba is not installed')

@@ -5,8 +5,8 @@ import pytest
 
 from tdectl_ros.core import build_controller, DIAGNOSTIC_SIGNALS
 from tdectl_ros.core.backend import numba_module
-from tdectl_ros.core.build import law_params
 from tdectl_ros.core.errors import ShapeError, TimingError
+from tdectl_ros.core.laws import law_params
 
 BACKENDS = ('python', 'numba') if numba_module() is not None else ('python',)
 

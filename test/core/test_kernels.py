@@ -11,7 +11,7 @@ the small linear solve from LAPACK's).  The ``python`` backend (CPython on
 lists) always runs; the ``numba`` backend runs when numba is installed.
 """
 
-from dataclasses import fields
+from dataclasses import fields, replace
 import math
 
 from hypothesis import given, HealthCheck, settings, strategies as st
@@ -20,7 +20,6 @@ import pytest
 
 from tdectl_ros.core import kernels as K
 from tdectl_ros.core.backend import numba_module
-from tdectl_ros.core.config import LAWS
 from tdectl_ros.core.controllers.base import DIAGNOSTIC_SIGNALS
 from tdectl_ros.core.controllers.baselines import (ClassicTDC, ModelBackstepping,
                                                    ModelBacksteppingParams, PDController,
@@ -28,6 +27,7 @@ from tdectl_ros.core.controllers.baselines import (ClassicTDC, ModelBackstepping
 from tdectl_ros.core.controllers.proposed import BacksteppingParams, BacksteppingTDE
 from tdectl_ros.core.fastpath import (disturbance_vector, LAW_KERNELS, model_vector,
                                       reference_vector)
+from tdectl_ros.core.laws import LAW_NAMES as LAWS
 from tdectl_ros.core.model import TwoLinkArm
 from tdectl_ros.core.omni import PARAMETER_SETS, PhantomOmni
 from tdectl_ros.core.reference import (ConstantReference, NoDisturbance, SinusoidReference,
@@ -185,8 +185,9 @@ def law_cases(draw, law):
             velocity_source=draw(st.sampled_from(('difference', 'measured'))))
         cls = ModelBackstepping
     if law in ('tde_backstepping', 'aux_backstepping'):
-        from tdectl_ros.core.controllers.proposed import baseline_params
-        params = baseline_params(params, law)
+        # the baselines are the proposed law with parts off (as core.laws defines them)
+        params = replace(params, observer=False, adaptive=False, compensation='none',
+                         aux_system='off' if law == 'tde_backstepping' else 'no_norm_term')
     reference = draw(references(n))
     limits = draw(limits_for(n))
     kwargs = {} if model is None else {'model': model}

@@ -9,12 +9,11 @@ from tdectl_ros.core.backend import numba_module
 needs_numba = pytest.mark.skipif(numba_module() is None, reason='numba is not installed')
 
 
-def _unstable(recommended, kd):
-    # TDC with a derivative gain far beyond what L = 1 ms allows: the discrete loop is
-    # unstable, positions overflow to inf and then NaN within ~20 steps (limits opened).
-    return recommended.with_params({'law': 'tdc', 'gains.kd': [kd, kd],
-                                    'limits.effort_min': [-1e9, -1e9],
-                                    'limits.effort_max': [1e9, 1e9]})
+def _unstable(recommended, scale):
+    # An absurd disturbance torque: the velocities overflow (the Coriolis term squares
+    # them) to inf and the positions become NaN within a few steps, the sooner the
+    # larger the scale; scale 1 is the ordinary loop.
+    return recommended.with_params({'disturbance.scale': scale})
 
 
 def _same(a, b):
@@ -29,14 +28,16 @@ def _same(a, b):
 @pytest.mark.filterwarnings('ignore::RuntimeWarning')
 def test_numba_batch_follows_the_divergence_rule_of_the_numpy_batch(recommended):
     # All members diverge: the loop stops after the last one dies, NaN from there on.
-    every = [_unstable(recommended, 3000.0), _unstable(recommended, 5000.0)]
+    every = [_unstable(recommended, 1e300), _unstable(recommended, 1e20)]
     a = simulate_batch(every, duration=0.5, backend='numpy')
     b = simulate_batch(every, duration=0.5, backend='numba')
     assert np.isnan(a.q[-1]).all() and np.isnan(a.u[-1]).all()
+    died = [int(np.argmax(np.isnan(a.q[:, m]).all(axis=1))) for m in range(2)]
+    assert died[0] < died[1]                  # the rule waits for the last one
     _same(a, b)
     # One member diverges alone: it goes on with NaN (the safe torque applied), the
     # other one is untouched.
-    one = [_unstable(recommended, 3000.0), _unstable(recommended, 20.0)]
+    one = [_unstable(recommended, 1e300), _unstable(recommended, 1.0)]
     a = simulate_batch(one, duration=0.5, backend='numpy')
     b = simulate_batch(one, duration=0.5, backend='numba')
     assert np.isnan(a.q[-1, 0]).all() and np.isfinite(a.q[:, 1]).all()
@@ -45,7 +46,7 @@ def test_numba_batch_follows_the_divergence_rule_of_the_numpy_batch(recommended)
 
 @pytest.mark.filterwarnings('ignore::RuntimeWarning')
 def test_single_kernel_loop_follows_the_divergence_rule(recommended):
-    cfg = _unstable(recommended, 3000.0)
+    cfg = _unstable(recommended, 1e20)
     a = simulate(cfg, duration=0.2, backend='numpy')
     b = simulate(cfg, duration=0.2, backend='python')
     assert np.isnan(a.q[-1]).all()
