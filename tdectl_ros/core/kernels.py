@@ -661,8 +661,9 @@ def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W):
         up = um[i] if meas_u else S[s + S_UPREV]
         if filt_on:
             a = P[HDR + PW * i + J_FILT]
-            acc = S[s + S_ACCF] + a * (acc - S[s + S_ACCF])
-            up = S[s + S_UF] + a * (up - S[s + S_UF])
+            if a != 0.0:            # fc = 0 for this member or joint: no filter
+                acc = S[s + S_ACCF] + a * (acc - S[s + S_ACCF])
+                up = S[s + S_UF] + a * (up - S[s + S_UF])
             S[s + S_ACCF] = acc
             S[s + S_UF] = up
         OUT[o0 + R_QD_EST * n + i] = x2

@@ -133,6 +133,12 @@ def disturbances(draw, n):
                                   draw(floats(-2, 2)))
 
 
+def cutoffs(n):
+    """Filter cutoffs: off, one for all joints, or per joint with some joints off (0 Hz)."""
+    per_joint = vectors(n, 0, 200).map(lambda v: np.where(v < 70.0, 0.0, v))
+    return st.one_of(st.just(0.0), floats(1, 200), per_joint)
+
+
 def _gain(draw, n, lo, hi):
     return draw(vectors(n, lo, hi))
 
@@ -154,7 +160,7 @@ def law_cases(draw, law):
             observer=draw(st.booleans()),
             aux_system=draw(st.sampled_from(('full', 'no_norm_term', 'off'))),
             adaptive=draw(st.booleans()), velocity_source=vel,
-            accel_filter_hz=draw(st.one_of(st.just(0.0), floats(1, 200))),
+            accel_filter_hz=draw(cutoffs(n)),
             integration=draw(st.sampled_from(('exact', 'euler'))),
             u_prev_source=draw(st.sampled_from(('applied', 'commanded', 'measured'))))
         cls = BacksteppingTDE
@@ -163,7 +169,7 @@ def law_cases(draw, law):
         params = TDCParams(mbar=_gain(draw, n, 0.01, 2), kp=_gain(draw, n, 0, 500),
                            kd=_gain(draw, n, 0, 50),
                            velocity_source=draw(st.sampled_from(('difference', 'measured'))),
-                           accel_filter_hz=draw(st.one_of(st.just(0.0), floats(1, 200))),
+                           accel_filter_hz=draw(cutoffs(n)),
                            u_prev_source=draw(st.sampled_from(('applied', 'commanded',
                                                                'measured'))))
         cls = ClassicTDC

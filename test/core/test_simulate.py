@@ -62,3 +62,19 @@ def test_progress_is_reported_as_by_the_numpy_loop(recommended):
         calls[backend] = seen
     assert calls['python'] == calls['numpy']
     assert calls['numpy'][0] == (1, 250) and calls['numpy'][-1] == (250, 250)
+
+
+@pytest.mark.parametrize('backend', ['numpy'] + (['numba'] if numba_module() is not None
+                                                 else []))
+def test_a_batch_member_without_filter_is_not_filtered(recommended, backend):
+    # accel_filter_hz = 0 means no filter for that member even when another one has a
+    # filter (it used to mean a coefficient of 0: an acceleration estimate frozen at 0).
+    cfg = recommended.with_params({'law': 'tdc'})
+    members = [cfg.with_params({'options.accel_filter_hz': 0.0}),
+               cfg.with_params({'options.accel_filter_hz': 50.0})]
+    batch = simulate_batch(members, duration=0.3, backend=backend)
+    for b, member in enumerate(members):
+        single = simulate(member, duration=0.3)
+        np.testing.assert_allclose(batch.q[:, b], single.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.diagnostics['acc_est'][:, b],
+                                   single.diagnostics['acc_est'], rtol=0, atol=1e-6)

@@ -63,7 +63,9 @@ def filter_coefficient(cutoff_hz, period: float):
     """
     Return the exact ZOH coefficient ``1 - exp(-2 pi fc L)``, or ``None`` for no filter.
 
-    ``fc = 0`` (for every batch member) means no filter.
+    ``fc = 0`` (for every batch member and joint) means no filter; where only
+    some members or joints have ``fc = 0``, their coefficient is 0 and
+    :meth:`TDEState.estimates` passes their values through unfiltered.
     """
     fc = np.asarray(cutoff_hz, dtype=float)
     if not np.any(fc):
@@ -137,8 +139,10 @@ class TDEState:
             acc = 2.0 * ((q - self.q_1) / h1 - (self.q_1 - self.q_2) / h2) / (h1 + h2)
         u_prev = self.u_prev if u_meas is None else u_meas
         if filt is not None:
-            self.acc_f = self.acc_f + filt * (acc - self.acc_f)
-            self.u_f = self.u_f + filt * (u_prev - self.u_f)
+            # fc = 0 for a batch member (or a joint) means no filter there, not a frozen one
+            on = filt != 0.0
+            self.acc_f = np.where(on, self.acc_f + filt * (acc - self.acc_f), acc)
+            self.u_f = np.where(on, self.u_f + filt * (u_prev - self.u_f), u_prev)
             return x2, self.acc_f, self.u_f
         return x2, acc, u_prev
 
