@@ -436,7 +436,12 @@ class _LawEngine:
         self.shape = ctrl._shape
         self._store(*packed)
         self.S: Any = None
-        ref = reference_vector(ctrl.reference)
+        self.R: Any = None
+        self.set_reference(ctrl.reference)
+
+    def set_reference(self, reference: Optional[Reference]) -> None:
+        """Pack a new reference (``None``, or one without a kernel: evaluated by numpy)."""
+        ref = reference_vector(reference)
         self.R = None if ref is None else self._vec(ref)
 
     def _vec(self, arr: np.ndarray) -> Any:

@@ -129,3 +129,21 @@ def test_composed_tracker_step_arrays_keeps_its_signature(recommended, fast_back
         b = tracker.step_arrays(t, q, None, *plan, u_meas=um)
         np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-12)
         np.testing.assert_allclose(b.diagnostics['yd'], plan[0], rtol=0, atol=0)
+
+
+def test_a_new_reference_is_used_from_the_next_step(recommended, fast_backend):
+    # The control loop swaps the reference when its parameters change at run time.
+    from tdectl_ros.core import build_reference
+    from tdectl_ros.core.reference import ConstantReference
+    ctrls = {b: build_controller(recommended, backend=b) for b in ('numpy', fast_backend)}
+    new = build_reference(recommended.with_params({'reference.type': 'constant',
+                                                   'reference.offset': [0.3, -0.2]}))
+    for c in ctrls.values():
+        c.reset(0.0, [0.55, 0.55])
+        c.step(0.0, [0.55, 0.55])
+        c.reference = new
+    a, b = (c.step(1e-3, [0.551, 0.55]) for c in ctrls.values())
+    np.testing.assert_array_equal(b.diagnostics['yd'], [0.3, -0.2])
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match='reference: expected 2 joints'):
+        ctrls[fast_backend].reference = ConstantReference((0.0, 0.0, 0.0))

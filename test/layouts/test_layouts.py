@@ -119,6 +119,9 @@ def demo_bag(tmp_path_factory):
 
     cfg = load_config(config_path('recommended'))
     assert tuple(cfg.joints) == DEMO_JOINTS
+    # The lock-step run lasts 0.4-0.8 s of wall time (less with the compiled law): a
+    # diagnostics period well below that puts /diagnostics in the bag whatever the speed.
+    cfg = cfg.with_params({'diagnostics.period': 0.1})
     summary = run_closed_loop(cfg, duration=1.2, extra_nodes=(make_recorder,))
     recorder = holder['recorder']
     path = recorder.close()

@@ -116,9 +116,6 @@ class Controller(ABC):
         if not (np.isfinite(period) and period > 0):
             raise ConfigError(f'control_period: expected a finite value > 0 s, got {period}')
         self.n_joints = limits.n_joints
-        if reference is not None and reference.n_joints != self.n_joints:
-            raise ConfigError(f'reference: expected {self.n_joints} joints (as the limits), '
-                              f'got {reference.n_joints}')
         self.reference = reference
         self.limits = limits
         self.period = float(period)
@@ -129,6 +126,20 @@ class Controller(ABC):
         #: The backend this controller runs on: ``'numba'``, ``'python'`` or ``'numpy'``.
         self.backend: str
         self.backend, self._engine = make_law_engine(self, backend)
+
+    @property
+    def reference(self) -> Optional[Reference]:
+        """Return the desired trajectory :meth:`step` evaluates (``None``: use ``step_arrays``)."""
+        return self._reference
+
+    @reference.setter
+    def reference(self, reference: Optional[Reference]) -> None:
+        if reference is not None and reference.n_joints != self.n_joints:
+            raise ConfigError(f'reference: expected {self.n_joints} joints (as the limits), '
+                              f'got {reference.n_joints}')
+        self._reference = reference
+        if self._engine is not None:
+            self._engine.set_reference(reference)       # a kernel backend packs it
 
     @property
     def state(self) -> Any:
