@@ -40,8 +40,11 @@ import math
 #: Options of ``numba.njit`` for every kernel.  They live here, not in the backend,
 #: because numba's cache key does not include them: a change must change this file.
 #: ``error_model='numpy'``: a division by zero gives inf/NaN as in the numpy
-#: reference, instead of raising.
-JIT_OPTIONS = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
+#: reference, instead of raising.  The GIL is kept (no ``nogil``): a step is then
+#: atomic for the other Python threads of a node, as the numpy step is; with the
+#: GIL released, a second thread could step or reset the same controller while its
+#: state and scratch arrays are being written.
+JIT_OPTIONS = {'cache': True, 'error_model': 'numpy'}
 
 # -- status codes -------------------------------------------------------------------------
 OK = 0
