@@ -103,8 +103,10 @@ setup(
     maintainer_email='maintainer@example.com',
     python_requires='>=3.10',
     packages=find_packages(include=[PACKAGE, PACKAGE + '.*']),
-    # the Foxglove/PlotJuggler layouts: in the package (pip) and in share/ (ROS)
-    package_data={PACKAGE: ['py.typed'], PACKAGE + '.layouts': ['*.json', '*.xml']},
+    # the Foxglove/PlotJuggler layouts: in the package (pip) and in share/ (ROS);
+    # reproduce/template.md: the text of docs/reproduction.md (tdectl reproduce)
+    package_data={PACKAGE: ['py.typed', 'reproduce/template.md'],
+                  PACKAGE + '.layouts': ['*.json', '*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

@@ -36,6 +36,7 @@ import numpy as np
 
 from tdectl_ros.core import build_controller, load_config, simulate, simulate_batch
 from tdectl_ros.core.backend import numba_module
+from tdectl_ros.core.fastpath import LAW_KERNELS
 from tdectl_ros.core.laws import LAW_NAMES as LAWS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,7 +109,7 @@ def main():
     print('\nwall time (CPU time) in each cell')
     print('| law | ' + ' | '.join(f'{b} us/step' for b in backends) + ' | ' +
           ' | '.join(f'{b} vs numpy' for b in backends[1:]) + ' |')
-    for law in LAWS:
+    for law in [law for law in LAWS if law in LAW_KERNELS]:     # composed laws: not timed
         cfg = rec.with_params({'law': law, 'options.gravity_compensation': True})
         times = {}
         for b in backends:

@@ -1,10 +1,11 @@
 """Construct core objects (model, reference, disturbance, controller) from a :class:`Config`."""
 
-from typing import Optional, Sequence
+from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
 from .config import Config
+from .controllers.anticipating import AnticipatingParams
 from .controllers.base import Controller
 from .errors import ConfigError
 from .laws import get_law
@@ -61,6 +62,11 @@ def build_disturbance(cfg: Config) -> Disturbance:
 def _stack_params(params: Sequence):
     """Stack parameter dataclasses of one law into ``(B, n)`` / ``(B, 1)`` arrays."""
     first = params[0]
+    if isinstance(first, AnticipatingParams):
+        planners = {p.planner for p in params}
+        if len(planners) != 1:
+            raise ConfigError('anticipation: a batch must share the planner settings')
+        return AnticipatingParams(_stack_params([p.tracker for p in params]), first.planner)
     out = {}
     for name, value in vars(first).items():
         if isinstance(value, np.ndarray):
@@ -90,7 +96,7 @@ def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
     tells which one runs).
     """
     spec = get_law(cfg.law)
-    ref = build_reference(cfg) if reference is None else reference
+    ref: Optional[Reference] = build_reference(cfg) if reference is None else reference
     limits = cfg.torque_limits
     if batch is None:
         params = spec.params(cfg)
@@ -100,9 +106,13 @@ def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
             raise ConfigError('law: every member of a batch must use the same law')
         params = _stack_params([spec.params(c) for c in batch])
         b = len(batch)
-    kwargs = {}
+    kwargs: Dict[str, Any] = {}
     if spec.needs_model(cfg):
         kwargs['model'] = build_model(cfg) if model is None else model
+    if spec.member_references and batch is not None:
+        # a law that looks ahead along the reference needs each member's own
+        kwargs['member_references'] = [build_reference(c) for c in batch]
+        ref = None
     ctrl = spec.controller(params, ref, limits, cfg.control_period, batch=b, backend=backend,
                            **kwargs)
     ctrl.name = spec.name

@@ -142,6 +142,51 @@ class Options:
 
 
 @dataclass(frozen=True)
+class AnticipationConfig:
+    """Settings of law ``anticipating`` (planner of a feasible reference; see its module)."""
+
+    grid: float = _p(0.01, 'plan grid: length of a plan cell and of a logged-data cell', 's',
+                     lo=0.0, lo_open=True)
+    horizon: float = _p(0.8, 'length of each plan', 's', lo=0.0, lo_open=True)
+    replan_period: float = _p(0.05, 'time between plan requests (> install_delay)', 's',
+                              lo=0.0, lo_open=True)
+    install_delay: float = _p(0.02, 'a plan requested at step k is installed at '
+                              'k + install_delay / L (a worker has this long)', 's', lo=0.0,
+                              lo_open=True)
+    first_plan: float = _p(0.5, 'time after a reset of the first plan request', 's', lo=0.0)
+    min_data: float = _p(0.8, 'logged data needed before a demand model is fitted', 's',
+                         lo=0.0)
+    memory_periods: float = _p(2.0, 'fit window, in reference periods', '', lo=0.0,
+                               lo_open=True)
+    max_memory: float = _p(20.0, 'longest fit window', 's', lo=0.0, lo_open=True)
+    max_harmonics: int = _p(8, 'largest number of Fourier harmonics tried per joint', '',
+                            lo=0)
+    lead: float = _p(0.3, 'forward-validation window, and how far from logged phases the '
+                     'model is trusted', 's', lo=0.0, lo_open=True)
+    max_model_error: float = _p(0.03, 'largest validation RMS error of a usable model, as a '
+                                'fraction of the torque range of the joint', '', lo=0.0)
+    deadband: float = _p(3.0, 'the plan ignores predicted limit violations smaller than '
+                         'this many validation RMS errors', '', lo=0.0)
+    margin: float = _p(0.005, 'torque left free for feedback while following a plan, as a '
+                       'fraction of the torque range', '', lo=0.0, hi=0.49)
+    max_deviation: float = _p(0.25, 'a plan deviating more than this from the reference is '
+                              'not used (fallback)', 'rad', lo=0.0, lo_open=True)
+    accel_weight: float = _p(1e-8, 'plan cost weight of the squared deviation acceleration',
+                             's^4', lo=0.0)
+    jerk_weight: float = _p(1e-9, 'plan cost weight of the squared deviation jerk', 's^6',
+                            lo=0.0)
+    terminal_weight: float = _p(0.0, 'plan cost weight of the final deviation', 's', lo=0.0)
+    terminal_time: float = _p(0.3, 'time scale of the final deviation velocity in that cost',
+                              's', lo=0.0)
+    inertia_weight: float = _p(1e-3, 'pull of the inertia estimate towards its previous '
+                               'value, per logged cell', '(N m)^2/(kg m^2)^2', lo=0.0)
+    extrapolate: bool = _p(True, 'plan before a whole period has been logged (false: '
+                           'ablation)')
+    learn_inertia: bool = _p(True, 'identify the effective inertia (false: use Mbar; '
+                             'ablation)')
+
+
+@dataclass(frozen=True)
 class ReferenceConfig:
     """Desired trajectory (sinusoid by default: the paper's)."""
 
@@ -415,7 +460,8 @@ class GuardConfig:
 
 
 _SECTIONS: Dict[str, type] = {
-    'limits': LimitsConfig, 'gains': Gains, 'options': Options, 'reference': ReferenceConfig,
+    'limits': LimitsConfig, 'gains': Gains, 'options': Options,
+    'anticipation': AnticipationConfig, 'reference': ReferenceConfig,
     'disturbance': DisturbanceConfig, 'plant': PlantConfig, 'simulation': SimulationConfig,
     'io': IoConfig, 'loop': LoopConfig, 'safety': SafetyConfig,
     'diagnostics': DiagnosticsConfig, 'input': InputConfig, 'output': OutputConfig,
@@ -436,6 +482,7 @@ class Config:
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     gains: Gains = field(default_factory=Gains)
     options: Options = field(default_factory=Options)
+    anticipation: AnticipationConfig = field(default_factory=AnticipationConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)

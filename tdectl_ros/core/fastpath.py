@@ -36,12 +36,16 @@ from .reference import (ConstantReference, Disturbance, NoDisturbance, Reference
                         SinusoidReference, SinusoidSumDisturbance, StepReference)
 from .saturation import TorqueLimits
 
-__all__ = ['LAW_KERNELS', 'LawKernel', 'Diagnostics', 'make_law_engine', 'make_plant_engine',
+__all__ = ['LAW_KERNELS', 'COMPOSED_LAWS', 'KERNEL_SIGNALS', 'LawKernel', 'Diagnostics',
+           'make_law_engine', 'make_plant_engine',
            'reference_vector', 'disturbance_vector', 'model_vector', 'model_rows',
            'limits_vector']
 
 _F64 = np.dtype(np.float64)
-_ROW = {name: K.R_YD + i for i, name in enumerate(DIAGNOSTIC_SIGNALS)}
+#: The signals the kernels compute, one output row each, in DIAGNOSTIC_SIGNALS order;
+#: the signals after them belong to other laws and read as NaN.
+KERNEL_SIGNALS = DIAGNOSTIC_SIGNALS[:K.NROWS - K.R_YD]
+_ROW = {name: K.R_YD + i for i, name in enumerate(KERNEL_SIGNALS)}
 _UPREV = {'applied': 0.0, 'commanded': 1.0, 'measured': 2.0}
 
 
@@ -54,9 +58,14 @@ class Diagnostics(Mapping):
         self._rows = rows
 
     def __getitem__(self, key: str) -> np.ndarray:
-        """Return the signal ``key`` (a view into the step's own buffer)."""
+        """Return the signal ``key`` (a view into the step's own buffer; NaN if not computed)."""
         rows = self._rows
-        return rows[_ROW[key]] if rows.ndim == 2 else rows[:, _ROW[key]]
+        row = _ROW.get(key)
+        if row is None:
+            if key not in DIAGNOSTIC_SIGNALS:
+                raise KeyError(key)
+            return np.full(rows.shape[:-2] + rows.shape[-1:], np.nan)
+        return rows[row] if rows.ndim == 2 else rows[:, row]
 
     def __iter__(self) -> Iterator[str]:
         """Iterate over :data:`DIAGNOSTIC_SIGNALS`."""
@@ -413,6 +422,12 @@ LAW_KERNELS: Dict[str, LawKernel] = {
     'model_backstepping': LawKernel(K.LAW_MODEL_BACKSTEPPING, ModelBackstepping,
                                     _pack_model_backstepping, _mb_to_flat, _mb_from_flat),
 }
+
+
+#: Laws without a kernel of their own whose steps run on another law's kernel:
+#: ``anticipating`` plans a reference (numpy) and steps its ``proposed`` tracker,
+#: built with the same backend.
+COMPOSED_LAWS: Dict[str, str] = {'anticipating': 'proposed'}
 
 
 def _kernel_for(ctrl: Controller) -> Optional[LawKernel]:

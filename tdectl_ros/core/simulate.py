@@ -210,7 +210,10 @@ def _chunks(steps: int, progress: Optional[Callable[[int, int], None]]) -> List[
 def _kernel_outputs(out_q, out_qd, out_o, out_sat, lead: Tuple[int, ...], n: int):
     """Shape the flat outputs of a kernel loop as :func:`_run` returns them."""
     rows = np.asarray(out_o, dtype=float).reshape(lead + (K.NROWS, n))
-    diag = {name: rows[..., K.R_YD + i, :] for i, name in enumerate(DIAGNOSTIC_SIGNALS)}
+    computed = DIAGNOSTIC_SIGNALS[:K.NROWS - K.R_YD]
+    diag = {name: rows[..., K.R_YD + i, :] for i, name in enumerate(computed)}
+    nan = np.broadcast_to(np.float64(np.nan), lead + (n,))        # read-only, no memory
+    diag.update({name: nan for name in DIAGNOSTIC_SIGNALS[len(computed):]})
     return (np.asarray(out_q, dtype=float).reshape(lead + (n,)),
             np.asarray(out_qd, dtype=float).reshape(lead + (n,)),
             rows[..., K.R_TAU, :], rows[..., K.R_U, :],
@@ -426,7 +429,7 @@ def simulate_batch(configs: Sequence[Config], *, duration: Optional[float] = Non
     resolved = resolve_backend(backend, batch=True, has_kernel=has_kernel)
     ctrl = build_controller(cfg, reference=None, model=model, batch=configs,
                             backend='numpy' if resolved == 'numpy' else backend)
-    if ctrl.backend == 'numba' and model_p is not None:
+    if ctrl.backend == 'numba' and ctrl._engine is not None and model_p is not None:
         q, qd, tau, u, sat, diag = _run_batch_kernels(
             ctrl, model_p, cfg.torque_limits, [d for d in dist_p if d is not None],
             substeps_for(cfg.control_period, cfg.simulation.substeps), q0, qd0, steps, yd_grid,

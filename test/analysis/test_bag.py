@@ -25,7 +25,7 @@ pytest.importorskip('mcap')
 
 from tdectl_ros.analysis import bag as bag_module  # noqa: E402
 from tdectl_ros.analysis.bag import BagDamagedError, BagError, read_bag  # noqa: E402
-from tdectl_ros.analysis.bag import recover, STATE_TOPIC  # noqa: E402
+from tdectl_ros.analysis.bag import JOINT_STATE_TOPIC, recover, STATE_TOPIC  # noqa: E402
 from tdectl_ros.analysis.report import aligned_series, analyze_main, bag_metrics  # noqa: E402
 from tdectl_ros.analysis.synth import write_sim_bag  # noqa: E402
 from tdectl_ros.core import load_config, simulate  # noqa: E402
@@ -92,7 +92,8 @@ def assert_finite_or_explained(path, crc: bool, settle_time: float = 1.0):
     a float64 is undetectable; a metric may then be non-finite only where the
     decoded input is non-finite or so large that its square overflows.
     """
-    series = aligned_series(read_bag(path))
+    # the topics `tdectl analyze` reads (a damaged command message does not concern it)
+    series = aligned_series(read_bag(path, topics=(STATE_TOPIC, JOINT_STATE_TOPIC)))
     metrics = bag_metrics(series, settle_time=settle_time)
     short = series.t[-1] - series.t[0] < settle_time
     for name, values in metrics.as_dict().items():

@@ -25,8 +25,8 @@ from tdectl_ros.core.controllers.baselines import (ClassicTDC, ModelBackstepping
                                                    ModelBacksteppingParams, PDController,
                                                    PDParams, TDCParams)
 from tdectl_ros.core.controllers.proposed import BacksteppingParams, BacksteppingTDE
-from tdectl_ros.core.fastpath import (disturbance_vector, LAW_KERNELS, model_vector,
-                                      reference_vector)
+from tdectl_ros.core.fastpath import (COMPOSED_LAWS, disturbance_vector, KERNEL_SIGNALS,
+                                      LAW_KERNELS, model_vector, reference_vector)
 from tdectl_ros.core.laws import LAW_NAMES as LAWS
 from tdectl_ros.core.model import TwoLinkArm
 from tdectl_ros.core.omni import PARAMETER_SETS, PhantomOmni
@@ -36,6 +36,7 @@ from tdectl_ros.core.saturation import TorqueLimits
 from tdectl_ros.core.simulate import Plant
 
 HAVE_NUMBA = numba_module() is not None
+KERNEL_LAWS = [law for law in LAWS if law in LAW_KERNELS]     # the laws with a kernel
 KERNEL_BACKENDS = ('python', 'numba') if HAVE_NUMBA else ('python',)
 PROPERTY = settings(max_examples=60, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -225,24 +226,26 @@ def sequences(draw, n, period, steps=8):
 
 # -- the law registry of the fast path ------------------------------------------------------
 def test_every_law_has_a_kernel_and_every_kernel_a_law():
-    assert set(LAW_KERNELS) == set(LAWS)
+    # A law runs on its own kernel or, composed, on another law's (its tracker).
+    assert set(LAW_KERNELS) | set(COMPOSED_LAWS) == set(LAWS)
+    assert not set(LAW_KERNELS) & set(COMPOSED_LAWS)
+    assert set(COMPOSED_LAWS.values()) <= set(LAW_KERNELS)
     for law, spec in LAW_KERNELS.items():
         assert spec.cls.name in LAW_KERNELS, law
 
 
 def test_kernel_output_rows_follow_the_diagnostic_signals():
-    assert K.NROWS == 2 + len(DIAGNOSTIC_SIGNALS)
     rows = [K.R_YD, K.R_YD_DOT, K.R_ERROR, K.R_QD_EST, K.R_ACC_EST, K.R_E1, K.R_E2, K.R_D_HAT,
             K.R_LAMBDA1, K.R_LAMBDA2, K.R_THETA_HAT]
-    assert rows == list(range(2, 2 + len(DIAGNOSTIC_SIGNALS)))
+    assert rows == list(range(2, K.NROWS))
     names = ('yd', 'yd_dot', 'error', 'qd_est', 'acc_est', 'e1', 'e2', 'D_hat', 'lambda1',
              'lambda2', 'theta_hat')
-    assert DIAGNOSTIC_SIGNALS == names
+    assert DIAGNOSTIC_SIGNALS[:len(names)] == names == KERNEL_SIGNALS
 
 
 # -- laws -----------------------------------------------------------------------------------
 @pytest.mark.filterwarnings('ignore::RuntimeWarning')     # explicit Euler may overflow
-@pytest.mark.parametrize('law', LAWS)
+@pytest.mark.parametrize('law', KERNEL_LAWS)
 @PROPERTY
 @given(data=st.data())
 def test_law_kernels_agree_with_numpy_over_step_sequences(law, data):
@@ -278,7 +281,7 @@ def test_law_kernels_agree_with_numpy_over_step_sequences(law, data):
 
 @pytest.mark.filterwarnings('ignore::RuntimeWarning')
 @pytest.mark.skipif(not HAVE_NUMBA, reason='numba is not installed')
-@pytest.mark.parametrize('law', LAWS)
+@pytest.mark.parametrize('law', KERNEL_LAWS)
 @settings(max_examples=15, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())

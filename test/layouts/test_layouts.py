@@ -53,8 +53,9 @@ def test_state_index_is_row_major():
     # yd is row 3 of STATE_SIGNALS; joint2 is column 1 of 2: 3 * 2 + 1 = 7.
     assert STATE_SIGNALS[3] == 'yd'
     assert state_index('yd', 1, 2) == 7
-    # effort_max is the last row (17 of 18) of a 3-joint matrix: 17 * 3 + 2 = 53.
-    assert state_index('effort_max', 2, 3) == 53 == len(STATE_SIGNALS) * 3 - 1
+    # effort_max is row 17 (of 24); joint 3 of 3 is column 2: 17 * 3 + 2 = 53.
+    assert STATE_SIGNALS[17] == 'effort_max'
+    assert state_index('effort_max', 2, 3) == 53
     with pytest.raises(ValueError, match='not in STATE_SIGNALS'):
         state_index('nope', 0, 2)
     with pytest.raises(ValueError, match='0 <= joint < 2'):

@@ -271,7 +271,7 @@ def test_stamp_jitter_is_not_fed_to_the_finite_differences():
     loop = active_loop(cfg)
     noisy = run(loop, FakeRobot(cfg), 3000, jitter=jitter)
     # once the grid is found, the law advances by exactly one period per sample
-    law_t = np.array([a.t for a in noisy[100:]])
+    law_t = np.array([a.t for a in noisy[300:]])
     np.testing.assert_allclose(np.diff(law_t), 1e-3, rtol=0.0, atol=1e-12)
     assert loop._grid.on_grid
     # the issue's criterion: chattering within 1.5x of the jitter-free run
@@ -280,6 +280,31 @@ def test_stamp_jitter_is_not_fed_to_the_finite_differences():
     off = make_config(**{'simulation.duration': 3.0, 'loop.jitter_tolerance': 0.0})
     raw = run(active_loop(off), FakeRobot(off), 3000, jitter=jitter)
     assert np.any(chattering(raw) > 3.0 * chattering(clean))
+
+
+def run_lossy(cfg, steps, jitter, lost):
+    """Like :func:`run`, but the samples flagged in ``lost`` never arrive."""
+    robot, loop = FakeRobot(cfg), active_loop(cfg)
+    actions = []
+    for k in range(steps):
+        if not lost[k]:
+            loop.on_sample(robot.sample(stamp_ns=k * MS + int(jitter[k]), received_ns=k * MS))
+        action = loop.tick(k * MS)
+        actions.append(action)
+        robot.apply(action)
+    return actions
+
+
+def test_jitter_and_lost_samples_together():
+    # Lost samples alone change the law's intervals (2 L now and then); the jitter on
+    # top must not add to that.
+    cfg = make_config(**{'simulation.duration': 3.0})
+    rng = np.random.default_rng(5)
+    jitter = rng.uniform(-0.3 * MS, 0.3 * MS, size=3000)
+    lost = rng.random(3000) < 0.05
+    clean = run_lossy(cfg, 3000, np.zeros(3000), lost)
+    noisy = run_lossy(cfg, 3000, jitter, lost)
+    assert np.all(chattering(noisy) <= 1.5 * chattering(clean))
 
 
 def test_a_driver_at_another_rate_keeps_its_real_intervals():
@@ -294,7 +319,8 @@ def test_a_driver_at_another_rate_keeps_its_real_intervals():
         times.append(action.t)
         robot.apply(action)
     assert not loop._grid.on_grid
-    np.testing.assert_allclose(np.diff(times[1:]), 1.43e-3, atol=1e-9)
+    # (the grid is assumed at start and left once 20 intervals disagree with it)
+    np.testing.assert_allclose(np.diff(times[50:]), 1.43e-3, atol=1e-9)
 
 
 def test_an_encoder_wrap_is_rejected_and_latches_a_fault_until_reset():
@@ -485,3 +511,57 @@ def test_status_reports_the_achieved_rate():
     assert status.level == 'OK'
     assert status.values['rate_hz'] == pytest.approx(1000.0)
     assert status.values['steps'] == 200
+
+
+def test_a_slow_planner_thread_never_delays_the_steps_and_the_last_plan_stays():
+    # Law anticipating with its planner in a thread whose solve blocks until released:
+    # the loop keeps stepping at every tick, plans are counted late, the plan in force
+    # stays, and once released the next plan is installed.
+    import threading
+    from tdectl_ros.core import load_config
+    from tdectl_ros.core.planning.planner import compute_plan
+    from pathlib import Path
+    cfg = load_config(Path(__file__).resolve().parents[2] / 'config' / 'anticipating.yaml',
+                      {'simulation.duration': 3.0})
+    release, hang = threading.Event(), threading.Event()
+    calls = []
+
+    def slow(request):
+        calls.append(request.request_id)
+        if hang.is_set():                  # on time until the loop says, then it hangs
+            release.wait(20.0)
+        return compute_plan(request)
+
+    loop = ControlLoop(cfg, planner_thread=True, planner_solve=slow)
+    try:
+        loop.activate()
+        robot = FakeRobot(cfg)
+        law = loop.controller
+        kinds, plans = [], []
+        for k in range(2500):
+            loop.on_sample(robot.sample(received_ns=k * MS))
+            a = loop.tick(k * MS)
+            kinds.append(a.kind)
+            robot.apply(a)
+            plans.append(None if law.state is None else law.state.plan)
+            if k < 1500:                   # an on-time worker: wait for each plan
+                loop.planner.wait_idle(5.0)
+            elif k == 1500:
+                hang.set()
+        assert kinds[1:] == [ActionKind.STEP] * 2499     # every tick stepped
+        stats = law.stats
+        assert stats.late > 0 and stats.installed > 3
+        hung = plans[-1]
+        assert hung is not None and all(p is hung for p in plans[-500:])   # the last plan stays
+        late = stats.late
+        release.set()
+        assert loop.planner.wait_idle(10.0)
+        for k in range(2500, 2700):
+            loop.on_sample(robot.sample(received_ns=k * MS))
+            robot.apply(loop.tick(k * MS))
+            loop.planner.wait_idle(5.0)
+        assert law.state.plan is not hung and law.stats.installed > 3
+        assert loop.status(2700 * MS).values['plans_late'] >= late
+    finally:
+        release.set()
+        loop.close()

@@ -1,0 +1,534 @@
+"""
+A model-free law that anticipates the torque limits (law ``anticipating``).
+
+Method
+======
+
+A reactive law (every TDE law, the proposed one included) learns that the
+torque is short only once the actuator saturates; the error then builds up
+during the saturation and is recovered afterwards.  When the reference is
+known in advance and repeats, the shortfall can be seen coming: this law
+plans a reference ``r`` that the actuators can follow, spreading the
+unavoidable error over the time around the saturation, and lets the TDE
+backstepping law (:class:`~.proposed.BacksteppingTDE`, unchanged) track
+``r`` instead of ``yd``.
+
+What it uses.  Only what a model-free user has: the TDE inertia ``Mbar``,
+the torque limits, the measured positions (and the efforts the robot
+reports), the reference (evaluated at future times) and the data it logs
+itself.  No ``M(q)``, ``C``, ``G``, disturbance model or optimal trajectory.
+
+1. *Logging.*  Every step adds the measured acceleration (second difference
+   of the positions, centred at ``t - L``) and the torque applied around it
+   (mean of the two intervals, the reported effort when the tracker uses it)
+   to cells of ``Delta`` seconds (``anticipation.grid``).
+
+2. *Demand model* (:mod:`~tdectl_ros.core.planning.demand`).  Per joint, a
+   linear least-squares regression of the applied torque on the accelerations
+   of all joints and a Fourier series in time with the reference period ``P``
+   (``w = 2 pi / P``)::
+
+       u_i = sum_j M_ij a_j + c_i0 + sum_{k=1..N_i} (c_ik cos(k w t) + s_ik sin(k w t))
+
+   over the last ``memory_periods`` periods of cells.  ``M`` is an effective
+   inertia (identified from whatever in the accelerations is not periodic:
+   the start-up transient, saturation episodes, changes of plan; pulled
+   weakly towards its previous estimate where the data do not excite it).
+   The Fourier series carries everything else that repeats with the
+   reference: gravity, Coriolis and friction along the path, and disturbances
+   whose periods divide ``P``.  The torque that following ``yd`` needs, the
+   *demand*, is then::
+
+       D_i(t) = sum_j M_ij yd_ddot_j(t) + c_i0 + sum_k (c_ik cos(k w t) + s_ik sin(k w t))
+
+   ``N_i`` (0 .. ``max_harmonics``) is chosen by forward validation: fit on
+   the cells older than ``lead`` seconds, predict the torque of the last
+   ``lead`` seconds from their accelerations, keep the ``N`` with the smallest
+   RMS error ``sigma_i`` (N m).  The model of joint ``i`` is *credible* when
+   at least ``min_data`` seconds are logged, ``sigma_i <= max_model_error``
+   times the joint's torque range, ``M_ii >= Mbar_i / 2`` and the predicted
+   demand stays within one torque range of the limits.
+
+3. *Plan* (:mod:`~tdectl_ros.core.planning.planner`).  A deviation
+   ``e = r - yd`` per joint with piecewise-constant acceleration ``w_j`` on
+   cells of ``Delta`` over ``horizon`` seconds, starting from the deviation,
+   velocity and acceleration of the plan in force (plans join continuously)
+   and minimising::
+
+       Delta sum_j e_j^2 + rho_a Delta sum_j w_j^2 + rho_j / Delta sum_j (w_j - w_{j-1})^2
+
+   (``accel_weight``, ``jerk_weight``; the end is free), subject, in every
+   cell where the model of a credible joint is trusted, to::
+
+       effort_min + m - (D_min - b) <= M_ii w_j <= effort_max - m - (D_max - b)
+
+   where ``D_min``, ``D_max`` bound the demand over the cell (sampled
+   ``sub_samples`` times), ``m`` is ``margin`` times the torque range and
+   ``b = deadband * sigma_i``: the plan acts only on limit violations the
+   model is sure of, and leaves the smaller ones to the tracker, which
+   handles them as it would without a plan.  A cell is *trusted* when some
+   logged time with the same phase (modulo ``P``) lies within ``lead``
+   seconds of it; in the first period this restricts the plan to where the
+   extrapolation of the Fourier series has been validated, afterwards every
+   cell is trusted.  Each joint is one bound-constrained strictly convex QP
+   (:mod:`~tdectl_ros.core.planning.boxqp`, solved exactly).  A joint without
+   a credible model gets no bounds: its plan returns smoothly to ``yd`` (and
+   is exactly zero once there).
+
+4. *Tracking.*  The TDE law tracks ``r``, ``r_dot``, ``r_ddot``.  Its torque
+   is ``u(t - L)`` plus a correction, so an error of the learned demand acts
+   like a disturbance it corrects.  The model is refitted on data logged
+   while following earlier plans, which corrects an inertia error: with a
+   demand reconstructed as ``u + M_hat (yd_ddot - a)`` the plan's torque
+   error after a period is ``(M - M_hat) w``; at the fixed point of this
+   iteration ``M w = effort_max - m - D``, whatever ``M_hat``, and the
+   iteration contracts for ``M_hat > M / 2`` (with ``M_hat = Mbar``, the
+   TDE's deliberately small inertia, it diverges: ablation
+   ``learn_inertia: false``).
+
+Timing.  A plan is requested every ``replan_period`` from ``first_plan``
+after a reset with an immutable snapshot (:class:`PlanRequest`: the logged
+cells, the state of the plan in force at the install time, the previous
+plan), computed by the pure function :func:`compute_plan`, and installed
+exactly ``install_delay`` later, at a defined step.  Offline the plan is
+computed inline (``inline_planning``); in a node a
+:class:`~tdectl_ros.core.planning.worker.PlannerWorker` computes it in a
+thread and offers it back (:meth:`AnticipatingTDE.offer_plan`, one reference
+assignment); a plan that has not arrived at its install step is counted as
+late and dropped, and the plan in force stays.  When the worker is on time
+the numbers are identical to the inline ones.
+
+Assumptions, and when the law falls back to the reactive tracker:
+
+* The reference has a period (:attr:`Reference.period`: sinusoids with
+  commensurate frequencies).  Otherwise the law *is* the tracker (mode
+  ``reactive``: the same torques, bit for bit).
+* The lumped term repeats with ``P``: the plant along the path, and
+  disturbances whose periods divide ``P``.  If it does not, the validation
+  error stays large, the model is not credible and the law does not
+  anticipate (mode ``learning``, or ``fallback`` once a model had been
+  credible); a plan in progress returns smoothly to ``yd``.  In the first
+  period this cannot be told yet: early plans rest on the extrapolation
+  having been validated over the last ``lead`` seconds.
+* The demand along ``r`` is the demand along ``yd`` plus ``M_ii w``: valid
+  for small deviations (gravity and coupling change with ``e``).  A plan
+  that would need ``|e| > max_deviation`` is not used (``fallback``).
+* Joints are planned independently: the plan of joint ``i`` trades only its
+  own error (the optimal-control bound also moves the other joints to help
+  a saturated one; this law does not, so that it never degrades a joint
+  that does not saturate).
+* Lemma 1 must hold for the tracker (``tdectl check-gains``), as for the
+  proposed law.
+
+Diagnostics (per joint): ``plan_offset`` (``r - yd``), ``tau_plan`` (torque
+the plan expects), ``demand_hat`` (learned demand along ``yd``),
+``inertia_hat`` (learned ``M_ii``), ``model_error`` (``sigma_i``) and
+``anticipation_mode`` (0 reactive, 1 learning, 2 active, 3 fallback);
+``yd``, ``yd_dot`` and ``error`` refer to the desired trajectory, the other
+signals are the tracker's (relative to ``r``).
+"""
+
+from dataclasses import dataclass, field
+import math
+from typing import Any, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .base import Controller, StepResult
+from .proposed import BacksteppingParams, BacksteppingTDE
+from ..errors import ConfigError
+from ..planning.planner import (compute_plan, MODE_LEARNING, MODE_REACTIVE, Plan,
+                                PlannerConstants, PlannerSettings, PlanRequest)
+from ..reference import Reference
+from ..saturation import TorqueLimits
+
+__all__ = ['AnticipatingParams', 'AnticipatingState', 'AnticipatingTDE', 'PlannerStats']
+
+
+@dataclass(frozen=True)
+class AnticipatingParams:
+    """Parameters: the tracker's (the proposed law's) and the planner's."""
+
+    tracker: BacksteppingParams
+    planner: PlannerSettings = field(default_factory=PlannerSettings)
+
+    @property
+    def velocity_source(self) -> str:
+        """Return the tracker's velocity source (read by the simulator)."""
+        return self.tracker.velocity_source
+
+    @property
+    def u_prev_source(self) -> str:
+        """Return the tracker's ``u(t - L)`` source."""
+        return self.tracker.u_prev_source
+
+    @property
+    def mbar(self) -> np.ndarray:
+        """Return the tracker's TDE inertia."""
+        return self.tracker.mbar
+
+
+@dataclass
+class PlannerStats:
+    """Counters of the plan hand-over since the last reset."""
+
+    requests: int = 0
+    installed: int = 0
+    late: int = 0
+    seconds_total: float = 0.0
+    seconds_max: float = 0.0
+
+
+@dataclass
+class AnticipatingState:
+    """Mutable state of :class:`AnticipatingTDE` (the tracker keeps its own)."""
+
+    tracker: Any
+    k: int
+    t_reset: float
+    t_1: float
+    t_2: float
+    q_1: np.ndarray
+    q_2: np.ndarray
+    u_last: np.ndarray          # torque over the last interval (applied or reported), N m
+    u_applied: np.ndarray       # the torque this law returned at the last step, N m
+    cell: int                   # index of the cell being accumulated
+    acc_t: float
+    acc_u: np.ndarray
+    acc_a: np.ndarray
+    acc_n: int
+    log_t: np.ndarray           # ring buffers of completed cells
+    log_u: np.ndarray
+    log_a: np.ndarray
+    log_len: int
+    log_head: int
+    plan: Optional[Plan] = None
+    pending: Optional[Tuple[int, int]] = None        # (request id, install step)
+    queued: Optional[PlanRequest] = None             # for take_plan_request()
+    forget: bool = False
+    stats: PlannerStats = field(default_factory=PlannerStats)
+
+
+class AnticipatingTDE(Controller):
+    """The anticipating law: a planned feasible reference tracked by the proposed law."""
+
+    name = 'anticipating'
+
+    def __init__(self, params: AnticipatingParams, reference: Optional[Reference],
+                 limits: TorqueLimits, period: float, *, batch: Optional[int] = None,
+                 member_references: Optional[Sequence[Reference]] = None,
+                 inline_planning: bool = True, backend: str = 'auto'):
+        self._references: Tuple[Reference, ...] = ()
+        self._periods: Tuple[Optional[float], ...] = ()
+        self._init_done = False
+        if batch is not None:
+            if member_references is None or len(member_references) != batch:
+                got = 0 if member_references is None else len(member_references)
+                raise ConfigError(f'anticipating: expected one reference per batch member '
+                                  f'({batch}), got {got}')
+            self._references = tuple(member_references)
+        self._offered: Optional[Plan] = None
+        self._next_request_id = 1        # unique over resets: a stale plan never matches
+        self.inline_planning = bool(inline_planning)
+        self.tracker = BacksteppingTDE(params.tracker, reference, limits, period, batch=batch,
+                                       backend=backend)
+        super().__init__(params, reference, limits, period, batch=batch)
+        # the law's steps are the tracker's (the planner is numpy): report its backend
+        self.backend = self.tracker.backend
+        if batch is None and reference is not None:
+            self._references = (reference,)
+        self._set_periods()
+        self._init_done = True
+
+    # ----------------------------------------------------------- parameters
+    def _check_params(self, params: Any) -> None:
+        if not isinstance(params, AnticipatingParams):
+            raise ConfigError(f'expected AnticipatingParams, got {type(params).__name__}')
+        s = params.planner
+        L = self.period
+        self._install_steps = max(1, int(round(s.install_delay / L)))
+        self._replan_steps = max(1, int(round(s.replan_period / L)))
+        if self._replan_steps <= self._install_steps:
+            raise ConfigError(f'anticipation.replan_period: expected more than '
+                              f'install_delay ({s.install_delay} s), got {s.replan_period} s')
+        if s.grid < L:
+            raise ConfigError(f'anticipation.grid: expected at least one control period '
+                              f'({L} s), got {s.grid} s')
+        self._first_step = int(math.ceil(s.first_plan / L - 1e-9))
+        self._constants = PlannerConstants(s)
+        B = 1 if self.batch is None else self.batch
+        self._zeros_bn = np.zeros((B, self.n_joints))
+        self._mbar_bn = np.broadcast_to(np.asarray(params.tracker.mbar, dtype=float),
+                                        (B, self.n_joints)).copy()
+        for arr in (self._zeros_bn, self._mbar_bn):
+            arr.flags.writeable = False
+
+    def set_params(self, params: Any) -> None:
+        """
+        Swap in new parameters, keeping the state.
+
+        New tracker gains take effect at the next step.  New planner settings
+        take effect at the next request; the plan in force stays, but the
+        logged data are dropped (their cells may no longer fit the settings).
+        """
+        if not isinstance(params, AnticipatingParams):
+            raise ConfigError(f'expected AnticipatingParams, got {type(params).__name__}')
+        self.tracker.set_params(params.tracker)
+        changed = params.planner != self.params.planner
+        self._check_params(params)
+        self.params = params
+        self._set_periods()
+        if changed:
+            self._forget()
+
+    # ----------------------------------------------------------- reference
+    @property  # type: ignore[override]
+    def reference(self) -> Optional[Reference]:
+        """Return the desired trajectory (single robot)."""
+        return self._reference
+
+    @reference.setter
+    def reference(self, value: Optional[Reference]) -> None:
+        self._reference = value
+        if getattr(self, 'tracker', None) is not None:
+            self.tracker.reference = value
+        if not getattr(self, '_init_done', False):
+            return
+        if self.batch is None:
+            self._references = () if value is None else (value,)
+        self._set_periods()
+        # What was learned belongs to the old reference; the plan in force
+        # returns to the new reference from the next request on.
+        self._forget()
+
+    def _set_periods(self) -> None:
+        self._periods = tuple(r.period for r in self._references)
+        known = [p for p in self._periods if p is not None]
+        s = self.params.planner
+        window = min(s.memory_periods * max(known), s.max_memory) if known else 0.0
+        self._capacity = int(math.ceil(window / s.grid)) + 2 if known else 0
+
+    def _forget(self) -> None:
+        """Drop the logged data and the models (not the plan in force)."""
+        st = self.state
+        if st is None:
+            return
+        B = 1 if self.batch is None else self.batch
+        cap = self._capacity
+        st.log_t = np.zeros(cap)
+        st.log_u = np.zeros((cap, B, self.n_joints))
+        st.log_a = np.zeros((cap, B, self.n_joints))
+        st.log_len = st.log_head = 0
+        st.acc_n = 0
+        st.acc_t = 0.0
+        st.acc_u = np.zeros_like(st.acc_u)
+        st.acc_a = np.zeros_like(st.acc_a)
+        st.forget = True
+
+    @property
+    def periods(self) -> Tuple[Optional[float], ...]:
+        """Return the reference period of each member (``None``: not periodic)."""
+        return self._periods
+
+    # ----------------------------------------------------------- state
+    def _initial_state(self, t, q, qd, u_prev):
+        self.tracker.reset(t, q, qd, u_prev)
+        shape = q.shape
+        B = 1 if self.batch is None else self.batch
+        n = self.n_joints
+        cap = self._capacity
+        self._offered = None
+        return AnticipatingState(
+            tracker=self.tracker.state, k=0, t_reset=float(t), t_1=float(t), t_2=float(t),
+            q_1=q.copy(), q_2=q.copy(), u_last=u_prev.copy(), u_applied=u_prev.copy(),
+            cell=0, acc_t=0.0, acc_u=np.zeros(shape), acc_a=np.zeros(shape), acc_n=0,
+            log_t=np.zeros(cap), log_u=np.zeros((cap, B, n)), log_a=np.zeros((cap, B, n)),
+            log_len=0, log_head=0)
+
+    @property
+    def stats(self) -> PlannerStats:
+        """Return the hand-over counters (requests, installed, late, planner time)."""
+        if self.state is None:
+            return PlannerStats()
+        return self.state.stats
+
+    # ----------------------------------------------------------- plan hand-over
+    def take_plan_request(self) -> Optional[PlanRequest]:
+        """
+        Return the plan request made at the last step, once (worker mode).
+
+        ``None`` when there is none, or in inline mode (the law computes its
+        plans itself).  Pass it to :class:`PlannerWorker`; the plan must be
+        offered back before the request's ``install_step``.
+        """
+        if self.state is None:
+            return None
+        req, self.state.queued = self.state.queued, None
+        return req
+
+    def offer_plan(self, plan: Plan) -> None:
+        """
+        Offer a finished plan (callable from another thread).
+
+        The hand-over is one reference assignment; the law reads it once, at
+        the install step of the pending request, and uses it only if it
+        answers that request.
+        """
+        self._offered = plan
+
+    # ----------------------------------------------------------- one step
+    def _log(self, t: float, q: np.ndarray, u_meas: Optional[np.ndarray]) -> None:
+        st = self.state
+        reported = u_meas is not None and self.params.tracker.u_prev_source == 'measured'
+        u_now = u_meas if reported else st.u_applied
+        if self._capacity and st.k >= 2:
+            h1 = t - st.t_1
+            h2 = st.t_1 - st.t_2
+            if h1 > 0.0 and h2 > 0.0:
+                acc = 2.0 * ((q - st.q_1) / h1 - (st.q_1 - st.q_2) / h2) / (h1 + h2)
+                u_avg = 0.5 * (st.u_last + u_now)
+                cell = int(math.floor((st.t_1 - st.t_reset) / self.params.planner.grid + 1e-9))
+                if cell != st.cell:
+                    self._flush()
+                    st.cell = cell
+                st.acc_t += st.t_1
+                st.acc_u = st.acc_u + u_avg
+                st.acc_a = st.acc_a + acc
+                st.acc_n += 1
+        st.u_last = u_now
+
+    def _flush(self) -> None:
+        st = self.state
+        if st.acc_n == 0:
+            return
+        cap = self._capacity
+        i = st.log_head
+        inv = 1.0 / st.acc_n
+        st.log_t[i] = st.acc_t * inv
+        st.log_u[i] = (st.acc_u * inv).reshape(st.log_u.shape[1:])
+        st.log_a[i] = (st.acc_a * inv).reshape(st.log_a.shape[1:])
+        st.log_head = (i + 1) % cap
+        st.log_len = min(st.log_len + 1, cap)
+        st.acc_t = 0.0
+        st.acc_u = np.zeros_like(st.acc_u)
+        st.acc_a = np.zeros_like(st.acc_a)
+        st.acc_n = 0
+
+    def _install(self) -> None:
+        st = self.state
+        assert st.pending is not None
+        rid = st.pending[0]
+        st.pending = None
+        plan = self._offered
+        if plan is not None and plan.request_id == rid:
+            st.plan = plan
+            st.forget = False
+            st.stats.installed += 1
+            st.stats.seconds_total += plan.compute_seconds
+            st.stats.seconds_max = max(st.stats.seconds_max, plan.compute_seconds)
+        else:
+            st.stats.late += 1
+
+    def _plan_at(self, t: float):
+        """Return ``(e, ed, w, cell)`` of the plan in force at ``t``, or None outside it."""
+        plan = self.state.plan
+        if plan is None:
+            return None
+        j = int(math.floor((t - plan.t_start) / plan.grid + 1e-9))
+        if j < 0 or j >= plan.w.shape[-1]:
+            return None
+        tau = t - plan.t_start - j * plan.grid
+        w = plan.w[:, :, j]
+        e = plan.e[:, :, j] + plan.ed[:, :, j] * tau + 0.5 * w * tau * tau
+        ed = plan.ed[:, :, j] + w * tau
+        if self.batch is None:
+            return e[0], ed[0], w[0], j
+        return e, ed, w, j
+
+    def _log_copy(self, arr: np.ndarray) -> np.ndarray:
+        """Return the logged cells of ``arr`` in time order (a read-only copy)."""
+        st = self.state
+        start = st.log_head - st.log_len
+        if start >= 0:
+            out = arr[start:st.log_head].copy()
+        else:
+            out = np.concatenate([arr[start:], arr[:st.log_head]])
+        out.flags.writeable = False
+        return out
+
+    def _request(self, t: float) -> None:
+        st = self.state
+        install = st.k + self._install_steps
+        t_start = t + self._install_steps * self.period
+        plan = st.plan
+        at = self._plan_at(t_start) if plan is not None else None
+        if at is None:
+            e0 = ed0 = w0 = self._zeros_bn
+        else:
+            e0, ed0, w0 = (a.reshape(self._zeros_bn.shape).copy() for a in at[:3])
+            for arr in (e0, ed0, w0):
+                arr.flags.writeable = False
+        req = PlanRequest(
+            request_id=self._next_request_id, step=st.k, install_step=install, t_start=t_start,
+            e0=e0, ed0=ed0, w0=w0, cell_t=self._log_copy(st.log_t),
+            cell_u=self._log_copy(st.log_u), cell_acc=self._log_copy(st.log_a),
+            references=self._references, periods=self._periods, mbar=self._mbar_bn,
+            lower=self.limits.lower_array, upper=self.limits.upper_array,
+            settings=self.params.planner, constants=self._constants,
+            previous=None if st.forget else plan)
+        self._next_request_id += 1
+        st.pending = (req.request_id, install)
+        st.stats.requests += 1
+        if self.inline_planning:
+            self._offered = compute_plan(req)
+        else:
+            st.queued = req
+
+    def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
+                    yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
+                    u_meas: Optional[np.ndarray] = None) -> StepResult:
+        """One control period: log, install a due plan, track ``yd + e``, maybe request."""
+        st = self.state
+        self._log(t, q, u_meas)
+        if st.pending is not None and st.k >= st.pending[1]:
+            self._install()
+        at = self._plan_at(t)
+        if at is None:
+            res = self.tracker.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
+            offset = np.zeros_like(yd)
+        else:
+            e, ed, w, j = at
+            res = self.tracker.step_arrays(t, q, qd, yd + e, yd_dot + ed, yd_ddot + w, u_meas)
+            offset = e
+        diag = dict(res.diagnostics)
+        diag['yd'] = yd
+        diag['yd_dot'] = yd_dot
+        diag['error'] = q - yd
+        diag['plan_offset'] = offset
+        self._plan_diagnostics(diag, None if at is None else at[3], yd.shape)
+        st.u_applied = res.u
+        st.t_2, st.t_1 = st.t_1, float(t)
+        st.q_2, st.q_1 = st.q_1, q
+        if self._capacity and st.pending is None and st.k >= self._first_step \
+                and (st.k - self._first_step) % self._replan_steps == 0:
+            self._request(float(t))
+        st.k += 1
+        return StepResult(res.tau_cmd, res.u, res.saturated, diag)
+
+    def _plan_diagnostics(self, diag: dict, cell: Optional[int], shape) -> None:
+        plan = self.state.plan
+        if plan is None:
+            mode = np.array([MODE_REACTIVE if p is None else MODE_LEARNING for p in self._periods],
+                            dtype=float)
+            diag['anticipation_mode'] = np.broadcast_to(
+                mode[:, None] if self.batch is not None else mode, shape)
+            return
+        sl = 0 if self.batch is None else slice(None)
+        diag['anticipation_mode'] = plan.mode[sl].astype(float)
+        diag['inertia_hat'] = plan.inertia[sl]
+        diag['model_error'] = plan.model_error[sl]
+        if cell is not None:
+            diag['tau_plan'] = plan.tau[sl, :, cell] if self.batch is not None \
+                else plan.tau[0, :, cell]
+            diag['demand_hat'] = plan.demand[sl, :, cell] if self.batch is not None \
+                else plan.demand[0, :, cell]
