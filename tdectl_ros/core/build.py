@@ -1,6 +1,6 @@
 """Construct core objects (model, reference, disturbance, controller) from a :class:`Config`."""
 
-from typing import Optional, Sequence
+from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 
@@ -84,17 +84,19 @@ def _stack_params(params: Sequence):
 
 
 def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
-                     model: Optional[RobotModel] = None, batch: Optional[Sequence[Config]] = None
-                     ) -> Controller:
+                     model: Optional[RobotModel] = None, batch: Optional[Sequence[Config]] = None,
+                     backend: str = 'auto') -> Controller:
     """
     Build the controller of ``cfg.law``, not yet reset.
 
     With ``batch`` (a list of configs of the same law), the controller runs
     ``len(batch)`` closed loops at once with per-member gains; ``cfg`` is then
-    only used for the law, limits and period.
+    only used for the law, limits and period.  ``backend`` selects the
+    implementation (:mod:`tdectl_ros.core.backend`; ``controller.backend``
+    tells which one runs).
     """
     spec = get_law(cfg.law)
-    ref = build_reference(cfg) if reference is None else reference
+    ref: Optional[Reference] = build_reference(cfg) if reference is None else reference
     limits = cfg.torque_limits
     if batch is None:
         params = spec.params(cfg)
@@ -104,13 +106,14 @@ def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
             raise ConfigError('law: every member of a batch must use the same law')
         params = _stack_params([spec.params(c) for c in batch])
         b = len(batch)
-    kwargs = {}
+    kwargs: Dict[str, Any] = {}
     if spec.needs_model(cfg):
         kwargs['model'] = build_model(cfg) if model is None else model
     if spec.member_references and batch is not None:
         # a law that looks ahead along the reference needs each member's own
         kwargs['member_references'] = [build_reference(c) for c in batch]
         ref = None
-    ctrl = spec.controller(params, ref, limits, cfg.control_period, batch=b, **kwargs)
+    ctrl = spec.controller(params, ref, limits, cfg.control_period, batch=b, backend=backend,
+                           **kwargs)
     ctrl.name = spec.name
     return ctrl

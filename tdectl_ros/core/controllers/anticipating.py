@@ -217,7 +217,7 @@ class AnticipatingTDE(Controller):
     def __init__(self, params: AnticipatingParams, reference: Optional[Reference],
                  limits: TorqueLimits, period: float, *, batch: Optional[int] = None,
                  member_references: Optional[Sequence[Reference]] = None,
-                 inline_planning: bool = True):
+                 inline_planning: bool = True, backend: str = 'auto'):
         self._references: Tuple[Reference, ...] = ()
         self._periods: Tuple[Optional[float], ...] = ()
         self._init_done = False
@@ -230,8 +230,11 @@ class AnticipatingTDE(Controller):
         self._offered: Optional[Plan] = None
         self._next_request_id = 1        # unique over resets: a stale plan never matches
         self.inline_planning = bool(inline_planning)
-        self.tracker = BacksteppingTDE(params.tracker, reference, limits, period, batch=batch)
+        self.tracker = BacksteppingTDE(params.tracker, reference, limits, period, batch=batch,
+                                       backend=backend)
         super().__init__(params, reference, limits, period, batch=batch)
+        # the law's steps are the tracker's (the planner is numpy): report its backend
+        self.backend = self.tracker.backend
         if batch is None and reference is not None:
             self._references = (reference,)
         self._set_periods()
