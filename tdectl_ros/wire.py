@@ -73,15 +73,17 @@ QOS = {
     # ros2_control's JointGroupEffortController subscribes reliable, depth 1; a
     # best-effort driver subscription matches a reliable publisher too.
     'command': QoS(reliable=True, depth=1),
-    # The simulator's joint states: reliable with a deep history in lock-step, so
-    # a recorder in another process misses no sample.
-    'joint_states_sim': QoS(reliable=True, depth=10),
+    # The simulator's joint states: reliable with a deep history, so that a recorder
+    # or a probe in another process that falls behind for a while misses no sample
+    # (a reliable writer drops what falls out of its history before it is acknowledged).
+    'joint_states_sim': QoS(reliable=True, depth=100),
     'joint_states_sim_lockstep': QoS(reliable=True, depth=1000),
     # The controller takes joint states best effort: that matches reliable and
     # best-effort publishers alike, and a late sample is worth nothing.
     'joint_states_in': QoS(reliable=False, depth=10),
     'commands_in': QoS(reliable=True, depth=10),
-    'state': QoS(reliable=True, depth=10),
+    # ~/state at up to 1 kHz: the same reason (a recorder must get every step).
+    'state': QoS(reliable=True, depth=1000),
     'diagnostics': QoS(reliable=True, depth=10),
     'clock': QoS(reliable=True, depth=10),
     'done': QoS(reliable=True, depth=1, transient_local=True),
