@@ -127,7 +127,7 @@ def cmd_check_gains(args) -> int:
     hi = -lo if args.range is None else np.full(cfg.n_joints, args.range[1])
     reports = []
     if args.where in ('workspace', 'both'):
-        grid = workspace_grid(lo, hi, args.points)
+        grid = workspace_grid(lo.tolist(), hi.tolist(), args.points)
         rep = check_lemma1(model, cfg.gains.mbar, grid, criterion=args.criterion)
         reports.append(('workspace grid', rep))
     if args.where in ('trajectory', 'both'):

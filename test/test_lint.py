@@ -11,7 +11,6 @@ are checked (D406/D407), including a blank line after the last one (D413).
 
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 CANDIDATES = ['tdectl_ros', 'test', 'bench', 'launch', 'setup.py']
@@ -49,23 +48,11 @@ def test_pep257(monkeypatch, capsys):
     assert rc == 0, f'pep257 errors:\n{output}'
 
 
-def test_mypy_core(monkeypatch):
-    core = ROOT / 'tdectl_ros' / 'core'
-    if not core.is_dir():
-        pytest.skip('tdectl_ros/core does not exist yet')
+def test_mypy(monkeypatch):
+    # The whole package: core, loop, nodes, analysis, CLI.
     from mypy import api
 
     monkeypatch.chdir(ROOT)
-    stdout, stderr, rc = api.run(['--config-file', str(ROOT / 'setup.cfg'), str(core)])
-    assert rc == 0, f'mypy failed (exit {rc}):\n{stdout}{stderr}'
-
-
-def test_mypy_reproduce_and_plots(monkeypatch):
-    # tdectl reproduce and the figure writer it shares with tdectl analyze
-    from mypy import api
-
-    monkeypatch.chdir(ROOT)
-    targets = [str(ROOT / 'tdectl_ros' / 'reproduce'),
-               str(ROOT / 'tdectl_ros' / 'analysis' / 'plots.py')]
-    stdout, stderr, rc = api.run(['--config-file', str(ROOT / 'setup.cfg'), *targets])
+    stdout, stderr, rc = api.run(['--config-file', str(ROOT / 'setup.cfg'),
+                                  str(ROOT / 'tdectl_ros')])
     assert rc == 0, f'mypy failed (exit {rc}):\n{stdout}{stderr}'

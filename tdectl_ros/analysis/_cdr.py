@@ -125,7 +125,8 @@ def _group(raws: Sequence[bytes], length: int, fixed: np.ndarray, template: byte
     if idx.size == len(raws):
         mat = np.frombuffer(b''.join(raws), dtype=np.uint8).reshape(len(raws), length)
     else:
-        mat = np.frombuffer(b''.join(raws[i] for i in idx), dtype=np.uint8).reshape(-1, length)
+        picked = b''.join(raws[i] for i in idx.tolist())
+        mat = np.frombuffer(picked, dtype=np.uint8).reshape(-1, length)
     ref = np.frombuffer(template, dtype=np.uint8)[fixed]
     ok = np.all(mat[:, fixed] == ref, axis=1)
     return idx[ok], mat[ok]

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
 import struct
-from typing import Any, BinaryIO, Dict, Iterator, List, Optional, Tuple
+from typing import Any, BinaryIO, Dict, Iterator, List, Optional, Tuple, Type
 import zlib
 
 __all__ = ['Damage', 'McapScan', 'ScanReport', 'enable_chunk_crcs', 'record_errors']
@@ -50,7 +50,7 @@ _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX =
 _KNOWN_OPCODES = frozenset(range(0x01, 0x11))
 
 
-def record_errors() -> Tuple[type, ...]:
+def record_errors() -> Tuple[Type[BaseException], ...]:
     """
     Return the exceptions that parsing a damaged record body can raise.
 
@@ -158,6 +158,9 @@ class McapScan:
         self._chunk: Optional[_Chunk] = None
         self._chunk_offsets: List[int] = []
         self._errors = record_errors()
+        self._summary_errors: Tuple[Type[BaseException], ...] = (
+            *self._errors, ValueError, OSError)
+        self._chunk_errors: Tuple[Type[BaseException], ...] = (*self._errors, RuntimeError)
         #: Whether the message just yielded comes from a chunk whose CRC matched.
         self.verified = False
 
@@ -181,7 +184,7 @@ class McapScan:
         from mcap.reader import SeekingReader
         try:
             summary = SeekingReader(stream).get_summary()
-        except (*self._errors, ValueError, OSError):
+        except self._summary_errors:
             # ValueError, OSError: a damaged footer's offsets outside the file.
             summary = None
         finally:
@@ -217,7 +220,7 @@ class McapScan:
     def _message(self, msg) -> Optional[Tuple[str, str, str, int, bytes]]:
         channel = self._channels.get(msg.channel_id)
         schema = None if channel is None else self._schemas.get(channel.schema_id)
-        if schema is None or msg.log_time >= 2**63:
+        if channel is None or schema is None or msg.log_time >= 2**63:
             return None
         try:
             msgdef = schema.data.decode()
@@ -285,7 +288,7 @@ class McapScan:
                 d.what += ' (the channel definitions in it, which parse, are used)'
             self._chunk = _Chunk(d, yielded)
             return
-        except (*self._errors, RuntimeError) as err:
+        except self._chunk_errors as err:
             # RuntimeError: lz4.frame's error on damaged compressed data.
             self._chunk = _Chunk(self._damage(offset, f'corrupt chunk header or data '
                                               f'({_why(err)})',

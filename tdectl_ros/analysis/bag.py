@@ -41,7 +41,7 @@ import gc
 from pathlib import Path
 import sqlite3
 import struct
-from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, Type, Union
 
 import numpy as np
 
@@ -81,7 +81,7 @@ class BagDamagedError(BagError):
     """The bag's storage, metadata or a message in it is damaged (truncated, corrupt)."""
 
 
-def damage_errors() -> Tuple[type, ...]:
+def damage_errors() -> Tuple[Type[BaseException], ...]:
     """
     Return the exceptions that damaged bytes make the bag readers and decoders raise.
 
@@ -274,7 +274,7 @@ def _joint_states(dec: _Decoder, raws: List[bytes], vectorised: bool) -> JointSt
                 dst[idx] = src
         done[idx] = True
     rest = np.nonzero(~done)[0]
-    for j, k in enumerate(rest):
+    for j, k in enumerate(rest.tolist()):
         msg = dec(k, raws[k], JOINT_STATE_TYPE)
         if j == 0 and not names:
             names = tuple(msg.name)
@@ -313,13 +313,14 @@ def _multiarrays(dec: _Decoder, raws: List[bytes], vectorised: bool):
         data = np.full((K, tpl.data[1]), np.nan)
         data[idx] = values
         done[idx] = True
-    for k in np.nonzero(~done)[0]:
+    for k in np.nonzero(~done)[0].tolist():
         msg = dec(k, raws[k], MULTIARRAY_TYPE)
         these = tuple(d.label for d in msg.layout.dim)
         if data is None:
             labels = these
             data = np.full((K, len(msg.data)), np.nan)
-        if _layout_key(these) != _layout_key(labels) or len(msg.data) != data.shape[1]:
+        if (labels is None or _layout_key(these) != _layout_key(labels)
+                or len(msg.data) != data.shape[1]):
             raise BagError(f'{dec.where(k)} has layout {these} with {len(msg.data)} values, '
                            f'the first one {labels} with {data.shape[1]}')
         data[k] = msg.data
@@ -445,9 +446,10 @@ def _open_reader(path: Path):
     from rosbags.rosbag2 import Reader
     _load_metadata(path)
     reader = Reader(path)
+    open_errors: Tuple[Type[BaseException], ...] = (*damage_errors(), OSError)
     try:
         reader.open()
-    except (*damage_errors(), OSError) as err:
+    except open_errors as err:
         raise BagDamagedError(f'{path}: cannot open the bag (truncated or corrupt?): '
                               f'{err}{_diagnosis(path)}') from err
     except KeyError as err:
@@ -508,7 +510,7 @@ def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
     path = Path(path)
     _check_path(path)
     only = None if topics is None else set(topics) | set(require)
-    errors = damage_errors()
+    read_errors: Tuple[Type[BaseException], ...] = (*damage_errors(), OSError)
     wanted = {JOINT_STATE_TOPIC: JOINT_STATE_TYPE, COMMAND_TOPIC: MULTIARRAY_TYPE,
               STATE_TOPIC: MULTIARRAY_TYPE, DIAGNOSTICS_TOPIC: DIAGNOSTICS_TYPE,
               CLOCK_TOPIC: CLOCK_TYPE}
@@ -536,7 +538,7 @@ def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
             for conn, t_ns, raw in reader.messages(connections=conns) if conns else ():
                 raws[conn.topic].append(raw)
                 stamps[conn.topic].append(t_ns)
-        except (*errors, OSError) as err:
+        except read_errors as err:
             raise BagDamagedError(f'{path}: cannot read the messages (truncated or corrupt '
                                   f'storage?): {err}{_diagnosis(path)}') from err
         finally:

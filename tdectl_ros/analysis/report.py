@@ -234,8 +234,8 @@ def run_analyze(bag_path: str, *, compare: Sequence[str] = (), output: Optional[
             files = plot_runs(runs, out_dir, limits=limits)
             print(f'figures: {len(files)} PNG files in {out_dir}', file=out)
         if csv:
-            path = write_series_csv(csv, runs[0][1])
-            print(f'csv: {path} ({runs[0][1].t.size} rows)', file=out)
+            csv_path = write_series_csv(csv, runs[0][1])
+            print(f'csv: {csv_path} ({runs[0][1].t.size} rows)', file=out)
     except (BagError, BoundFileError, OSError, MissingExtraError) as err:
         text = ' '.join(str(err).split())       # one line, whatever the source said
         print(f'tdectl analyze: error: {text}', file=sys.stderr)

@@ -49,6 +49,7 @@ At most ``flush_period`` s of messages plus those still queued in the
 subscriptions are lost.  SIGINT and SIGTERM close the bag normally.
 """
 
+import functools
 import importlib
 from pathlib import Path
 import sys
@@ -136,7 +137,7 @@ class BagWriter:
         st = self._writer.storage
         # The chunk is closed through the storage's own close_chunk(); rosbags
         # has no public API for that (it only closes chunks at 1 MiB).
-        self._storage = st if all(hasattr(st, a) for a in ('close_chunk', 'chunk', 'bio')) \
+        self._storage: Any = st if all(hasattr(st, a) for a in ('close_chunk', 'chunk', 'bio')) \
             else None
         # Every chunk carries its CRC-32, so damage to the file is detected on reading.
         enable_chunk_crcs(st)
@@ -290,12 +291,10 @@ class RecorderNode(Node):
                 continue   # only subscribers so far: wait for a publisher to match
             from rclpy.event_handler import SubscriptionEventCallbacks
             events = SubscriptionEventCallbacks(
-                incompatible_qos=lambda info, t=topic: self.get_logger().warning(
-                    f'{t}: a publisher with an incompatible QoS is not recorded '
-                    f'(total {info.total_count}); restart the recorder after it'))
+                incompatible_qos=functools.partial(self._on_incompatible_qos, topic))
             self._bag.add_topic(topic, msgtype)
             self._subs[topic] = self.create_subscription(
-                cls, topic, lambda raw, t=topic: self._on_message(t, raw), qos,
+                cls, topic, functools.partial(self._on_message, topic), qos,
                 event_callbacks=events, raw=True)
             reliability = 'best effort' if qos.reliability == ReliabilityPolicy.BEST_EFFORT \
                 else 'reliable'
@@ -304,6 +303,11 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, raw: bytes) -> None:
         self._bag.write(topic, self.get_clock().now().nanoseconds, raw)
+
+    def _on_incompatible_qos(self, topic: str, info: Any) -> None:
+        self.get_logger().warning(
+            f'{topic}: a publisher with an incompatible QoS is not recorded '
+            f'(total {info.total_count}); restart the recorder after it')
 
     def flush(self) -> None:
         """Write the pending chunk to the file now."""
