@@ -24,7 +24,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- recorder/player/analysis: rosbags and mcap come from PyPI (rosdep pip keys) -->
+  <!-- recorder/player/analysis: rosbags has a rosdep pip key; mcap (the bag integrity scan)
+       has none we could verify: pip install mcap, or the .[bag] extra of setup.py -->
   <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
