@@ -55,10 +55,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from lifecycle_msgs.msg import State as LifecycleStateMsg
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
@@ -74,10 +72,9 @@ from tdectl_ros.loop import Action, ActionKind, ControlLoop, Sample, SampleVerdi
 from tdectl_ros.ros.adapters import (base_angles_from_joint_state, CartesianForceAdapter,
                                      make_output_adapter, OutputAdapter)
 from tdectl_ros.ros.convert import ConversionError, from_joint_state_msg, JointMap
-from tdectl_ros.ros.params import (declare_node_parameters, read_config, updates_from, usage,
-                                   wants_help)
+from tdectl_ros.ros.params import declare_node_parameters, read_config, updates_from
 from tdectl_ros.ros.qos import profile
-from tdectl_ros.ros.spin import make_executor, spin_until_signal
+from tdectl_ros.ros.spin import run_node, spin_executor
 
 __all__ = ['ControllerNode', 'main']
 
@@ -576,29 +573,9 @@ class ControllerNode(LifecycleNode):
 
 def main(args=None) -> int:
     """Run the controller node (``ros2 run tdectl_ros controller``)."""
-    if wants_help(args):
-        print(usage(CONTROLLER, 'controller', _SUMMARY))
-        return 0
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    code = 0
-    try:
-        node = ControllerNode()
-        executor = make_executor()
-        executor.add_node(node)
-        spin_until_signal(node, executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, ConversionError) as err:
-        sys.stderr.write(f'tde_controller: invalid configuration: {err}\n')
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(args, executable='controller', table=CONTROLLER, summary=_SUMMARY,
+                    factory=ControllerNode, run=spin_executor,
+                    errors=(ConfigError, ConversionError), own_signals=True)
 
 
 if __name__ == '__main__':

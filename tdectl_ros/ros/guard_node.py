@@ -26,24 +26,21 @@ it has no pip wheel).  The guard publishes ``/diagnostics`` at
 ``diagnostics.period``.
 """
 
-import sys
 import time
 from typing import Any, Dict, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from tdectl_ros import wire
 from tdectl_ros.core.config import GUARD
 from tdectl_ros.core.errors import ConfigError
 from tdectl_ros.core.modes import GuardMessage
-from tdectl_ros.ros.params import declare_node_parameters, read_config, usage, wants_help
+from tdectl_ros.ros.params import declare_node_parameters, read_config
 from tdectl_ros.ros.qos import profile
-from tdectl_ros.ros.spin import make_executor, spin_until_signal
+from tdectl_ros.ros.spin import run_node, spin_executor
 
 __all__ = ['CommandGuardNode', 'main']
 
@@ -238,29 +235,10 @@ class CommandGuardNode(Node):
 
 def main(args=None) -> int:
     """Run the command guard (``ros2 run tdectl_ros command_guard``)."""
-    if wants_help(args):
-        print(usage(GUARD, 'command_guard', _SUMMARY))
-        return 0
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    code = 0
-    try:
-        node = CommandGuardNode()
-        executor = make_executor()
-        executor.add_node(node)
-        spin_until_signal(node, executor)      # publishes the safe command on the way out
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as err:
-        sys.stderr.write(f'command_guard: invalid configuration: {err}\n')
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    # spin_executor publishes the safe command on the way out
+    return run_node(args, executable='command_guard', table=GUARD, summary=_SUMMARY,
+                    factory=CommandGuardNode, run=spin_executor, errors=(ConfigError,),
+                    own_signals=True)
 
 
 if __name__ == '__main__':

@@ -32,19 +32,17 @@ time, :meth:`Player.play` runs until the end of the bag (or a stop request).
 
 import importlib
 from pathlib import Path
-import threading
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tdectl_ros import wire
 from tdectl_ros.core.config import PLAYER
 from tdectl_ros.core.errors import ConfigError
-from tdectl_ros.ros.params import declare_node_parameters, read_config, usage, wants_help
+from tdectl_ros.ros.params import declare_node_parameters, read_config
+from tdectl_ros.ros.spin import run_node
 
 __all__ = ['Player', 'PlayerError', 'PlayerNode', 'main', 'parse_remaps']
 
@@ -272,35 +270,21 @@ class PlayerNode(Node):
         return self.player.play(should_stop)
 
 
+def _play_until_end(node: 'PlayerNode') -> None:
+    context = node.context
+    # Let subscribers match before the first message (1 s at most).
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline and not any(
+            p.get_subscription_count() for p in node.player._pubs.values()):
+        time.sleep(0.05)
+    node.play(lambda: not context.ok())
+
+
 def main(args=None) -> int:
     """Run the ``player`` node until the bag ends (or SIGINT/SIGTERM)."""
-    import sys
-    if wants_help(args):
-        print(usage(PLAYER, 'player', _SUMMARY))
-        return 0
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    stop = threading.Event()
-    try:
-        node = PlayerNode()
-        context = node.context
-        # Let subscribers match before the first message (1 s at most).
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline and not any(
-                p.get_subscription_count() for p in node.player._pubs.values()):
-            time.sleep(0.05)
-        node.play(lambda: stop.is_set() or not context.ok())
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (PlayerError, ConfigError) as err:
-        print(f'player: error: {err}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(args, executable='player', table=PLAYER, summary=_SUMMARY,
+                    factory=PlayerNode, run=_play_until_end, errors=(PlayerError, ConfigError),
+                    error_label='error')
 
 
 if __name__ == '__main__':

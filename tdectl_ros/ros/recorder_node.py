@@ -52,13 +52,11 @@ subscriptions are lost.  SIGINT and SIGTERM close the bag normally.
 import functools
 import importlib
 from pathlib import Path
-import sys
 import threading
 import time
 from typing import Any, Dict, List, Optional, Set
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -66,7 +64,8 @@ from tdectl_ros import wire
 from tdectl_ros.analysis._mcap import enable_chunk_crcs
 from tdectl_ros.core.config import RECORDER
 from tdectl_ros.core.errors import ConfigError
-from tdectl_ros.ros.params import declare_node_parameters, read_config, usage, wants_help
+from tdectl_ros.ros.params import declare_node_parameters, read_config
+from tdectl_ros.ros.spin import run_node
 
 __all__ = ['BagWriter', 'DEFAULT_TOPICS', 'RecorderError', 'RecorderNode', 'main',
            'unique_bag_path']
@@ -333,26 +332,10 @@ class RecorderNode(Node):
 
 def main(args=None) -> int:
     """Run the ``recorder`` node until SIGINT/SIGTERM; the bag is closed on the way out."""
-    if wants_help(args):
-        print(usage(RECORDER, 'recorder', _SUMMARY))
-        return 0
-    rclpy.init(args=args)    # installs rclpy's SIGINT and SIGTERM handlers
-    node = None
-    code = 0
-    try:
-        node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (RecorderError, ConfigError) as err:
-        print(f'recorder: error: {err}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    # destroy_node closes the bag; rclpy's own handlers end the spin on SIGINT/SIGTERM
+    return run_node(args, executable='recorder', table=RECORDER, summary=_SUMMARY,
+                    factory=RecorderNode, run=rclpy.spin, errors=(RecorderError, ConfigError),
+                    error_label='error')
 
 
 if __name__ == '__main__':

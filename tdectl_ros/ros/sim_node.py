@@ -61,7 +61,6 @@ exits.
 """
 
 import array
-import sys
 import time
 from typing import Any, Optional
 
@@ -70,7 +69,6 @@ import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -84,9 +82,9 @@ from tdectl_ros.core.modes import FakeDriver, ForceMessage
 from tdectl_ros.core.omni import PhantomOmni
 from tdectl_ros.ros.adapters import (fake_omni_common_joint_state, ForceMapping,
                                      joint_torque_from_driver_force)
-from tdectl_ros.ros.params import declare_node_parameters, read_config, usage, wants_help
+from tdectl_ros.ros.params import declare_node_parameters, read_config
 from tdectl_ros.ros.qos import profile
-from tdectl_ros.ros.spin import make_executor
+from tdectl_ros.ros.spin import make_executor, run_node
 
 __all__ = ['SimRobotNode', 'main']
 
@@ -431,32 +429,19 @@ class SimRobotNode(Node):
         self.diag_pub.publish(msg)
 
 
+def _run_until_done(node: 'SimRobotNode') -> None:
+    executor = make_executor()
+    executor.add_node(node)
+    while rclpy.ok() and not node.done:
+        executor.spin_once(timeout_sec=0.1)
+    if node.done:   # let ~/done and the last state reach their subscribers
+        node.done_pub.wait_for_all_acked(Duration(seconds=1.0))
+
+
 def main(args=None) -> int:
     """Run the simulated robot (``ros2 run tdectl_ros sim_robot``); exits when done."""
-    if wants_help(args):
-        print(usage(SIM_ROBOT, 'sim_robot', _SUMMARY))
-        return 0
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = SimRobotNode()
-        executor = make_executor()
-        executor.add_node(node)
-        while rclpy.ok() and not node.done:
-            executor.spin_once(timeout_sec=0.1)
-        if node.done:   # let ~/done and the last state reach their subscribers
-            node.done_pub.wait_for_all_acked(Duration(seconds=1.0))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigError as err:
-        sys.stderr.write(f'sim_robot: invalid configuration: {err}\n')
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(args, executable='sim_robot', table=SIM_ROBOT, summary=_SUMMARY,
+                    factory=SimRobotNode, run=_run_until_done, errors=(ConfigError,))
 
 
 if __name__ == '__main__':

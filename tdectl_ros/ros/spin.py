@@ -1,19 +1,22 @@
 """
-Spinning a node until SIGINT/SIGTERM and leaving the safe command on the wire.
+The executables' common ``main``, and spinning until SIGINT/SIGTERM with the safe command last.
 
-Used by the nodes that command a robot (``controller``, ``command_guard``):
-an effort controller or a driver holds the last command forever, so the safe
-one is published before the node goes away.
+:func:`run_node` is every node's ``main``: ``--help``, rclpy's start and
+shutdown, and an invalid configuration as a one-line message with exit code 2.
+:func:`spin_until_signal` serves the nodes that command a robot
+(``controller``, ``command_guard``): an effort controller or a driver holds
+the last command forever, so the safe one is published before the node goes
+away.
 """
 
 import io
 import sys
-from typing import Any, List
+from typing import Any, Callable, List, Optional, Tuple, Type
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
-__all__ = ['make_executor', 'spin_until_signal']
+__all__ = ['make_executor', 'run_node', 'spin_executor', 'spin_until_signal']
 
 
 def make_executor(context: Any = None) -> Any:
@@ -71,3 +74,51 @@ def spin_until_signal(node: Any, executor: Any) -> None:
             signal.signal(sig, handler)
         if rclpy.ok(context=node.context) and hasattr(node, 'publish_safe_stop'):
             node.publish_safe_stop()
+
+
+def spin_executor(node: Any) -> None:
+    """Spin ``node`` on :func:`make_executor` until SIGINT/SIGTERM, then its safe stop."""
+    executor = make_executor()
+    executor.add_node(node)
+    spin_until_signal(node, executor)
+
+
+def run_node(args: Optional[List[str]], *, executable: str, table: Any, summary: str,
+             factory: Callable[[], Any], run: Callable[[Any], None],
+             errors: Tuple[Type[BaseException], ...], error_label: str = 'invalid configuration',
+             own_signals: bool = False) -> int:
+    """
+    Run one node as an executable; return its exit code.
+
+    ``--help`` prints the parameters of ``table`` (exit 0).  Otherwise rclpy is
+    initialised (without its signal handlers when ``own_signals``: the node's
+    ``run`` installs its own, see :func:`spin_until_signal`), ``factory()``
+    builds the node and ``run(node)`` runs it; Ctrl-C ends it quietly, one of
+    ``errors`` ends it with ``<executable>: <error_label>: <message>`` on stderr
+    and exit code 2.  The node is destroyed and rclpy shut down in every case.
+    """
+    from tdectl_ros.ros.params import usage, wants_help
+
+    if wants_help(args):
+        print(usage(table, executable, summary))
+        return 0
+    if own_signals:
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    else:
+        rclpy.init(args=args)      # rclpy's SIGINT/SIGTERM handlers
+    node = None
+    code = 0
+    try:
+        node = factory()
+        run(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except errors as err:
+        sys.stderr.write(f'{executable}: {error_label}: {err}\n')
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
