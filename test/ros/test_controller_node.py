@@ -126,7 +126,11 @@ def test_autostart_closes_the_loop_and_reports_the_backend(harness):
     assert harness.ctrl.lifecycle_state == 'active'
     values = {kv.key: kv.value for kv in harness.ctrl.diagnostics_status().values}
     assert values['lifecycle'] == 'active'
-    assert values['backend'] == getattr(harness.ctrl.loop.controller, 'backend', 'numpy')
+    # the node steps the fast path: the compiled kernels with the .[fast] extra, else
+    # the same kernels in CPython; never the numpy reference
+    from tdectl_ros.core.backend import numba_module
+    assert values['backend'] == ('numba' if numba_module() is not None else 'python')
+    assert harness.ctrl.loop.controller.backend == values['backend']
 
 
 def test_joints_mapped_by_name_shuffled_with_extras(harness):
