@@ -79,6 +79,29 @@ def test_set_params_repacks_and_keeps_the_state(recommended, fast_backend):
         fast.set_params(law_params(recommended.with_params({'law': 'tdc'})))
 
 
+def test_a_new_observer_gain_keeps_the_disturbance_estimate(recommended, fast_backend):
+    # D_hat = z + J x2: z is shifted by (J_old - J_new) x2_{k-1} with J, so at the next
+    # step D_hat differs from the unchanged law's by (J_new - J_old) (x2_k - x2_{k-1})
+    # only, not by (J_new - J_old) x2_k
+    j_old, j_new = np.array([50.0, 50.0]), np.array([200.0, 120.0])
+    t = np.arange(40) * 1e-3
+    q = np.stack([0.5 + 0.3 * t + 2.0 * t * t, 0.5 - 0.1 * t], axis=-1)   # moving, x2 != 0
+    x2 = np.diff(q, axis=0) / 1e-3                        # x2[k - 1] is the estimate at step k
+    out = {}
+    for label, backend, gains in (('same', 'numpy', j_old), ('ref', 'numpy', j_new),
+                                  ('fast', fast_backend, j_new)):
+        c = build_controller(recommended, backend=backend)
+        c.reset(0.0, q[0])
+        for k in range(30):
+            c.step(t[k], q[k])
+        c.set_params(law_params(recommended.with_params({'gains.j': gains.tolist()})))
+        out[label] = c.step(t[30], q[30])
+    np.testing.assert_allclose(out['fast'].tau_cmd, out['ref'].tau_cmd, rtol=0, atol=1e-12)
+    jump = out['ref'].diagnostics['D_hat'] - out['same'].diagnostics['D_hat']
+    np.testing.assert_allclose(jump, (j_new - j_old) * (x2[29] - x2[28]), rtol=1e-6, atol=1e-9)
+    assert np.all(np.abs((j_new - j_old) * x2[29]) > 100 * np.abs(jump))
+
+
 def _error(fn):
     with pytest.raises(Exception) as info:
         fn()

@@ -478,17 +478,18 @@ def test_step_failure_gives_the_safe_effort():
     assert loop.state.counters.step_errors == 1
 
 
-def gain_change(ramp_time):
-    """Run 2.1 s, change K1 from 2 to 8 1/s; return (own per-period change, changes after)."""
+def gain_change(ramp_time, key='gains.k1', value=(8.0, 8.0)):
+    """Run 2.1 s, change one gain (K1 from 2 to 8 1/s); return (own per-period change, after)."""
     cfg = make_config(**{'safety.gain_ramp_time': ramp_time, 'simulation.duration': 4.0})
     robot = FakeRobot(cfg)
     loop = active_loop(cfg)
     run(loop, robot, 2000)
     own = np.abs(np.diff([a.u for a in run(loop, robot, 100)], axis=0)).max()
     prev = loop.state.last_u.copy()
-    loop.request_update(loop.config.with_params({'gains.k1': [8.0, 8.0]}))
+    value = list(value) if isinstance(value, tuple) else value
+    loop.request_update(loop.config.with_params({key: value}))
     after = np.array([a.u for a in run(loop, robot, 300)])
-    np.testing.assert_array_equal(loop.controller.params.k1, [8.0, 8.0])
+    np.testing.assert_array_equal(getattr(loop.controller.params, key.split('.')[1]), value)
     assert not loop.ramping
     return own, np.abs(np.diff(np.vstack([prev[None], after]), axis=0)).max()
 
@@ -500,6 +501,18 @@ def test_gain_changes_are_ramped_in_without_a_torque_step():
     # applied at once, the same change steps the torque by several N m (measured 9.7)
     _, at_once = gain_change(0.0)
     assert at_once > 10.0 * own
+
+
+@pytest.mark.parametrize('key, value', [
+    ('gains.k2', (80.0, 80.0)), ('gains.p1', (8.0, 8.0)), ('gains.p2', (1000.0, 1000.0)),
+    ('gains.j', (10.0, 10.0)), ('gains.j', (200.0, 200.0)), ('gains.mbar', (0.4, 0.05)),
+    ('gains.mbar', (0.15, 0.02)), ('gains.sigma', 5.0), ('gains.mu', 0.3),
+    ('gains.beta', 0.1)])
+def test_every_gain_of_the_proposed_law_is_ramped_in_without_a_torque_step(key, value):
+    # (J to 200 went to 1.36x the law's own change before the observer state was
+    # shifted with J, see BacksteppingTDE.set_params)
+    own, ramped = gain_change(0.2, key, value)
+    assert ramped <= own, (ramped, own)
 
 
 def test_status_reports_the_achieved_rate():

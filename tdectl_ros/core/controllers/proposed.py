@@ -143,6 +143,28 @@ class BacksteppingTDE(Controller):
         super()._check_params(params)
         self._d = _Derived(params, self.period)
 
+    def set_params(self, params: Any) -> None:
+        """
+        Swap in new parameters, keeping the state; a new ``J`` does not make ``D_hat`` jump.
+
+        ``D_hat = z + J x2`` would step by ``(J_new - J_old) x2`` with the
+        observer state kept as it is; ``z`` is shifted by ``(J_old - J_new) x2``
+        instead, with ``x2`` the last velocity estimate of the delay line, so
+        the estimate carries over and only its bandwidth changes.
+        """
+        old = self.params
+        super().set_params(params)
+        state = self.state
+        if state is None or not (old.observer and params.observer):
+            return
+        dj = np.asarray(old.j, dtype=float) - np.asarray(params.j, dtype=float)
+        if not np.any(dj):
+            return
+        tde = state.tde
+        x2 = (tde.q_1 - tde.q_2) / (tde.t - tde.t_2)     # times are scalars
+        state.z = state.z + dj * x2
+        self.state = state
+
     def _initial_state(self, t, q, qd, u_prev):
         p = self.params
         j = np.broadcast_to(p.j, q.shape)
