@@ -75,8 +75,10 @@ def controller_realtime(duration: float, config: Path, extra=None):
     """
     Close the loop with ``sim_robot`` in a subprocess; return the timing records and more.
 
-    Returns ``(records, counters, backend, planner)``: ``records`` rows are
-    ``(tick_ns, publish_ns, sample_received_ns)`` per published command.
+    Returns ``(records, counters, backend, planner, input_rate)``: ``records``
+    rows are ``(tick_ns, publish_ns, sample_received_ns)`` per published
+    command; ``input_rate`` is the joint states per second that reached the
+    subscription callback (``sim_robot``'s achieved rate as this process sees it).
     """
     from rclpy.parameter import Parameter
 
@@ -95,13 +97,22 @@ def controller_realtime(duration: float, config: Path, extra=None):
         overrides = to_overrides(load_config(config)) + [
             Parameter('io.state_decimation', value=10)] + [
             Parameter(k, value=v) for k, v in (extra or {}).items()]
-        node = ControllerNode(context=ctx, parameter_overrides=overrides)
+        arrivals = []     # every joint state handed to the subscription callback
+
+        class Counted(ControllerNode):
+
+            def _on_joint_state(self, msg):
+                arrivals.append(1)
+                super()._on_joint_state(msg)
+
+        node = Counted(context=ctx, parameter_overrides=overrides)
         ex = make_executor(ctx)
         ex.add_node(node)
         deadline = time.monotonic() + 60.0
         while node.loop.state.counters.steps < 1000 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)      # settle: the first second of the loop
         node.timing = []
+        arrivals.clear()
         c0 = dict(node.loop.state.counters.as_dict())
         law = node.loop.controller
         stats0 = getattr(law, 'stats', None)
@@ -110,6 +121,7 @@ def controller_realtime(duration: float, config: Path, extra=None):
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.01)
         records = np.array(node.timing, dtype=np.int64)
+        input_rate = len(arrivals) / duration
         c1 = node.loop.state.counters.as_dict()
         counters = {k: c1[k] - c0.get(k, 0) for k in c1 if c1[k] - c0.get(k, 0)}
         backend = getattr(law, 'backend', 'numpy')
@@ -128,7 +140,7 @@ def controller_realtime(duration: float, config: Path, extra=None):
             sim.wait(10)
         except subprocess.TimeoutExpired:
             sim.kill()
-    return records, counters, backend, planner
+    return records, counters, backend, planner, input_rate
 
 
 def lockstep_throughput(duration: float):
@@ -190,7 +202,8 @@ def main():
     print_loop('tde_controller, anticipating (planner thread), timer', anti[0], T, b99)
     print()
     for label, run in (('timer', timer), ('sample', sample), ('anticipating', anti)):
-        print(f'loop counters over the window ({label}): {run[1]}')
+        print(f'loop counters over the window ({label}): {run[1]}; joint states in: '
+              f'{run[4]:.1f} /s')
     if anti[3] is not None:
         n, mean, worst, late = anti[3]
         print(f'anticipating planner: {n} plans installed, {mean * 1e3:.2f} ms per plan on '
