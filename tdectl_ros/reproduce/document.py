@@ -12,9 +12,7 @@ fields: a missing or an unused field raises.
 """
 
 from importlib import resources
-import re
-from string import Template
-from typing import Any, Dict, Mapping, Sequence, Tuple, Union
+from typing import Any, Dict, Sequence, Union
 
 import numpy as np
 
@@ -25,6 +23,7 @@ from .study import (CASES, GRAVITY_PRINTED_LAWS, Law, MissingRunError, Reading, 
 from .tables import (ablation_rows, Check, fmt, guard_head, guard_rows, markdown_table,
                      METRIC_HEAD, recommended_rows, sensitivity_rows, table2_markdown,
                      table2_rows, to_ms, verdict)
+from ..docgen import Filler, read_blocks, template_fields
 
 __all__ = ['TEMPLATE', 'BLOCKS', 'template_blocks', 'template_fields', 'render_doc']
 
@@ -36,8 +35,6 @@ BLOCKS = ('document', 'quick_note', 'chatter_caused', 'chatter_mixed', 'floor_ex
           'floor_not_exceeded', 'recommended', 'recommended_best', 'recommended_not_best',
           'recommended_omitted', 'figures', 'no_figures', 'full_sections', 'gravity_missing',
           'zeros_coarse', 'guard_note_zero', 'guard_note', 'full_sections_omitted')
-
-_MARKER = re.compile(r'^%% (\w+)$', re.MULTILINE)
 
 
 def template_blocks(text: str = '') -> Dict[str, str]:
@@ -56,35 +53,11 @@ def template_blocks(text: str = '') -> Dict[str, str]:
     """
     if not text:
         text = resources.files(__package__).joinpath(TEMPLATE).read_text(encoding='utf-8')
-    parts = _MARKER.split(text)
-    blocks = {name: body.strip('\n') for name, body in zip(parts[1::2], parts[2::2])}
-    blocks['document'] = blocks.get('document', '') + '\n'
-    if sorted(blocks) != sorted(BLOCKS):
-        raise ValueError(f'{TEMPLATE}: expected the blocks {sorted(BLOCKS)}, got '
-                         f'{sorted(blocks)}')
-    return blocks
+    return read_blocks(text, BLOCKS, TEMPLATE)
 
 
-def template_fields(block: str) -> Tuple[str, ...]:
-    """Return the names of the ``${field}`` s of a block, in order, without repeats."""
-    names = [m.group('named') or m.group('braced')
-             for m in Template.pattern.finditer(block) if m.group('named') or m.group('braced')]
-    return tuple(dict.fromkeys(names))
-
-
-class _Filler:
-    """Fill blocks of one template strictly: exactly the fields each block names."""
-
-    def __init__(self, blocks: Mapping[str, str]):
-        self.blocks = blocks
-
-    def __call__(self, name: str, **fields: str) -> str:
-        block = self.blocks[name]
-        wanted = set(template_fields(block))
-        if wanted != set(fields):
-            raise ValueError(f'{TEMPLATE}, block {name!r}: expected the fields '
-                             f'{sorted(wanted)}, got {sorted(fields)}')
-        return Template(block).substitute(fields)
+def _filler() -> Filler:
+    return Filler(template_blocks(), TEMPLATE)
 
 
 Numbers = Union[Sequence[float], np.ndarray]
@@ -152,7 +125,7 @@ def _scope(study: Study) -> str:
     return '--quick' if s.quick else '--no-ablations' if not s.ablations else 'tdectl reproduce'
 
 
-def _recommended(study: Study, fill: _Filler) -> str:
+def _recommended(study: Study, fill: Filler) -> str:
     """Item 3 of the verdict: recommended.yaml against the baselines at the same L and Mbar."""
     try:
         rec = study.get(Reading.RECOMMENDED, Law.PROPOSED, Case.LARGER_GAIN, Variant.RECOMMENDED)
@@ -175,7 +148,7 @@ def _recommended(study: Study, fill: _Filler) -> str:
                 **_metrics_text(m))
 
 
-def _full_sections(study: Study, fill: _Filler, paper: Paper) -> str:
+def _full_sections(study: Study, fill: Filler, paper: Paper) -> str:
     s = study.settings
     try:
         sens = markdown_table(sensitivity_rows(study, paper), METRIC_HEAD)
@@ -205,7 +178,7 @@ def render_doc(study: Study, *, figures_rel: str = 'reproduction', paper: Paper 
 
     ``figures_rel`` is the figures' directory relative to the document.
     """
-    fill = _Filler(template_blocks())
+    fill = _filler()
     s = study.settings
     ev = study.evidence
     f = ev.facts

@@ -10,22 +10,20 @@ indices (m1, q2, K2, case1/...) and the structural counts of the verdict
 (checked against the verdict itself) may remain.
 """
 
-from dataclasses import fields, is_dataclass, replace
-from enum import Enum
+from dataclasses import fields, replace
 import math
 import re
-from typing import Mapping
 
 import numpy as np
 import pytest
 
+from tdectl_ros.docgen import nanize, SENTINEL_INT, typed_digits
 from tdectl_ros.reproduce import (Case, Law, PAPER, Paper, Reading, RunInfo, RunKey, Settings,
                                   study_groups, Variant, verdict)
 from tdectl_ros.reproduce.document import BLOCKS, render_doc, template_blocks, template_fields
 from tdectl_ros.reproduce.study import GroupTiming, Study
 
 NAN = float('nan')
-SENTINEL_INT = 987654321
 
 # Digits the template may type: section, equation, figure and citation numbers
 # of the paper, Lemma 1, and indices (symbol subscripts and exponents, case and
@@ -40,33 +38,6 @@ ALLOWED = [
     r'(?m)^\d\. ',                 # markdown list items
     r'\b1/s\b',                   # the unit
 ]
-
-
-def nanize(x):
-    """Return ``x`` with every float NaN and every integer the sentinel (recursively)."""
-    if x is None or isinstance(x, (bool, np.bool_, str, Enum)):
-        return x
-    if isinstance(x, (float, np.floating)):
-        return NAN          # one object: dicts keyed by floats collapse to one key
-    if isinstance(x, (int, np.integer)):
-        return SENTINEL_INT
-    if isinstance(x, np.ndarray):
-        if x.dtype.kind == 'f':
-            return np.full_like(x, np.nan)
-        if x.dtype.kind in 'iu':
-            return np.full_like(x, SENTINEL_INT)
-        if x.dtype.kind == 'b':
-            return x
-        raise TypeError(f'nanize: no rule for arrays of {x.dtype}')
-    if is_dataclass(x) and not isinstance(x, type):
-        return replace(x, **{f.name: nanize(getattr(x, f.name)) for f in fields(x) if f.init})
-    if isinstance(x, Mapping):
-        return {nanize(k): nanize(v) for k, v in x.items()}
-    if isinstance(x, tuple) and hasattr(x, '_fields'):
-        return type(x)(*(nanize(v) for v in x))
-    if isinstance(x, (tuple, list)):
-        return type(x)(nanize(v) for v in x)
-    raise TypeError(f'nanize: no rule for {type(x).__name__}')
 
 
 def nan_paper() -> Paper:
@@ -127,10 +98,7 @@ def _strip_counts(doc, study):
 
 def _typed_digits(text):
     """Return each digit left once the allowed ones are gone, with 20 characters around it."""
-    text = text.replace('nan', '_').replace(str(SENTINEL_INT), '_')
-    for pattern in ALLOWED:
-        text = re.sub(pattern, '_', text)
-    return [text[max(0, m.start() - 20):m.end() + 20] for m in re.finditer(r'\d+', text)]
+    return typed_digits(text, ALLOWED)
 
 
 def test_template_blocks_and_fields():
