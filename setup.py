@@ -102,8 +102,10 @@ setup(
     python_requires='>=3.10',
     packages=find_packages(include=[PACKAGE, PACKAGE + '.*']),
     # the Foxglove/PlotJuggler layouts: in the package (pip) and in share/ (ROS);
-    # reproduce/template.md: the text of docs/reproduction.md (tdectl reproduce)
-    package_data={PACKAGE: ['py.typed', 'reproduce/template.md'],
+    # reproduce/template.md: the text of docs/reproduction.md (tdectl reproduce);
+    # anticipation_doc/template.md: that of docs/anticipation.md (tdectl anticipation)
+    package_data={PACKAGE: ['py.typed', 'reproduce/template.md',
+                            'anticipation_doc/template.md'],
                   PACKAGE + '.layouts': ['*.json', '*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),

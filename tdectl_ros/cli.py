@@ -2,7 +2,7 @@
 The ``tdectl`` command line.
 
 Subcommands that need ROS (``demo``) import it lazily, so ``simulate``,
-``check-gains``, ``params``, ``analyze`` and ``reproduce`` run on a machine
+``check-gains``, ``params``, ``analyze``, ``reproduce`` and ``anticipation`` run on a machine
 without rclpy.  Errors in the user's input (a bad configuration, an
 unreadable file) end with a one-line message and exit code 2, not a traceback.
 """
@@ -172,6 +172,17 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_anticipation(args) -> int:
+    """Generate docs/anticipation.md: law anticipating against the bound and reactive laws."""
+    require('bound', 'the bound of every case and draw')
+    if not args.no_figures:
+        require('plot', 'the figures (skip them with --no-figures)')
+    from .anticipation_doc import run_anticipation
+    run_anticipation(args.output, doc=args.doc, quick=args.quick, draws=args.draws,
+                     jit=args.jit, figures=not args.no_figures)
+    return 0
+
+
 def _add_config_args(p: argparse.ArgumentParser, positional: bool = False) -> None:
     if positional:
         p.add_argument('config_file', nargs='?', metavar='CONFIG',
@@ -243,6 +254,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help='main runs only (no sensitivity and ablation batches)')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser('anticipation',
+                       help='docs/anticipation.md: law anticipating vs the bound and reactive '
+                       'laws (cases, ablation, Monte Carlo)')
+    p.add_argument('--output', default='anticipation',
+                   help='folder for the figures and the bounds (default anticipation)')
+    p.add_argument('--doc', default=None,
+                   help='where to write the document (default: docs/anticipation.md, or '
+                   '<output>/anticipation.md with --quick)')
+    p.add_argument('--quick', action='store_true',
+                   help='short run (2.5 s, two cases, three draws) to check the generator')
+    p.add_argument('--draws', type=int, default=None,
+                   help='Monte-Carlo draws (default 200; 3 with --quick)')
+    p.add_argument('--jit', action='store_true',
+                   help="compile the bound's derivatives with the C compiler: ~1 min build, "
+                   'several times faster solves (worth it for the full study)')
+    p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    p.set_defaults(func=cmd_anticipation)
     return parser
 
 

@@ -138,9 +138,11 @@ def test_pip_config_copied_into_package(pip_prefix):
     for name in _LAYOUTS:          # the Foxglove and PlotJuggler layouts
         assert (_site_packages(pip_prefix) / 'tdectl_ros' / 'layouts' / name).read_bytes() == \
             (ROOT / 'tdectl_ros' / 'layouts' / name).read_bytes()
-    # the template of docs/reproduction.md ships with tdectl reproduce
-    template = Path('tdectl_ros') / 'reproduce' / 'template.md'
-    assert (_site_packages(pip_prefix) / template).read_bytes() == (ROOT / template).read_bytes()
+    # the templates of docs/reproduction.md and docs/anticipation.md ship with their commands
+    for template in (Path('tdectl_ros') / 'reproduce' / 'template.md',
+                     Path('tdectl_ros') / 'anticipation_doc' / 'template.md'):
+        assert (_site_packages(pip_prefix) / template).read_bytes() == \
+            (ROOT / template).read_bytes()
 
 
 def test_pip_config_path_without_ament(pip_prefix, tmp_path):

@@ -12,10 +12,10 @@ the planner's time per plan.
 
 ``python -m tdectl_ros.analysis.anticipation [--cases NAME ...] [--duration S]``
 
-This module is meant to become the generator of ``docs/anticipation.md``
-(with the optimal-control bound of each case once ``tdectl bound`` exists,
-the ablation of the law's parts and a Monte-Carlo study on the batch
-simulator); :func:`evaluate_case` and :data:`CASES` are its building blocks.
+``tdectl anticipation`` (:mod:`tdectl_ros.anticipation_doc`) builds
+``docs/anticipation.md`` from these building blocks (:func:`case_runs`,
+:data:`CASES`, :data:`ABLATIONS`, :func:`monte_carlo`), with the
+optimal-control bound of every case and draw.
 """
 
 import argparse
@@ -24,19 +24,22 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Dict, List, Mapping, Optional, Sequence
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
 from ..core import load_config
 from ..core.build import build_controller, build_disturbance, build_model, build_reference
 from ..core.config import Config
+from ..core.controllers.anticipating import PlannerStats
+from ..core.planning.planner import MODE_ACTIVE
 from ..core.simulate import SimResult, simulate, simulate_batch
 from ..core.stability import check_lemma1
 
-__all__ = ['Case', 'CASES', 'ABLATIONS', 'CaseResult', 'evaluate_case', 'clipped_ideal_torque',
-           'window_rmse', 'format_results', 'MonteCarloResult', 'monte_carlo',
-           'format_monte_carlo', 'main']
+__all__ = ['Case', 'CASES', 'ABLATIONS', 'ROLES', 'CaseResult', 'CaseRuns', 'case_runs',
+           'summarize_case', 'evaluate_case', 'ideal_torque', 'clipped_ideal_torque',
+           'demand_outside', 'chattering', 'window_rmse', 'format_results', 'DrawSpec', 'draws',
+           'MonteCarloResult', 'monte_carlo', 'format_monte_carlo', 'main']
 
 PI = math.pi
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'anticipating.yaml'
@@ -164,47 +167,96 @@ def window_rmse(result: SimResult, t0: float, t1: float = math.inf) -> np.ndarra
     return np.sqrt(np.mean(result.error[m] ** 2, axis=0))
 
 
+def ideal_torque(cfg: Config, t: np.ndarray) -> np.ndarray:
+    """
+    Return ``M(yd) yd_ddot + C yd_dot + G + F - d`` along the reference (N m, unclipped).
+
+    Evaluation only (it uses the plant model); the law never sees it.
+    """
+    model = build_model(cfg)
+    yd, yd_dot, yd_ddot = build_reference(cfg).evaluate(t)
+    return model.inverse_dynamics(yd, yd_dot, yd_ddot, build_disturbance(cfg)(t))
+
+
 def clipped_ideal_torque(cfg: Config, t: np.ndarray) -> np.ndarray:
     """
     Return ``clip(M(yd) yd_ddot + C yd_dot + G + F - d)`` along the reference (N m).
 
     Evaluation only (it uses the plant model); the law never sees it.
     """
-    model = build_model(cfg)
-    yd, yd_dot, yd_ddot = build_reference(cfg).evaluate(t)
-    u = model.inverse_dynamics(yd, yd_dot, yd_ddot, build_disturbance(cfg)(t))
     lim = cfg.torque_limits
-    return np.clip(u, lim.lower_array, lim.upper_array)
+    return np.clip(ideal_torque(cfg, t), lim.lower_array, lim.upper_array)
 
 
-def _chattering(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+def demand_outside(cfg: Config, t: np.ndarray) -> np.ndarray:
+    """Return the share of ``t`` at which :func:`ideal_torque` is outside the limits, ``(n,)``."""
+    u = ideal_torque(cfg, t)
+    lim = cfg.torque_limits
+    return np.mean((u > lim.upper_array) | (u < lim.lower_array), axis=0)
+
+
+def chattering(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Return the total variation of ``u`` per second (N m/s) along axis 0."""
     return np.abs(np.diff(u, axis=0)).sum(axis=0) / (t[-1] - t[0])
 
 
-def evaluate_case(case: Case, *, base: Optional[Config] = None,
-                  duration: Optional[float] = None) -> CaseResult:
-    """Run ``case`` with ``anticipating`` and ``proposed`` and collect the numbers."""
+@dataclass(frozen=True)
+class CaseRuns:
+    """
+    The closed loops of one case: ``anticipating`` and reactive laws at the same gains.
+
+    ``reactive`` maps each law name (``proposed`` always among them) to its run;
+    ``stats`` are the anticipating law's plan hand-over counters, ``seconds``
+    the wall time of its run.
+    """
+
+    case: Case
+    config: Config
+    result: SimResult
+    reactive: Mapping[str, SimResult]
+    stats: PlannerStats
+    seconds: float
+    duration: float
+
+
+def case_runs(case: Case, *, base: Optional[Config] = None, duration: Optional[float] = None,
+              laws: Sequence[str] = ('proposed',)) -> CaseRuns:
+    """Run ``case`` with ``anticipating`` and each law of ``laws`` (``proposed`` is added)."""
     cfg = (load_config(CONFIG) if base is None else base).with_params(dict(case.overrides))
     T = cfg.simulation.duration if duration is None else float(duration)
     start = time.perf_counter()
     ctrl = build_controller(cfg)
     res = simulate(cfg, duration=T, controller=ctrl)
     seconds = time.perf_counter() - start
-    ref = simulate(cfg.with_params({'law': 'proposed'}), duration=T)
+    names = tuple(dict.fromkeys(('proposed',) + tuple(laws)))
+    reactive = {law: simulate(cfg.with_params({'law': law}), duration=T) for law in names}
+    return CaseRuns(case, cfg, res, reactive, ctrl.stats,  # type: ignore[attr-defined]
+                    seconds, T)
+
+
+def summarize_case(runs: CaseRuns) -> CaseResult:
+    """Reduce :class:`CaseRuns` to the numbers of :class:`CaseResult` (against ``proposed``)."""
+    cfg, res, ref, stats = runs.config, runs.result, runs.reactive['proposed'], runs.stats
+    T = runs.duration
     lim = cfg.torque_limits
     within = bool(np.all((res.u >= lim.lower_array) & (res.u <= lim.upper_array)))
     yd = build_reference(cfg).evaluate(res.t)[0]
     radius = check_lemma1(build_model(cfg), cfg.gains.mbar, yd).max_spectral_radius
     mode = res.diagnostics['anticipation_mode']
-    stats = ctrl.stats  # type: ignore[attr-defined]
     n_plans = max(stats.installed, 1)
     return CaseResult(
-        case, window_rmse(res, 2.0), window_rmse(res, 4.0, T), window_rmse(res, 0.0),
+        runs.case, window_rmse(res, 2.0), window_rmse(res, 4.0, T), window_rmse(res, 0.0),
         window_rmse(ref, 2.0), window_rmse(ref, 4.0, T), window_rmse(ref, 0.0),
-        _chattering(res.t, res.u), _chattering(ref.t, ref.u),
-        _chattering(res.t, clipped_ideal_torque(cfg, res.t)), within,
-        np.mean(mode == 2, axis=0), 1e3 * stats.seconds_total / n_plans,
-        1e3 * stats.seconds_max, stats.installed, stats.late, seconds, radius)
+        chattering(res.t, res.u), chattering(ref.t, ref.u),
+        chattering(res.t, clipped_ideal_torque(cfg, res.t)), within,
+        np.mean(mode == MODE_ACTIVE, axis=0), 1e3 * stats.seconds_total / n_plans,
+        1e3 * stats.seconds_max, stats.installed, stats.late, runs.seconds, radius)
+
+
+def evaluate_case(case: Case, *, base: Optional[Config] = None,
+                  duration: Optional[float] = None) -> CaseResult:
+    """Run ``case`` with ``anticipating`` and ``proposed`` and collect the numbers."""
+    return summarize_case(case_runs(case, base=base, duration=duration))
 
 
 @dataclass(frozen=True)
@@ -213,7 +265,12 @@ class MonteCarloResult:
     Per-draw numbers of :func:`monte_carlo` (arrays over the draws).
 
     ``rmse_*`` are ``(D, n)``: ``anticipating`` (``law``) and ``proposed``
-    (``base``) over ``t >= 2 s`` (``after2``) and the whole run (``all``).
+    (``base``) over ``t >= 2 s`` (``after2``), ``4 <= t < T`` (``late``, NaN
+    when ``T <= 4 s``) and the whole run (``all``); ``*_chattering`` the
+    total variation of the applied torque per second, ``*_saturated`` the
+    share of samples whose commanded torque was clipped, ``demand_outside``
+    the share of time the inverse-dynamics torque along the reference is
+    outside the limits (evaluation only: it uses the plant model).
     """
 
     configs: List[Config]
@@ -224,67 +281,114 @@ class MonteCarloResult:
     lemma1_radius: np.ndarray      # (D,) max spectral radius of I - M^-1 Mbar along yd
     periodic: np.ndarray           # (D,) the disturbance's periods divide the reference's
     seconds: float
+    law_late: np.ndarray
+    base_late: np.ndarray
+    law_chattering: np.ndarray
+    base_chattering: np.ndarray
+    law_saturated: np.ndarray
+    base_saturated: np.ndarray
+    demand_outside: np.ndarray
+    duration: float
+    seed: int
 
 
-def _draws(n_draws: int, seed: int, base: Config) -> List[Config]:
+@dataclass(frozen=True)
+class DrawSpec:
     """
-    Draw ``n_draws`` variations of ``base``.
+    The distribution of the Monte-Carlo draws (:func:`draws`), relative to the base case.
 
-    Masses and lengths x U(0.8, 1.2) each, disturbance scale U(0, 1.5), reference
-    amplitude x U(0.8, 1.2); the reference frequency is pi rad/s (the disturbance's
-    periods divide its period) for half of the draws and pi x U(0.8, 1.2) for the
-    others; upper limits 14, 15 or 16 N m (lower -16).
+    Each mass and each link length is multiplied by its own ``U(*mass_scale)``
+    (``U(*length_scale)``), the disturbance scale is ``U(*disturbance_scale)``,
+    both reference amplitudes of every joint are multiplied by one
+    ``U(*amplitude_scale)``; with probability ``base_frequency_share`` the
+    reference keeps the base frequency (the disturbance's periods then divide
+    its period), otherwise its frequency is multiplied by
+    ``U(*frequency_scale)``; the upper torque limit of every joint is one of
+    ``effort_max`` (the lower limits are the base case's).
     """
+
+    mass_scale: Tuple[float, float] = (0.8, 1.2)
+    length_scale: Tuple[float, float] = (0.8, 1.2)
+    disturbance_scale: Tuple[float, float] = (0.0, 1.5)
+    amplitude_scale: Tuple[float, float] = (0.8, 1.2)
+    base_frequency_share: float = 0.5
+    frequency_scale: Tuple[float, float] = (0.8, 1.2)
+    effort_max: Tuple[float, ...] = (14.0, 15.0, 16.0)
+
+
+def draws(n_draws: int, seed: int, base: Config, spec: DrawSpec = DrawSpec()) -> List[Config]:
+    """Draw ``n_draws`` variations of ``base`` from ``spec`` (the same seed, the same draws)."""
     rng = np.random.default_rng(seed)
+    masses = np.asarray(base.plant.masses, dtype=float)
+    lengths = np.asarray(base.plant.lengths, dtype=float)
+    sin_a = np.asarray(base.reference.sin_amplitude, dtype=float)
+    cos_a = np.asarray(base.reference.cos_amplitude, dtype=float)
+    omega = np.asarray(base.reference.omega, dtype=float)
+    n = base.n_joints
     out = []
     for _ in range(n_draws):
-        a = rng.uniform(0.8, 1.2)
-        w = PI if rng.random() < 0.5 else PI * rng.uniform(0.8, 1.2)
-        hi = float(rng.choice([14.0, 15.0, 16.0]))
+        a = rng.uniform(*spec.amplitude_scale)
+        w = 1.0 if rng.random() < spec.base_frequency_share \
+            else rng.uniform(*spec.frequency_scale)
+        hi = float(rng.choice(spec.effort_max))
         out.append(base.with_params({
-            'plant.masses': [2.0 * rng.uniform(0.8, 1.2), 0.85 * rng.uniform(0.8, 1.2)],
-            'plant.lengths': [0.38 * rng.uniform(0.8, 1.2), 0.31 * rng.uniform(0.8, 1.2)],
-            'disturbance.scale': float(rng.uniform(0.0, 1.5)),
-            'reference.sin_amplitude': [0.4 * a, 0.6 * a],
-            'reference.cos_amplitude': [0.4 * a, 0.6 * a],
-            'reference.omega': [float(w), float(w)],
-            'limits.effort_max': [hi, hi]}))
+            'plant.masses': [float(v) for v in masses * rng.uniform(*spec.mass_scale, n)],
+            'plant.lengths': [float(v) for v in lengths * rng.uniform(*spec.length_scale, n)],
+            'disturbance.scale': float(rng.uniform(*spec.disturbance_scale)),
+            'reference.sin_amplitude': [float(v) for v in sin_a * a],
+            'reference.cos_amplitude': [float(v) for v in cos_a * a],
+            'reference.omega': [float(v) for v in omega * w],
+            'limits.effort_max': [hi] * n}))
     return out
 
 
 def monte_carlo(n_draws: int = 200, seed: int = 0, *, duration: Optional[float] = None,
-                base: Optional[Config] = None) -> MonteCarloResult:
+                base: Optional[Config] = None, spec: DrawSpec = DrawSpec()) -> MonteCarloResult:
     """
     Run both laws on ``n_draws`` random variations of the paper case (batch simulator).
 
-    The draws (:func:`_draws`) are grouped by their limits, which a batch must
+    The draws (:func:`draws`) are grouped by their limits, which a batch must
     share; everything else varies within a batch.
     """
     cfg0 = load_config(CONFIG) if base is None else base
-    configs = _draws(n_draws, seed, cfg0)
+    configs = draws(n_draws, seed, cfg0, spec)
+    T = cfg0.simulation.duration if duration is None else float(duration)
     start = time.perf_counter()
     D, n = len(configs), cfg0.n_joints
-    arrays = {k: np.full((D, n), np.nan) for k in ('la', 'ba', 'll', 'bl')}
+    keys = [f'{who}_{what}' for who in ('law', 'base')
+            for what in ('after2', 'late', 'all', 'chattering', 'saturated')]
+    arrays = {k: np.full((D, n), np.nan) for k in keys}
     groups: Dict[tuple, List[int]] = {}
     for i, c in enumerate(configs):
         groups.setdefault(c.limits.effort_max, []).append(i)
     for idx in groups.values():
         members = [configs[i] for i in idx]
-        law = simulate_batch(members, duration=duration)
+        law = simulate_batch(members, duration=T)
         ref = simulate_batch([c.with_params({'law': 'proposed'}) for c in members],
-                             duration=duration)
-        for res, a_key, l_key in ((law, 'la', 'll'), (ref, 'ba', 'bl')):
+                             duration=T)
+        for res, who in ((law, 'law'), (ref, 'base')):
             e = res.error
             after2 = res.t >= 2.0 - 1e-9
-            arrays[a_key][idx] = np.sqrt(np.mean(e[after2] ** 2, axis=0))
-            arrays[l_key][idx] = np.sqrt(np.mean(e ** 2, axis=0))
+            late = (res.t >= 4.0 - 1e-9) & (res.t < T - 1e-9)
+            arrays[f'{who}_after2'][idx] = np.sqrt(np.mean(e[after2] ** 2, axis=0))
+            if late.any():
+                arrays[f'{who}_late'][idx] = np.sqrt(np.mean(e[late] ** 2, axis=0))
+            arrays[f'{who}_all'][idx] = np.sqrt(np.mean(e ** 2, axis=0))
+            arrays[f'{who}_chattering'][idx] = chattering(res.t, res.u)
+            arrays[f'{who}_saturated'][idx] = np.mean(res.saturated, axis=0)
     radius = np.array([
         check_lemma1(build_model(c), c.gains.mbar,
                      build_reference(c).evaluate(np.arange(0.0, 4.0, 2e-3))[0]).max_spectral_radius
         for c in configs])
-    periodic = np.array([c.reference.omega[0] == PI for c in configs])
-    return MonteCarloResult(configs, arrays['la'], arrays['ba'], arrays['ll'], arrays['bl'],
-                            radius, periodic, time.perf_counter() - start)
+    periodic = np.array([c.reference.omega == cfg0.reference.omega for c in configs])
+    t_demand = np.arange(0.0, T, cfg0.control_period)
+    outside = np.array([demand_outside(c, t_demand) for c in configs]).reshape(D, n)
+    a = arrays
+    return MonteCarloResult(configs, a['law_after2'], a['base_after2'], a['law_all'],
+                            a['base_all'], radius, periodic, time.perf_counter() - start,
+                            a['law_late'], a['base_late'], a['law_chattering'],
+                            a['base_chattering'], a['law_saturated'], a['base_saturated'],
+                            outside, T, seed)
 
 
 def format_monte_carlo(mc: MonteCarloResult) -> str:

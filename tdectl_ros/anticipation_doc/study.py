@@ -1,0 +1,451 @@
+"""
+The runs behind ``docs/anticipation.md``, and the numbers kept of them.
+
+:func:`run_study` runs, for a :class:`Settings`:
+
+* every case of :data:`~tdectl_ros.analysis.anticipation.CASES` it names
+  with law ``anticipating`` and each reactive law of ``Settings.reactive`` at
+  the same gains, and the case's physical-limit bound
+  (:mod:`tdectl_ros.bound`, the code of ``tdectl bound``) at the same ``L``
+  and duration;
+* the ablation of the law's parts on the paper case
+  (:data:`~tdectl_ros.analysis.anticipation.ABLATIONS`);
+* the Monte-Carlo study (:func:`~tdectl_ros.analysis.anticipation.monte_carlo`
+  on the batch simulator) with the bound of every draw, solved by one
+  :class:`~tdectl_ros.bound.BoundSolver` built once for the structure all
+  cases and draws share.
+
+Every RMSE, of a law or of a bound, is computed by
+:func:`tdectl_ros.bound.summary.window_rmse` over the windows
+:data:`~tdectl_ros.bound.summary.WINDOWS` (``whole``, ``from_2s``,
+``from_4s``), except the Monte-Carlo laws', which
+:func:`~tdectl_ros.analysis.anticipation.monte_carlo` computes on the same
+samples.  The records hold numbers only (arrays, floats, flags and names), so
+:func:`tdectl_ros.docgen.nanize` can blank them for the document's test.
+"""
+
+from dataclasses import dataclass, field, fields
+import math
+import os
+from pathlib import Path
+import platform
+import time
+from typing import Callable, Dict, List, Mapping, Optional, Tuple
+
+import numpy as np
+
+from ..analysis.anticipation import (ABLATIONS, Case, case_runs, CASES, chattering,
+                                     clipped_ideal_torque, CONFIG, demand_outside, DrawSpec,
+                                     monte_carlo, MonteCarloResult, summarize_case)
+from ..bound.summary import window_rmse, WINDOWS
+from ..core import load_config
+from ..core.config import Config
+from ..core.laws import get_law
+from ..core.simulate import SimResult
+from ..machine import cpu_model
+
+__all__ = ['Settings', 'LawRecord', 'BoundRecord', 'CaseRecord', 'CaseSeries',
+           'MonteCarloRecord', 'RunInfo', 'Study', 'run_study', 'WINDOW_NAMES', 'LAW']
+
+#: The law this document is about.
+LAW = 'anticipating'
+
+#: The RMSE windows, in the order of the tables.
+WINDOW_NAMES: Tuple[str, ...] = tuple(w.name for w in WINDOWS)
+
+
+def _case_names(pool) -> Tuple[str, ...]:
+    return tuple(c.name for c in pool)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """
+    What the study runs, and the targets its verdict checks.
+
+    Attributes
+    ----------
+    quick : bool
+        The short check run of :meth:`quick_settings`.
+    duration : float
+        Simulated time of every case, ablation and draw, and the bound's
+        horizon, s.
+    grid : float
+        The bound's torque grid, s.
+    cases, ablations : tuple of str
+        Names of the cases and ablations to run (the paper case first).
+    reactive : tuple of str
+        The reactive laws compared with ``anticipating`` (``proposed`` last).
+    figure_cases : tuple of str
+        The cases drawn against their bound.
+    draws, seed : int
+        Monte-Carlo draws and their seed; ``draw_spec`` their distribution.
+    jit : bool
+        Compile the bound's derivatives (``SolverOptions.jit``).
+    material_bound : float
+        A draw whose joint-1 bound over ``t >= 2 s`` is below this (rad) has
+        a feasible reference: no ratio to its bound is taken.
+    worse_tolerance : float
+        "Worse than ``proposed``" means a ratio above ``1 + worse_tolerance``.
+    target_after2, target_late : float
+        Paper case, joint 1: RMSE targets over ``t >= 2 s`` and
+        ``4 <= t < T`` as multiples of the bound.
+    joint2_max : float
+        Paper case, joint 2: RMSE target, rad.
+    chatter_max : float
+        Paper case: chattering index target as a multiple of the clipped
+        inverse-dynamics torque's.
+    active_min : float
+        A case counts as anticipated when the law is in mode active on
+        joint 1 for at least this share of the time.
+
+    """
+
+    quick: bool = False
+    duration: float = 10.0
+    grid: float = 0.01
+    cases: Tuple[str, ...] = _case_names(CASES)
+    ablations: Tuple[str, ...] = _case_names(ABLATIONS)
+    reactive: Tuple[str, ...] = ('tde_backstepping', 'tdc', 'proposed')
+    figure_cases: Tuple[str, ...] = ('paper', 'len1.1')
+    draws: int = 200
+    seed: int = 0
+    draw_spec: DrawSpec = field(default_factory=DrawSpec)
+    jit: bool = False
+    material_bound: float = 1e-3
+    worse_tolerance: float = 0.05
+    target_after2: float = 2.0
+    target_late: float = 1.3
+    joint2_max: float = 0.003
+    chatter_max: float = 2.0
+    active_min: float = 0.5
+
+    def __post_init__(self):
+        known = set(_case_names(CASES))
+        for name in self.cases + self.figure_cases:
+            if name not in known:
+                raise ValueError(f'case: expected one of {sorted(known)}, got {name!r}')
+        if not self.cases or self.cases[0] != 'paper':
+            raise ValueError(f'cases: expected the paper case first, got {list(self.cases)}')
+        if not set(self.figure_cases) <= set(self.cases):
+            raise ValueError(f'figure_cases: expected cases of the study {list(self.cases)}, '
+                             f'got {list(self.figure_cases)}')
+        unknown = set(self.ablations) - set(_case_names(ABLATIONS))
+        if unknown:
+            raise ValueError(f'ablations: expected names of ABLATIONS, got {sorted(unknown)}')
+        if not self.reactive or self.reactive[-1] != 'proposed':
+            raise ValueError(f'reactive: expected proposed last, got {list(self.reactive)}')
+        for law in self.reactive:
+            get_law(law)
+        if int(self.draws) < 1:
+            raise ValueError(f'draws: expected at least 1, got {self.draws!r}')
+
+    @classmethod
+    def quick_settings(cls, draws: Optional[int] = None) -> 'Settings':
+        """Return a short check run: 2.5 s, the paper case and a step, 3 draws."""
+        return cls(quick=True, duration=2.5, cases=('paper', 'step'),
+                   ablations=('full', 'no_first_period'), figure_cases=('paper', 'step'),
+                   draws=3 if draws is None else int(draws))
+
+
+@dataclass(frozen=True)
+class LawRecord:
+    """One law on one case: RMSE per window (``(n,)`` each), torque statistics."""
+
+    law: str
+    rmse: Mapping[str, np.ndarray]
+    chattering: np.ndarray
+    saturated: np.ndarray           # share of samples whose command was clipped
+    within_limits: bool             # every applied torque within the limits
+
+
+@dataclass(frozen=True)
+class BoundRecord:
+    """The physical-limit bound of one case (:class:`~tdectl_ros.bound.BoundResult` reduced)."""
+
+    rmse: Mapping[str, np.ndarray]
+    converged: bool
+    status: str
+    iterations: int
+    solve_time: float
+    on_limit: np.ndarray            # share of samples on a limit, (n,)
+
+
+@dataclass(frozen=True)
+class CaseRecord:
+    """
+    One case (or one ablation of the paper case): its bound and every law.
+
+    ``laws`` holds the reactive laws and ``anticipating``; the remaining
+    fields describe the anticipating run (``active_share``: share of samples
+    in mode active, per joint; plan times in ms; ``late_plans``: plans that
+    missed their install step) and the case (``lemma1_radius`` along the
+    reference, ``demand_outside``: share of time the inverse-dynamics torque
+    along the reference is outside the limits, ``ideal_chattering``: the
+    chattering index of that torque clipped).
+    """
+
+    case: Case
+    bound: BoundRecord
+    laws: Mapping[str, LawRecord]
+    ideal_chattering: np.ndarray
+    active_share: np.ndarray
+    plan_ms_mean: float
+    plan_ms_max: float
+    plans: int
+    late_plans: int
+    lemma1_radius: float
+    demand_outside: np.ndarray
+    seconds: float
+
+
+@dataclass(frozen=True)
+class CaseSeries:
+    """Time series of a figure case: the anticipating law, ``proposed`` and the bound."""
+
+    name: str
+    t: np.ndarray
+    yd: np.ndarray
+    q: np.ndarray
+    u: np.ndarray
+    plan: np.ndarray                # r = yd + plan offset, rad
+    tau_plan: np.ndarray            # torque the plan expects (NaN outside a plan), N m
+    q_proposed: np.ndarray
+    u_proposed: np.ndarray
+    q_bound: np.ndarray
+    u_bound: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+@dataclass(frozen=True)
+class MonteCarloRecord:
+    """
+    The Monte-Carlo draws: their parameters, both laws and the bound, per draw.
+
+    Arrays are ``(D, n)`` unless said otherwise; ``law``, ``base`` (``proposed``)
+    and ``bound`` map a window name to the per-draw RMSE.
+    """
+
+    duration: float
+    seed: int
+    masses: np.ndarray
+    lengths: np.ndarray
+    disturbance_scale: np.ndarray   # (D,)
+    amplitude: np.ndarray           # sin (= cos) amplitude, rad
+    omega: np.ndarray               # (D,) rad/s
+    effort_min: np.ndarray
+    effort_max: np.ndarray
+    law: Mapping[str, np.ndarray]
+    base: Mapping[str, np.ndarray]
+    bound: Mapping[str, np.ndarray]
+    bound_converged: np.ndarray     # (D,) bool
+    bound_statuses: Tuple[str, ...]  # IPOPT's return status per draw
+    law_chattering: np.ndarray
+    base_chattering: np.ndarray
+    law_saturated: np.ndarray
+    base_saturated: np.ndarray
+    lemma1_radius: np.ndarray       # (D,)
+    periodic: np.ndarray            # (D,) bool: the disturbance's periods divide the reference's
+    demand_outside: np.ndarray
+    sim_seconds: float
+    bound_seconds: float
+
+    @property
+    def n_draws(self) -> int:
+        """Return the number of draws."""
+        return int(self.omega.shape[0])
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """How the study was run: the command, where the time went and the machine."""
+
+    command: str = 'tdectl anticipation'
+    wall_time: float = math.nan
+    figures: bool = True
+    load: float = math.nan                  # 1-minute load average at the start
+    cases_seconds: float = math.nan         # simulations of the cases and the ablation
+    bound_build_seconds: float = math.nan
+    case_bound_seconds: float = math.nan
+    cpu: str = field(default_factory=cpu_model)
+    cpu_count: int = field(default_factory=lambda: os.cpu_count() or 0)
+    python: str = field(default_factory=platform.python_version)
+    numpy: str = np.__version__
+    casadi: str = ''
+    system: str = field(default_factory=lambda: f'{platform.system()} {platform.release()}')
+
+
+@dataclass(frozen=True)
+class Study:
+    """Everything the document reports."""
+
+    settings: Settings
+    base: Mapping[str, object]      # anticipation.* and the tracker gains of the paper case
+    cases: Tuple[CaseRecord, ...]
+    ablation: Tuple[CaseRecord, ...]
+    series: Tuple[CaseSeries, ...]
+    monte_carlo: MonteCarloRecord
+    info: RunInfo = field(default_factory=RunInfo)
+
+    def case(self, name: str) -> CaseRecord:
+        """Return the record of case ``name``."""
+        for c in self.cases:
+            if c.case.name == name:
+                return c
+        raise KeyError(f'case: expected one of {[c.case.name for c in self.cases]}, '
+                       f'got {name!r}')
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _law_record(cfg: Config, res: SimResult) -> LawRecord:
+    rmse = {k: v[0] for k, v in window_rmse(res.t, res.q, res.yd).items()}
+    lim = cfg.torque_limits
+    within = bool(np.all((res.u >= lim.lower_array) & (res.u <= lim.upper_array)))
+    return LawRecord(res.law, rmse, chattering(res.t, res.u), np.mean(res.saturated, axis=0),
+                     within)
+
+
+def _bound_record(result) -> BoundRecord:
+    return BoundRecord({k: np.asarray(v, dtype=float) for k, v in result.rmse.items()},
+                       bool(result.converged), result.status.return_status,
+                       int(result.status.iterations), float(result.status.solve_time),
+                       np.asarray(result.on_limit_fraction, dtype=float))
+
+
+def _series(name: str, runs, bound) -> CaseSeries:
+    res, ref = runs.result, runs.reactive['proposed']
+    d = res.diagnostics
+    lim = runs.config.torque_limits
+    return CaseSeries(name, res.t, res.yd, res.q, res.u, res.yd + d['plan_offset'],
+                      d['tau_plan'], ref.q, ref.u, bound.q, bound.u, lim.lower_array.copy(),
+                      lim.upper_array.copy())
+
+
+def _case_record(runs, bound: BoundRecord, seconds: float) -> CaseRecord:
+    summary = summarize_case(runs)
+    laws = {law: _law_record(runs.config, res) for law, res in runs.reactive.items()}
+    laws[LAW] = _law_record(runs.config, runs.result)
+    t = runs.result.t
+    ideal = chattering(t, clipped_ideal_torque(runs.config, t))
+    return CaseRecord(runs.case, bound, laws, ideal, summary.active_share,
+                      summary.plan_ms_mean, summary.plan_ms_max, summary.plans, summary.late,
+                      summary.lemma1_radius, demand_outside(runs.config, t), seconds)
+
+
+def _mc_record(mc: MonteCarloResult, bounds: List[BoundRecord], seconds: float
+               ) -> MonteCarloRecord:
+    cfgs = mc.configs
+    names = {'from_2s': 'after2', 'from_4s': 'late', 'whole': 'all'}
+    law = {w: getattr(mc, f'law_{names[w]}') for w in WINDOW_NAMES}
+    base = {w: getattr(mc, f'base_{names[w]}') for w in WINDOW_NAMES}
+    bound = {w: np.array([b.rmse[w] for b in bounds]) for w in WINDOW_NAMES}
+    return MonteCarloRecord(
+        mc.duration, mc.seed, np.array([c.plant.masses for c in cfgs]),
+        np.array([c.plant.lengths for c in cfgs]),
+        np.array([c.disturbance.scale for c in cfgs]),
+        np.array([c.reference.sin_amplitude for c in cfgs]),
+        np.array([c.reference.omega[0] for c in cfgs]),
+        np.array([c.limits.effort_min for c in cfgs]),
+        np.array([c.limits.effort_max for c in cfgs]), law, base, bound,
+        np.array([b.converged for b in bounds]), tuple(b.status for b in bounds),
+        mc.law_chattering, mc.base_chattering,
+        mc.law_saturated, mc.base_saturated, mc.lemma1_radius, mc.periodic,
+        mc.demand_outside, mc.seconds, seconds)
+
+
+def _base_values(cfg: Config) -> Dict[str, object]:
+    """Return ``anticipation.*`` and the tracker's gains of ``cfg`` (name -> value)."""
+    out: Dict[str, object] = {}
+    for f in fields(cfg.anticipation):
+        out[f'anticipation.{f.name}'] = getattr(cfg.anticipation, f.name)
+    for name in ('mbar', 'k1', 'k2', 'p1', 'p2', 'j'):
+        out[f'gains.{name}'] = tuple(getattr(cfg.gains, name))
+    out['gains.kp'] = tuple(cfg.gains.kp)
+    out['gains.kd'] = tuple(cfg.gains.kd)
+    out['control_period'] = float(cfg.control_period)
+    out['limits.effort_min'] = tuple(cfg.limits.effort_min)
+    out['limits.effort_max'] = tuple(cfg.limits.effort_max)
+    return out
+
+
+def run_study(settings: Settings, *, log: Callable[[str], None] = lambda msg: None,
+              base: Optional[Config] = None, bound_dir: Optional[Path] = None) -> Study:
+    """
+    Run everything :class:`Settings` asks for; return the :class:`Study`.
+
+    ``base`` replaces ``config/anticipating.yaml`` (the paper case).  With
+    ``bound_dir`` the bound summary of every case is written there as
+    ``<case>.yaml`` (``tdectl simulate --bound`` reads it).  Needs
+    CasADi (the bound): :class:`~tdectl_ros.bound.CasadiMissingError` is
+    raised before anything runs when it is missing.
+    """
+    from ..bound._casadi import require_casadi
+    from ..bound import BoundSolver, SolverOptions
+    ca = require_casadi()
+    s = settings
+    cfg0 = load_config(CONFIG) if base is None else base
+    T = float(s.duration)
+    by_name = {c.name: c for c in CASES}
+    abl_by_name = {c.name: c for c in ABLATIONS}
+
+    log(f'building the bound solver (L = {cfg0.control_period * 1e3:g} ms, grid '
+        f'{s.grid * 1e3:g} ms, T = {T:g} s{", jit" if s.jit else ""})')
+    t_build = time.perf_counter()
+    solver = BoundSolver.for_config(cfg0, grid=s.grid, duration=T,
+                                    options=SolverOptions(jit=s.jit))
+    build_seconds = time.perf_counter() - t_build
+
+    cases: List[CaseRecord] = []
+    series: List[CaseSeries] = []
+    sim_seconds = bound_seconds = 0.0
+    paper_bound = None
+    for name in s.cases:
+        case = by_name[name]
+        t0 = time.perf_counter()
+        runs = case_runs(case, base=cfg0, duration=T, laws=s.reactive)
+        t1 = time.perf_counter()
+        result = solver.solve(runs.config, config_path=f'{CONFIG.name}, case {name}')
+        t2 = time.perf_counter()
+        if bound_dir is not None:
+            result.write_summary(Path(bound_dir) / f'{name}.yaml')
+        sim_seconds += t1 - t0
+        bound_seconds += t2 - t1
+        bound = _bound_record(result)
+        if name == 'paper':
+            paper_bound = bound
+        rec = _case_record(runs, bound, t2 - t0)
+        cases.append(rec)
+        if name in s.figure_cases:
+            series.append(_series(name, runs, result))
+        b = bound.rmse['from_2s']
+        a = rec.laws[LAW].rmse['from_2s']
+        log(f'case {name}: bound t >= 2 s {b[0]:.4f}, {b[1]:.4f} rad '
+            f'({bound.status}); anticipating {a[0]:.4f}, {a[1]:.4f} rad '
+            f'({t1 - t0:.1f} s runs, {t2 - t1:.1f} s bound)')
+
+    ablation: List[CaseRecord] = []
+    for name in s.ablations:
+        t0 = time.perf_counter()
+        runs = case_runs(abl_by_name[name], base=cfg0, duration=T, laws=('proposed',))
+        assert paper_bound is not None     # Settings: the paper case is always first
+        ablation.append(_case_record(runs, paper_bound, time.perf_counter() - t0))
+        sim_seconds += time.perf_counter() - t0
+        log(f'ablation {name}: {time.perf_counter() - t0:.1f} s')
+
+    log(f'Monte Carlo: {s.draws} draws of {T:g} s on the batch simulator')
+    mc = monte_carlo(s.draws, s.seed, duration=T, base=cfg0, spec=s.draw_spec)
+    log(f'Monte Carlo: both laws in {mc.seconds:.0f} s; now the bound of every draw')
+    t0 = time.perf_counter()
+    bounds = []
+    for i, c in enumerate(mc.configs):
+        bounds.append(_bound_record(solver.solve(c)))
+        if (i + 1) % 10 == 0 or i + 1 == len(mc.configs):
+            log(f'  bound {i + 1}/{len(mc.configs)} ({time.perf_counter() - t0:.0f} s)')
+    mc_rec = _mc_record(mc, bounds, time.perf_counter() - t0)
+    info = RunInfo(cases_seconds=sim_seconds, bound_build_seconds=build_seconds,
+                   case_bound_seconds=bound_seconds, casadi=str(ca.__version__))
+    return Study(s, _base_values(cfg0), tuple(cases), tuple(ablation), tuple(series), mc_rec,
+                 info)
