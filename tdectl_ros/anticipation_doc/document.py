@@ -8,7 +8,7 @@ information).  The method section is the law's module docstring
 :func:`method_markdown`: one source for the method.  :func:`render_doc` is a
 pure function of the study, so a study whose numbers are all NaN renders a
 document whose only digits are the allowed ones
-(``test/anticipation_doc/test_document.py``).
+(``test/anticipation_doc/test_anticipation_document.py``).
 """
 
 from importlib import resources
@@ -36,6 +36,7 @@ TEMPLATE = 'template.md'
 
 #: The blocks the template must define.
 BLOCKS = ('document', 'quick_note', 'check', 'summary', 'active_range', 'active_none', 'draw_spec',
+          'shooting_none', 'shooting_some',
           'figures', 'no_figures', 'mc_bound_section', 'not_converged', 'mc_figure',
           'worse_none', 'worse_intro', 'worse_lemma1', 'worse_joint2', 'worse_nonperiodic',
           'worse_other')
@@ -246,12 +247,11 @@ def _lowest_combined(study: Study) -> Tuple[float, str]:
     mc = study.monte_carlo
     bw = np.sqrt(np.sum(mc.bound['whole'] ** 2, axis=1))
     for who, arr in (('anticipating', mc.law['whole']), ('proposed', mc.base['whole'])):
-        r = np.sqrt(np.sum(arr ** 2, axis=1)) / bw
-        r = np.where(mc.bound_converged, r, np.nan)
-        if np.isfinite(r).any():
-            i = int(np.nanargmin(r))
-            if r[i] < low:
-                low, at = float(r[i]), f'draw {i}, `{who}`'
+        ratio = np.where(mc.bound_converged, np.sqrt(np.sum(arr ** 2, axis=1)) / bw, np.nan)
+        if np.isfinite(ratio).any():
+            i = int(np.nanargmin(ratio))
+            if ratio[i] < low:
+                low, at = float(ratio[i]), f'draw {i}, `{who}`'
     return low, at
 
 
@@ -350,18 +350,29 @@ def _stats(values: np.ndarray) -> str:
     return ', '.join(fmt(x, '.3g') for x in (np.median(v), np.percentile(v, 90), v.max()))
 
 
+def _median(values: np.ndarray, spec: str = '.0f') -> str:
+    return fmt(np.median(values), spec) if values.size else 'nan'
+
+
+def assumptions_hold(mc: MonteCarloRecord) -> np.ndarray:
+    """Return the draws where Lemma 1 holds and the disturbance is periodic with the reference."""
+    return (mc.lemma1_radius < 1.0) & mc.periodic
+
+
 def _mc_bound_rows(mc: MonteCarloRecord, sel: np.ndarray) -> List[List[str]]:
     rows = []
-    for w in TABLE_WINDOWS:
-        b = mc.bound[w][sel]
-        bc = np.sqrt(np.sum(b ** 2, axis=1))
-        for name, arr in (('proposed', mc.base[w][sel]), (LAW, mc.law[w][sel])):
-            rows.append([_LABEL[w], f'`{name}`', _stats(arr[:, 0] / b[:, 0]),
-                         _stats(np.sqrt(np.sum(arr ** 2, axis=1)) / bc)])
+    for group, mask in (('all', sel), ('assumptions hold', sel & assumptions_hold(mc))):
+        for w in TABLE_WINDOWS:
+            b = mc.bound[w][mask]
+            bc = np.sqrt(np.sum(b ** 2, axis=1))
+            for name, arr in (('proposed', mc.base[w][mask]), (LAW, mc.law[w][mask])):
+                rows.append([group, fmt(int(mask.sum()), '.0f'), _LABEL[w], f'`{name}`',
+                             _stats(arr[:, 0] / b[:, 0]),
+                             _stats(np.sqrt(np.sum(arr ** 2, axis=1)) / bc)])
     return rows
 
 
-_MC_BOUND_HEAD = ('window', 'law', 'joint 1: median, p90, worst',
+_MC_BOUND_HEAD = ('draws', 'n', 'window', 'law', 'joint 1: median, p90, worst',
                   'both joints: median, p90, worst')
 
 
@@ -458,10 +469,14 @@ def _worse(study: Study, fill: Filler) -> str:
         table = markdown_table(_draw_rows(mc, idx), _DRAW_HEAD)
         n = fmt(idx.size, '.0f')
         if name == 'lemma1':
+            excited = mc.law_chattering[idx, 0] > s.excited_factor * mc.base_chattering[idx, 0]
+            ex = idx[excited]
             parts.append(fill('worse_lemma1', n=n, rho_range=_span(mc.lemma1_radius[idx], '.2f'),
-                              law_chat=fmt(np.median(mc.law_chattering[idx, 0]), '.0f'),
-                              base_chat=fmt(np.median(mc.base_chattering[idx, 0]), '.0f'),
-                              table=table))
+                              n_excited=fmt(int(excited.sum()), '.0f'),
+                              factor=fmt(s.excited_factor, 'g'),
+                              law_chat=_median(mc.law_chattering[ex, 0]),
+                              base_chat=_median(mc.base_chattering[ex, 0]),
+                              n_alike=fmt(int((~excited).sum()), '.0f'), table=table))
         elif name == 'joint2':
             longer = mc.law_saturated[idx, 1] > mc.base_saturated[idx, 1]
             j1 = mc.law['from_4s'][idx, 0] / mc.base['from_4s'][idx, 0]
@@ -500,6 +515,7 @@ def _mc_bound_section(study: Study, fill: Filler) -> str:
         return _g(np.max(v), '.3g') if v.size else 'nan'
 
     return fill('mc_bound_section', n_material=fmt(int(sel.sum()), '.0f'),
+                n_assumed=fmt(int((sel & assumptions_hold(mc)).sum()), '.0f'),
                 material_bound=fmt(s.material_bound, 'g'),
                 mc_bound_table=markdown_table(_mc_bound_rows(mc, sel), _MC_BOUND_HEAD),
                 n_feasible=fmt(int(feas.sum()), '.0f'),
@@ -586,9 +602,27 @@ def render_doc(study: Study, *, figures_rel: str = 'anticipation') -> str:
         mc_figure = ''
     bounds = [c.bound for c in study.cases]
     low, at = _lowest_combined(study)
+    shooting = [c for c in study.cases if c.bound.source == 'shooting']
+    n_shoot = int(np.sum(mc.bound_shooting))
+    if shooting or n_shoot:
+        diffs = [float(np.max(np.abs(c.bound.rmse['whole'] - c.bound.optimiser_rmse)))
+                 for c in shooting]
+        sel = mc.bound_shooting
+        if sel.any():
+            diffs.append(float(np.max(np.abs(mc.bound['whole'][sel]
+                                             - mc.bound_optimiser_whole[sel]))))
+        cases = ', '.join(f'case {c.case.name} (gap {fmt(c.bound.verification_gap, ".2g")} rad)'
+                          for c in shooting)
+        shoot = fill('shooting_some', gap_max=fmt(s.bound_gap_max, 'g'),
+                     constr_viol_tol=fmt(info.constr_viol_tol, 'g'), cases=cases or 'no case',
+                     n_draws=fmt(n_shoot, '.0f'),
+                     agreement=fmt(max(diffs, default=math.nan), '.1g'))
+    else:
+        shoot = fill('shooting_none', gap_max=fmt(s.bound_gap_max, 'g'))
     return fill(
         'document',
-        period_ms=fmt(study.base['control_period'] * 1e3, 'g'), duration=fmt(s.duration, 'g'),
+        period_ms=fmt(float(study.base['control_period']) * 1e3, 'g'),
+        duration=fmt(s.duration, 'g'),
         quick_note=('\n' + fill('quick_note', duration=fmt(s.duration, 'g')) + '\n'
                     if s.quick else ''),
         n_held=fmt(sum(c.holds for c in checks), '.0f'), n_checks=fmt(len(checks), '.0f'),
@@ -596,10 +630,10 @@ def render_doc(study: Study, *, figures_rel: str = 'anticipation') -> str:
         settings_table=markdown_table(_settings_rows(study),
                                       ('parameter', 'value', 'unit', 'description')),
         grid_ms=fmt(s.grid * 1e3, 'g'), lowest=fmt(low, '.4f'), lowest_at=at,
-        build_seconds=fmt(info.bound_build_seconds, '.0f'),
+        build_seconds=fmt(info.bound_build_seconds, '.1f'),
         n_converged=fmt(sum(b.converged for b in bounds), '.0f'),
         n_bounds=fmt(len(bounds), '.0f'),
-        iterations=_span([float(b.iterations) for b in bounds], '.0f'),
+        iterations=_span([float(b.iterations) for b in bounds], '.0f'), shooting=shoot,
         solve_times=_span([b.solve_time for b in bounds], '.1f'),
         cases_table=markdown_table(
             [[f'`{c.case.name}`', c.case.role, c.case.description, _overrides(c.case.overrides)]

@@ -77,6 +77,14 @@ def _cdf(ax, values: np.ndarray, colour: str, label: str) -> None:
         ax.step(v, np.arange(1, v.size + 1) / v.size, where='post', color=colour, label=label)
 
 
+def _log_axis(ax) -> None:
+    """Log x axis with plain major labels and no minor labels."""
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+    ax.set_xscale('log')
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def _mc_figure(study: Study, path: Path, dpi: int) -> Path:
     plt = pyplot()
     mc, s = study.monte_carlo, study.settings
@@ -86,7 +94,7 @@ def _mc_figure(study: Study, path: Path, dpi: int) -> Path:
         b = mc.bound[w][sel, 0]
         _cdf(ax, mc.base[w][sel, 0] / b, _C_BASE, 'proposed')
         _cdf(ax, mc.law[w][sel, 0] / b, _C_LAW, LAW)
-        ax.set_xscale('log')
+        _log_axis(ax)
         ax.set_xlabel(f'joint-1 RMSE / bound, {_LABEL[w]}')
         ax.set_title(f'{int(sel.sum())} draws where the limits cost tracking', fontsize=9)
     worst = worst_vs_proposed(mc)
@@ -95,8 +103,8 @@ def _mc_figure(study: Study, path: Path, dpi: int) -> Path:
         _cdf(ax, worst[:, j], colour, f'joint {j + 1}')
     ax.axvline(1.0 + s.worse_tolerance, color='r', ls='--', lw=0.9,
                label=f'{100.0 * s.worse_tolerance:g} % worse')
-    ax.set_xscale('log')
-    ax.set_xlabel(f'{LAW} RMSE / proposed RMSE (worse window)')
+    _log_axis(ax)
+    ax.set_xlabel(f'{LAW} RMSE / proposed RMSE (worst window)')
     ax.set_title(f'all {mc.n_draws} draws', fontsize=9)
     for ax in axes:
         ax.set_ylabel('share of draws')

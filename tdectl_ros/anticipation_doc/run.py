@@ -58,8 +58,9 @@ def run_anticipation(output: PathLike = 'anticipation', *, doc: Optional[PathLik
     if figures:
         require_matplotlib()
     if settings is None:
-        settings = Settings.quick_settings(draws) if quick else \
-            Settings(**({} if draws is None else {'draws': int(draws)}))
+        settings = Settings.quick_settings(draws) if quick else Settings()
+        if draws is not None:
+            settings = replace(settings, draws=int(draws))
         settings = replace(settings, jit=jit)
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)

@@ -30,7 +30,7 @@ import os
 from pathlib import Path
 import platform
 import time
-from typing import Callable, Dict, List, Mapping, Optional, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -39,13 +39,15 @@ from ..analysis.anticipation import (ABLATIONS, Case, case_runs, CASES, chatteri
                                      monte_carlo, MonteCarloResult, summarize_case)
 from ..bound.summary import window_rmse, WINDOWS
 from ..core import load_config
+from ..core.build import build_disturbance, build_model
 from ..core.config import Config
 from ..core.laws import get_law
-from ..core.simulate import SimResult
+from ..core.simulate import Plant, SimResult
 from ..machine import cpu_model
 
 __all__ = ['Settings', 'LawRecord', 'BoundRecord', 'CaseRecord', 'CaseSeries',
-           'MonteCarloRecord', 'RunInfo', 'Study', 'run_study', 'WINDOW_NAMES', 'LAW']
+           'MonteCarloRecord', 'RunInfo', 'Study', 'run_study', 'shooting_positions',
+           'WINDOW_NAMES', 'LAW']
 
 #: The law this document is about.
 LAW = 'anticipating'
@@ -85,6 +87,10 @@ class Settings:
     material_bound : float
         A draw whose joint-1 bound over ``t >= 2 s`` is below this (rad) has
         a feasible reference: no ratio to its bound is taken.
+    bound_gap_max : float
+        Largest verification gap (rad) for which the bound's numbers are those
+        of the open-loop replay (:attr:`BoundResult.rmse`); above it, those of
+        the optimiser's own trajectory (:func:`shooting_positions`).
     worse_tolerance : float
         "Worse than ``proposed``" means a ratio above ``1 + worse_tolerance``.
     target_after2, target_late : float
@@ -98,6 +104,9 @@ class Settings:
     active_min : float
         A case counts as anticipated when the law is in mode active on
         joint 1 for at least this share of the time.
+    excited_factor : float
+        A draw violating Lemma 1 counts as excited by the plan when the law's
+        joint-1 chattering index exceeds ``proposed``'s by this factor.
 
     """
 
@@ -113,12 +122,14 @@ class Settings:
     draw_spec: DrawSpec = field(default_factory=DrawSpec)
     jit: bool = False
     material_bound: float = 1e-3
+    bound_gap_max: float = 1e-4
     worse_tolerance: float = 0.05
     target_after2: float = 2.0
     target_late: float = 1.3
     joint2_max: float = 0.003
     chatter_max: float = 2.0
     active_min: float = 0.5
+    excited_factor: float = 2.0
 
     def __post_init__(self):
         known = set(_case_names(CASES))
@@ -161,7 +172,17 @@ class LawRecord:
 
 @dataclass(frozen=True)
 class BoundRecord:
-    """The physical-limit bound of one case (:class:`~tdectl_ros.bound.BoundResult` reduced)."""
+    """
+    The physical-limit bound of one case (:class:`~tdectl_ros.bound.BoundResult` reduced).
+
+    ``rmse`` per window is that of the open-loop replay of the optimal
+    torques (``source`` ``'verified'``, what ``tdectl bound`` prints) unless
+    the replay drifts from the optimiser's trajectory by more than
+    :attr:`Settings.bound_gap_max` (``verification_gap``, rad); then it is that
+    of the optimiser's trajectory (``source`` ``'shooting'``,
+    :func:`shooting_positions`), whose whole-run RMSE must equal the
+    optimiser's own (``optimiser_rmse``).
+    """
 
     rmse: Mapping[str, np.ndarray]
     converged: bool
@@ -169,6 +190,9 @@ class BoundRecord:
     iterations: int
     solve_time: float
     on_limit: np.ndarray            # share of samples on a limit, (n,)
+    verification_gap: float
+    source: str
+    optimiser_rmse: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -241,6 +265,9 @@ class MonteCarloRecord:
     bound: Mapping[str, np.ndarray]
     bound_converged: np.ndarray     # (D,) bool
     bound_statuses: Tuple[str, ...]  # IPOPT's return status per draw
+    bound_gap: np.ndarray           # (D,) verification gap, rad
+    bound_shooting: np.ndarray      # (D,) bool: numbers of the optimiser's trajectory
+    bound_optimiser_whole: np.ndarray   # the optimiser's own whole-run RMSE
     law_chattering: np.ndarray
     base_chattering: np.ndarray
     law_saturated: np.ndarray
@@ -268,6 +295,7 @@ class RunInfo:
     cases_seconds: float = math.nan         # simulations of the cases and the ablation
     bound_build_seconds: float = math.nan
     case_bound_seconds: float = math.nan
+    constr_viol_tol: float = math.nan       # IPOPT's largest state defect between intervals
     cpu: str = field(default_factory=cpu_model)
     cpu_count: int = field(default_factory=lambda: os.cpu_count() or 0)
     python: str = field(default_factory=platform.python_version)
@@ -281,7 +309,7 @@ class Study:
     """Everything the document reports."""
 
     settings: Settings
-    base: Mapping[str, object]      # anticipation.* and the tracker gains of the paper case
+    base: Mapping[str, Any]         # anticipation.*, gains, L and limits of the paper case
     cases: Tuple[CaseRecord, ...]
     ablation: Tuple[CaseRecord, ...]
     series: Tuple[CaseSeries, ...]
@@ -308,19 +336,54 @@ def _law_record(cfg: Config, res: SimResult) -> LawRecord:
                      within)
 
 
-def _bound_record(result) -> BoundRecord:
-    return BoundRecord({k: np.asarray(v, dtype=float) for k, v in result.rmse.items()},
-                       bool(result.converged), result.status.return_status,
+def shooting_positions(cfg: Config, result) -> np.ndarray:
+    """
+    Return the positions ``(K, n)`` of the optimiser's own trajectory of a bound.
+
+    Each grid interval is integrated from its shooting node
+    (:attr:`BoundResult.x_nodes`) under its torque, by the core
+    :class:`~tdectl_ros.core.simulate.Plant` as ``simulate`` steps it: the
+    trajectory the optimiser's objective measures, with state defects between
+    intervals at most IPOPT's ``constr_viol_tol``.  Unlike the open-loop replay
+    from ``q0`` (:attr:`BoundResult.q`), it does not let those defects grow
+    along a trajectory that is open-loop unstable.
+    """
+    L = result.control_period
+    n = cfg.n_joints
+    per = int(round(result.grid / L))
+    plant = Plant(build_model(cfg), cfg.torque_limits, build_disturbance(cfg), L,
+                  cfg.simulation.substeps)
+    out = np.empty_like(result.q)
+    for j in range(result.u_grid.shape[0]):
+        q, qd = result.x_nodes[j, :n].copy(), result.x_nodes[j, n:].copy()
+        for m in range(per):
+            k = j * per + m
+            out[k] = q
+            q, qd = plant.step(k * L, q, qd, result.u[k])
+    return out
+
+
+def _bound_record(cfg: Config, result, gap_max: float) -> Tuple[BoundRecord, np.ndarray]:
+    """Return the record of a bound and the positions its numbers are computed from."""
+    gap = float(result.verification_gap)
+    if gap <= gap_max:
+        q, source = result.q, 'verified'
+        rmse = {k: np.asarray(v, dtype=float) for k, v in result.rmse.items()}
+    else:
+        q, source = shooting_positions(cfg, result), 'shooting'
+        rmse = {k: v[0] for k, v in window_rmse(result.t, q, result.yd).items()}
+    return BoundRecord(rmse, bool(result.converged), result.status.return_status,
                        int(result.status.iterations), float(result.status.solve_time),
-                       np.asarray(result.on_limit_fraction, dtype=float))
+                       np.asarray(result.on_limit_fraction, dtype=float), gap, source,
+                       np.asarray(result.optimiser_rmse, dtype=float)), q
 
 
-def _series(name: str, runs, bound) -> CaseSeries:
+def _series(name: str, runs, bound, q_bound: np.ndarray) -> CaseSeries:
     res, ref = runs.result, runs.reactive['proposed']
     d = res.diagnostics
     lim = runs.config.torque_limits
     return CaseSeries(name, res.t, res.yd, res.q, res.u, res.yd + d['plan_offset'],
-                      d['tau_plan'], ref.q, ref.u, bound.q, bound.u, lim.lower_array.copy(),
+                      d['tau_plan'], ref.q, ref.u, q_bound, bound.u, lim.lower_array.copy(),
                       lim.upper_array.copy())
 
 
@@ -351,14 +414,16 @@ def _mc_record(mc: MonteCarloResult, bounds: List[BoundRecord], seconds: float
         np.array([c.limits.effort_min for c in cfgs]),
         np.array([c.limits.effort_max for c in cfgs]), law, base, bound,
         np.array([b.converged for b in bounds]), tuple(b.status for b in bounds),
-        mc.law_chattering, mc.base_chattering,
+        np.array([b.verification_gap for b in bounds]),
+        np.array([b.source == 'shooting' for b in bounds]),
+        np.array([b.optimiser_rmse for b in bounds]), mc.law_chattering, mc.base_chattering,
         mc.law_saturated, mc.base_saturated, mc.lemma1_radius, mc.periodic,
         mc.demand_outside, mc.seconds, seconds)
 
 
-def _base_values(cfg: Config) -> Dict[str, object]:
+def _base_values(cfg: Config) -> Dict[str, Any]:
     """Return ``anticipation.*`` and the tracker's gains of ``cfg`` (name -> value)."""
-    out: Dict[str, object] = {}
+    out: Dict[str, Any] = {}
     for f in fields(cfg.anticipation):
         out[f'anticipation.{f.name}'] = getattr(cfg.anticipation, f.name)
     for name in ('mbar', 'k1', 'k2', 'p1', 'p2', 'j'):
@@ -413,13 +478,13 @@ def run_study(settings: Settings, *, log: Callable[[str], None] = lambda msg: No
             result.write_summary(Path(bound_dir) / f'{name}.yaml')
         sim_seconds += t1 - t0
         bound_seconds += t2 - t1
-        bound = _bound_record(result)
+        bound, q_bound = _bound_record(runs.config, result, s.bound_gap_max)
         if name == 'paper':
             paper_bound = bound
         rec = _case_record(runs, bound, t2 - t0)
         cases.append(rec)
         if name in s.figure_cases:
-            series.append(_series(name, runs, result))
+            series.append(_series(name, runs, result, q_bound))
         b = bound.rmse['from_2s']
         a = rec.laws[LAW].rmse['from_2s']
         log(f'case {name}: bound t >= 2 s {b[0]:.4f}, {b[1]:.4f} rad '
@@ -441,11 +506,12 @@ def run_study(settings: Settings, *, log: Callable[[str], None] = lambda msg: No
     t0 = time.perf_counter()
     bounds = []
     for i, c in enumerate(mc.configs):
-        bounds.append(_bound_record(solver.solve(c)))
+        bounds.append(_bound_record(c, solver.solve(c), s.bound_gap_max)[0])
         if (i + 1) % 10 == 0 or i + 1 == len(mc.configs):
             log(f'  bound {i + 1}/{len(mc.configs)} ({time.perf_counter() - t0:.0f} s)')
     mc_rec = _mc_record(mc, bounds, time.perf_counter() - t0)
     info = RunInfo(cases_seconds=sim_seconds, bound_build_seconds=build_seconds,
-                   case_bound_seconds=bound_seconds, casadi=str(ca.__version__))
+                   case_bound_seconds=bound_seconds, casadi=str(ca.__version__),
+                   constr_viol_tol=float(solver.options.constr_viol_tol))
     return Study(s, _base_values(cfg0), tuple(cases), tuple(ablation), tuple(series), mc_rec,
                  info)

@@ -89,6 +89,7 @@ def _strip_counts(doc, study):
         (r'(\d+) draws \(seed', [mc.n_draws]),
         (r'In (\d+) of the draws the limits', [int(sel.sum())]),
         (r'In the other (\d+) draws', [int((mc.bound_converged & ~sel).sum())]),
+        (r'over the (\d+) where the law', [int((sel & D.assumptions_hold(mc)).sum())]),
     ]
     for pattern, values in expected:
         found = re.findall(pattern, doc)
@@ -96,7 +97,12 @@ def _strip_counts(doc, study):
         got = found[0] if isinstance(found[0], tuple) else (found[0],)
         assert [int(v) for v in got] == values, pattern
         doc = re.sub(pattern, '_', doc)
-    return doc
+    # the group sizes in the first column of the table against the bound
+    groups = {'all': int(sel.sum()), 'assumptions hold': int((sel & D.assumptions_hold(mc)).sum())}
+    rows = re.findall(r'^\| (all|assumptions hold) \| (\d+) \| ', doc, re.MULTILINE)
+    assert len(rows) == 2 * 3 * 2                   # 2 groups x 3 windows x 2 laws
+    assert all(int(n) == groups[g] for g, n in rows)
+    return re.sub(r'^\| (all|assumptions hold) \| \d+ \| ', '| _ | _ | ', doc, flags=re.MULTILINE)
 
 
 def test_template_blocks_and_fields():
@@ -253,7 +259,7 @@ def _mc(quick_study, n=5):
         'masses', 'lengths', 'disturbance_scale', 'amplitude', 'omega', 'effort_min',
         'effort_max', 'law', 'base', 'bound', 'bound_converged', 'law_chattering',
         'base_chattering', 'law_saturated', 'base_saturated', 'lemma1_radius', 'periodic',
-        'demand_outside')}
+        'demand_outside', 'bound_gap', 'bound_shooting', 'bound_optimiser_whole')}
     return MonteCarloRecord(mc.duration, mc.seed, bound_statuses=('Solve_Succeeded',) * n,
                             sim_seconds=1.0, bound_seconds=1.0, **arrays)
 
