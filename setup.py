@@ -69,6 +69,12 @@ BOUND_REQUIRES = ['casadi>=3.6']
 # first version tested; its on-disk cache is keyed by a hash of the source file's
 # content, which the validity argument of that cache relies on.
 FAST_REQUIRES = ['numba>=0.68']
+# `tdectl tune`: CMA-ES with ask/tell from the `cmaes` package (numpy only, seeded,
+# box bounds), so each generation is evaluated as batches on the batch simulator.
+TUNE_REQUIRES = ['cmaes>=0.10']
+# `--workers` / `--scheduler` of `tdectl tune` and `tdectl study`: Dask's distributed
+# scheduler (a local cluster of processes, or an existing cluster).
+SCALE_REQUIRES = ['dask[distributed]>=2024.1']
 # The ament linter wheels declare no dependency on the tools they drive, so
 # flake8 (with the plugins ament_lint's flake8 configuration expects) and
 # pydocstyle are listed here explicitly.
@@ -124,9 +130,11 @@ setup(
         'plot': PLOT_REQUIRES,
         'bound': BOUND_REQUIRES,
         'fast': FAST_REQUIRES,
+        'tune': TUNE_REQUIRES,
+        'scale': SCALE_REQUIRES,
         'test': TEST_REQUIRES,
         'all': (ROS_REQUIRES + BAG_REQUIRES + PLOT_REQUIRES + BOUND_REQUIRES + FAST_REQUIRES
-                + TEST_REQUIRES),
+                + TUNE_REQUIRES + SCALE_REQUIRES + TEST_REQUIRES),
     },
     tests_require=['pytest'],
     zip_safe=False,

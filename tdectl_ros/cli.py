@@ -194,6 +194,52 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_tune(args) -> int:
+    """Search the law's gains robustly over perturbed plants (CMA-ES on the batch simulator)."""
+    require('tune', 'tdectl tune')
+    from .tuning.objective import Objective
+    from .tuning.tune import run_tune, TuneSettings
+    objective = Objective(settle=args.settle, rmse_weight=args.rmse_weight,
+                          chatter_weight=args.chatter_weight)
+    gains = tuple(g.strip() for g in args.gains.split(',') if g.strip()) if args.gains else ()
+    settings = TuneSettings(law=args.law, gains=gains, budget=args.budget, robust=args.robust,
+                            seed=args.seed, holdout_seed=args.holdout_seed,
+                            perturb=args.perturb, rho_max=args.rho_max,
+                            max_rate=args.max_rate, population=args.population,
+                            sigma=args.sigma, chunk_size=args.chunk_size,
+                            duration=args.duration, objective=objective)
+    return run_tune(args.config, overrides=_parse_overrides(args.set or []), settings=settings,
+                    output=args.output, compare=args.compare, workers=args.workers,
+                    scheduler=args.scheduler, quiet=args.quiet)
+
+
+def cmd_study(args) -> int:
+    """Monte-Carlo robustness of one configuration: distribution tables and a figure."""
+    from .tuning.study import run_study, StudySettings
+    settings = StudySettings(draws=args.draws, vary=args.vary, seed=args.seed,
+                             settle=args.settle, bound=args.bound, bound_grid=args.bound_grid,
+                             bound_jit=args.bound_jit, chunk_size=args.chunk_size,
+                             duration=args.duration)
+    return run_study(args.config, overrides=_parse_overrides(args.set or []), settings=settings,
+                     output=args.output, workers=args.workers, scheduler=args.scheduler,
+                     figure=not args.no_figure, quiet=args.quiet)
+
+
+def _add_backend_args(p: argparse.ArgumentParser) -> None:
+    from .tuning.chunks import DEFAULT_CHUNK_SIZE
+    where = p.add_mutually_exclusive_group()
+    where.add_argument('--workers', type=int, metavar='N',
+                       help='run the chunks on a local Dask cluster of N worker processes '
+                       '(one thread each), started and stopped by the command (needs '
+                       'pip install "tdectl_ros[scale]")')
+    where.add_argument('--scheduler', metavar='ADDRESS',
+                       help='run the chunks on an existing Dask cluster (tcp://host:8786); '
+                       'its workers need tdectl_ros installed')
+    p.add_argument('--chunk-size', type=int, default=DEFAULT_CHUNK_SIZE, metavar='B',
+                   help='closed loops per simulate_batch call (a chunk, the unit of work; '
+                   f'default {DEFAULT_CHUNK_SIZE}); results do not depend on it')
+
+
 def _add_config_args(p: argparse.ArgumentParser, positional: bool = False) -> None:
     if positional:
         p.add_argument('config_file', nargs='?', metavar='CONFIG',
@@ -305,6 +351,108 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-figure', action='store_true', help='skip bound.png')
     p.add_argument('--verbose', action='store_true', help="print IPOPT's iteration log")
     p.set_defaults(func=cmd_bound)
+
+    p = sub.add_parser(
+        'tune', help='robust gain tuning: CMA-ES over perturbed plants (batch simulator)',
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description='Search the gains of the law (default: Mbar, K1, K2, J for the TDE '
+        'backstepping laws; Mbar, kp, kd for tdc; kp, kd for pd) inside the admissible '
+        'region: every rule of the parameter table (the proof conditions p1 > 0.5, J > 0.5, '
+        '0 < mu < 1 among them), rate gains K L <= --max-rate, and Lemma 1 with a margin: '
+        'max spectral radius of I - M(q)^-1 Mbar <= --rho-max on the nominal plant over the '
+        'box the reference and q0 span. Candidates outside it are never simulated.',
+        epilog='objective (minimised), mean over the K perturbed plants:\n'
+        '  sum over joints of  W_E * RMSE(t >= SETTLE) + W_C * max(0, C / C_ideal - 1)\n'
+        'RMSE in rad; C = chattering index (total variation per second) of the applied '
+        'torque;\nC_ideal = that of the clipped inverse-dynamics torque along the reference '
+        'on that plant.\nThe output file is a normal parameter file (check-gains, simulate, '
+        '--params-file) whose\nheader says how it was found. Ctrl-C stops the search, writes '
+        'the best found and exits 130.')
+    p.add_argument('--config', required=True, help='parameter file, or a shipped config name')
+    p.add_argument('--set', action='append', metavar='NAME=VALUE',
+                   help='override a parameter of the input, e.g. --set control_period=0.001')
+    p.add_argument('--law', help='control law to tune (default: the file\'s)')
+    p.add_argument('--gains', metavar='LIST',
+                   help='comma-separated gains to tune (mbar, k1, k2, j, p1, p2, sigma, mu, '
+                   'beta, gamma, kp, kd); default: the law\'s set')
+    p.add_argument('--budget', type=int, default=2000,
+                   help='candidates to simulate (default 2000)')
+    p.add_argument('--robust', type=int, default=8, metavar='K',
+                   help='perturbed plants each candidate is scored on (default 8)')
+    p.add_argument('--perturb', default='plant,disturbance', metavar='SPEC',
+                   help='how the plants are perturbed, the syntax of `tdectl study --vary` '
+                   '(default plant,disturbance: masses and lengths +-20 %%, disturbance '
+                   'scale +-50 %%)')
+    p.add_argument('--seed', type=int, default=0,
+                   help='seed of the optimiser and of the tuning plants (default 0)')
+    p.add_argument('--holdout-seed', type=int, default=None,
+                   help='seed of the held-out plants the result is also scored on '
+                   '(default SEED + 1)')
+    p.add_argument('--output', default='tuned.yaml', help='tuned parameter file to write '
+                   '(default tuned.yaml)')
+    p.add_argument('--compare', action='append', default=[], metavar='FILE',
+                   help='also score this parameter file on the same plants, e.g. '
+                   'recommended (repeatable)')
+    p.add_argument('--settle', type=float, default=1.0,
+                   help='start of the RMSE window, s (default 1.0)')
+    p.add_argument('--rmse-weight', type=float, default=1000.0, metavar='W_E',
+                   help='weight of the RMSE, per rad (default 1000: the RMSE in mrad)')
+    p.add_argument('--chatter-weight', type=float, default=10.0, metavar='W_C',
+                   help='weight of the chattering excess over the ideal torque (default 10)')
+    p.add_argument('--rho-max', type=float, default=0.9,
+                   help='Lemma 1 margin: largest admitted spectral radius (default 0.9)')
+    p.add_argument('--max-rate', type=float, default=0.5,
+                   help='largest admitted K L for every rate gain (default 0.5; the table '
+                   'refuses >= 1)')
+    p.add_argument('--population', type=int, default=16,
+                   help='CMA-ES candidates per generation (default 16)')
+    p.add_argument('--sigma', type=float, default=0.15,
+                   help='CMA-ES initial step, as a fraction of each range (default 0.15)')
+    p.add_argument('--duration', type=float, default=None,
+                   help='simulated time per run, s (default simulation.duration)')
+    _add_backend_args(p)
+    p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.set_defaults(func=cmd_tune)
+
+    p = sub.add_parser(
+        'study', help='Monte-Carlo robustness of one configuration (batch simulator)',
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description='Run N seeded draws of the configuration with varied plant, disturbance, '
+        'reference and limits; print the median, p90 and worst of every metric per joint and '
+        'write draws.csv, summary.csv, summary.md and study.png.',
+        epilog='--vary SPEC: comma-separated NAME[=SCALE[:LEVELS]]; each named quantity is '
+        'multiplied\nby 1 + SCALE * U(-1, 1) per draw. Names (default SCALE):\n'
+        '  masses (0.2, per link)  lengths (0.2, per link)  disturbance (0.5, its scale)\n'
+        '  amplitude (0.2, the reference amplitudes)  frequency (0.2, the reference omega)\n'
+        '  limits (0.1, both limits; LEVELS evenly spaced factors, default 3, because a batch '
+        'shares its limits)\n'
+        '  plant = masses,lengths   reference = amplitude,frequency   all   none\n'
+        'A later item overrides an earlier one: --vary all,limits=0 keeps the limits.')
+    p.add_argument('--config', required=True, help='parameter file, or a shipped config name')
+    p.add_argument('--set', action='append', metavar='NAME=VALUE',
+                   help='override a parameter, e.g. --set control_period=0.001')
+    p.add_argument('--draws', type=int, required=True, metavar='N', help='number of draws')
+    p.add_argument('--vary', default='all', metavar='SPEC',
+                   help='what varies and by how much (below; default all)')
+    p.add_argument('--seed', type=int, default=0, help='seed of the draws (default 0)')
+    p.add_argument('--settle', type=float, default=1.0,
+                   help='start of the rmse_settled window, s (default 1.0)')
+    p.add_argument('--duration', type=float, default=None,
+                   help='simulated time per draw, s (default simulation.duration)')
+    p.add_argument('--bound', action='store_true',
+                   help="also solve each draw's physical-limit bound (one reused solver; "
+                   'needs pip install "tdectl_ros[bound]"; ~1 min per 10 s draw at 1 ms) and '
+                   'report the RMSE as a ratio to it')
+    p.add_argument('--bound-grid', type=float, default=0.01,
+                   help='torque grid of the bound, s (default 0.01)')
+    p.add_argument('--bound-jit', action='store_true',
+                   help='compile the bound derivatives (~80 s once, then 6-8x faster solves)')
+    p.add_argument('--output', default='study', metavar='DIR',
+                   help='folder for the tables and the figure (default study)')
+    p.add_argument('--no-figure', action='store_true', help='skip study.png')
+    _add_backend_args(p)
+    p.add_argument('--quiet', action='store_true', help='no progress output')
+    p.set_defaults(func=cmd_study)
 
     p = sub.add_parser('reproduce', help="the paper's Table II and figures, side by side")
     p.add_argument('--output', default='reproduction', help='output folder')

@@ -53,6 +53,8 @@ EXTRAS: Dict[str, Extra] = {
     'plot': Extra('plot', 'matplotlib', ('matplotlib',),
                   {'matplotlib': 'python3-matplotlib'}),
     'bound': Extra('bound', 'CasADi (with its bundled IPOPT)', ('casadi',), {}),
+    'tune': Extra('tune', 'the CMA-ES optimiser (cmaes)', ('cmaes',), {}),
+    'scale': Extra('scale', 'Dask (dask[distributed])', ('dask', 'distributed'), {}),
 }
 
 
