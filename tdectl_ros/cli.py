@@ -371,10 +371,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--config', required=True, help='parameter file, or a shipped config name')
     p.add_argument('--set', action='append', metavar='NAME=VALUE',
                    help='override a parameter of the input, e.g. --set control_period=0.001')
-    p.add_argument('--law', help='control law to tune (default: the file\'s)')
+    p.add_argument('--law', help="control law to tune (default: the file's)")
     p.add_argument('--gains', metavar='LIST',
                    help='comma-separated gains to tune (mbar, k1, k2, j, p1, p2, sigma, mu, '
-                   'beta, gamma, kp, kd); default: the law\'s set')
+                   "beta, gamma, kp, kd); default: the law's set")
     p.add_argument('--budget', type=int, default=2000,
                    help='candidates to simulate (default 2000)')
     p.add_argument('--robust', type=int, default=8, metavar='K',

@@ -88,8 +88,16 @@ def test_node_entry_points(entry, blocked, command):
     (['analyze', 'some_bag'], ('matplotlib',), 'pip install "tdectl_ros[plot]"'),
     (['analyze', 'some_bag', '--no-plots'], ('mcap',), 'pip install "tdectl_ros[bag]"'),
     (['reproduce', '--quick'], ('matplotlib',), 'pip install "tdectl_ros[plot]"'),
+    (['tune', '--config', 'recommended'], ('cmaes',), 'pip install "tdectl_ros[tune]"'),
+    (['tune', '--config', 'recommended', '--budget', '2', '--workers', '2'], ('distributed',),
+     'pip install "tdectl_ros[scale]"'),
+    (['study', '--config', 'recommended', '--draws', '2', '--workers', '2'], ('dask',),
+     'pip install "tdectl_ros[scale]"'),
+    (['study', '--config', 'recommended', '--draws', '2', '--bound'], ('casadi',),
+     'pip install "tdectl_ros[bound]"'),
 ], ids=['demo-ros', 'demo-plot', 'demo-all', 'analyze-bag', 'analyze-plot',
-        'analyze-no-plots-bag', 'reproduce-plot'])
+        'analyze-no-plots-bag', 'reproduce-plot', 'tune', 'tune-workers', 'study-workers',
+        'study-bound'])
 def test_tdectl_subcommands(argv, blocked, command):
     assert_one_line(run(blocked, 'tdectl', *argv), f'tdectl {argv[0]}', command)
 

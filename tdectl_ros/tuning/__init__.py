@@ -1,5 +1,5 @@
 """
-Robust gain tuning and Monte-Carlo studies on the batch simulator (``tdectl tune``, ``tdectl study``).
+Robust gain tuning and Monte-Carlo studies on the batch simulator (tune, study).
 
 * :mod:`.variations`: seeded perturbations of a configuration (the ``--vary`` /
   ``--perturb`` spec);

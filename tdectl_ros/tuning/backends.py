@@ -76,8 +76,8 @@ class Runner(ABC):
 def _take(results: List[Optional[ChunkResult]], position: int, result: ChunkResult,
           on_result: Optional[OnResult]) -> None:
     if results[position] is not None:
-        raise RuntimeError(f'chunk {position}: a second result arrived; each chunk\'s result '
-                           'must be used once')
+        raise RuntimeError(f'chunk {position}: a second result arrived; the result of each '
+                           'chunk must be used once')
     results[position] = result
     if on_result is not None:
         on_result(result)
@@ -127,4 +127,3 @@ def open_runner(*, workers: Optional[int] = None, scheduler: Optional[str] = Non
     require('scale', 'running on Dask (--workers, --scheduler)')
     from ._dask import DaskRunner
     return DaskRunner(workers=workers, scheduler=scheduler, backend=backend)
-

@@ -44,10 +44,13 @@ class Objective:
     reference_floor: float = 1.0
 
     def __post_init__(self):
-        for name in ('settle', 'rmse_weight', 'chatter_weight', 'reference_floor'):
+        for name in ('settle', 'rmse_weight', 'chatter_weight'):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ValueError(f'objective: expected {name} >= 0, got {value!r}')
+        if not (np.isfinite(self.reference_floor) and self.reference_floor > 0.0):
+            raise ValueError(f'objective: expected reference_floor > 0, got '
+                             f'{self.reference_floor!r}')
 
     def per_plant(self, rmse_settled: np.ndarray, chattering: np.ndarray,
                   reference_chattering: np.ndarray) -> np.ndarray:

@@ -252,7 +252,8 @@ class SearchSpace:
         try:
             cfg = base.with_params(over)
         except ConfigError as err:
-            return Candidate(u, over, None, f'parameter table: {err}', math.nan)
+            reason = str(err).removeprefix('update: ')     # Config.with_params' source
+            return Candidate(u, over, None, f'parameter table: {reason}', math.nan)
         reason, rho = region.check(cfg)
         return Candidate(u, over, None if reason else cfg, reason, rho)
 
