@@ -28,8 +28,8 @@ factors and metrics), ``summary.csv`` and ``summary.md`` (the table) and
 ``study.png`` (one box plot per metric, joints side by side).
 """
 
-from dataclasses import dataclass
 import csv
+from dataclasses import dataclass
 import math
 from pathlib import Path
 import sys
@@ -243,7 +243,7 @@ def write_study(result: StudyResult, output: Path, *, figure: bool = True) -> Di
     output.mkdir(parents=True, exist_ok=True)
     files: Dict[str, Path] = {}
     joints = result.base.joints
-    names = [k for k in _columns(result)] + sorted(
+    names = list(_columns(result)) + sorted(
         k for k in result.metrics if k.startswith('bound_rmse_'))
     head = ['draw'] + [f'{name}_{i + 1}' if len(result.draws[0].factors[name]) > 1 else name
                        for name in NAMES for i in range(len(result.draws[0].factors[name]))]

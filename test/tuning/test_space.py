@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from tdectl_ros.core import ConfigError
-from tdectl_ros.core.stability import spectral_radius
 from tdectl_ros.core.build import build_model
+from tdectl_ros.core.stability import spectral_radius
 from tdectl_ros.tuning.space import (Dimension, reference_workspace, Region, round_gain,
                                      search_space, SearchSpace, uses_mbar)
 

@@ -83,7 +83,7 @@ def test_bound_ratios_reuse_one_solver(tmp_path):
                              bound=True)
     res = study(base, settings, runner=InProcessRunner())
     assert res.bound_converged == (True, True)
-    assert set(k for k in res.metrics if k.startswith('bound_')) == {
+    assert {k for k in res.metrics if k.startswith('bound_')} == {
         'bound_rmse_whole', 'bound_ratio_whole'}        # 0.3 s reaches no later window
     np.testing.assert_allclose(res.metrics['bound_ratio_whole'],
                                res.metrics['rmse_whole'] / res.metrics['bound_rmse_whole'])
