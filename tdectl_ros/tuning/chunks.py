@@ -31,9 +31,10 @@ from ..core.simulate import simulate_batch
 __all__ = ['Chunk', 'ChunkResult', 'METRICS', 'WINDOWS', 'evaluate_chunk', 'plan_chunks',
            'gather_metrics', 'DEFAULT_CHUNK_SIZE']
 
-#: Members per chunk unless told otherwise (docs/benchmarks.md, "Tuning": cost per member
-#: is flat from 4 to 128 members; 32 keeps a chunk's arrays near 100 MB at 10 s, 1 ms).
-DEFAULT_CHUNK_SIZE = 32
+#: Members per chunk unless told otherwise (docs/tuning.md, "Cost against the chunk size":
+#: 4 to 16 members cost least per member, 128 about 1.3x more; 16 members of 10 s at 1 ms
+#: hold ~45 MB of time series, and a 16 x 8 generation makes 8 chunks to share out).
+DEFAULT_CHUNK_SIZE = 16
 
 #: The per-joint metrics of every member (definitions in :mod:`tdectl_ros.core.metrics`).
 METRICS = ('rmse', 'rmse_settled', 'max_abs_error', 'saturation_time', 'chattering')

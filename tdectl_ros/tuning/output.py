@@ -44,13 +44,15 @@ def _joint_means(e: Optional['Evaluation']) -> str:
             + ' / '.join(f'{v:.2f}' for v in ratio))
 
 
-def header_lines(result: 'TuneResult', source: str) -> List[str]:
+def header_lines(result: 'TuneResult', source: str,
+                 overrides: Optional[Mapping[str, Any]] = None) -> List[str]:
     """Return the comment lines that say how the file was found."""
     import cmaes
     s = result.settings
     tuned = result.get('tuned')
+    sets = ''.join(f' --set {k}={v}' for k, v in (overrides or {}).items())
     lines = [
-        f'Tuned by `tdectl tune` from {source} (law {result.base.law}, control period '
+        f'Tuned by `tdectl tune` from {source}{sets} (law {result.base.law}, control period '
         f'{result.base.control_period:g} s, {result.duration:g} s runs).',
         f'Objective: {s.objective.text()}.',
         f'Plants: {s.robust} perturbed plants ({_plants_text(result)}); '
@@ -146,7 +148,7 @@ def write_tuned(path: Path, result: 'TuneResult', *, source: Path,
     keys = [spec.name for spec in param_table() if spec.name in wanted]
     body = yaml.dump(params_document(cfg.to_params(keys), keys), Dumper=_dumper(),
                      sort_keys=False, width=99)
-    head = ''.join(f'# {line}\n' for text in header_lines(result, str(source))
+    head = ''.join(f'# {line}\n' for text in header_lines(result, str(source), overrides)
                    for line in _wrap(text))
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(head + body)

@@ -317,7 +317,7 @@ def run_study(config: str, *, overrides: Optional[Mapping[str, Any]] = None,
     Run ``tdectl study`` on the parameter file ``config``; print the table and write the files.
 
     Returns 0 (the figure is skipped with a one-line note when matplotlib is
-    missing).
+    missing), or 130 when interrupted (nothing is written).
     """
     from ..core import load_config
     from ..extras import MissingExtraError, require
@@ -345,11 +345,15 @@ def run_study(config: str, *, overrides: Optional[Mapping[str, Any]] = None,
             print(f'\rstudy: {label} {done}/{total}', end='' if done < total else '\n',
                   file=err, flush=True)
         return show
-    with open_runner(workers=workers, scheduler=scheduler) as runner:
-        if not quiet:
-            print(runner.describe(), file=err, flush=True)
-        result = study(base, settings, runner=runner, on_chunk=line('chunks'),
-                       bound_progress=line('bounds'))
+    try:
+        with open_runner(workers=workers, scheduler=scheduler) as runner:
+            if not quiet:
+                print(runner.describe(), file=err, flush=True)
+            result = study(base, settings, runner=runner, on_chunk=line('chunks'),
+                           bound_progress=line('bounds'))
+    except KeyboardInterrupt:
+        print('\ntdectl study: interrupted; nothing written', file=err)
+        return 130
     print(format_summary(result), file=out)
     print(f'\n{len(result.draws)} draws in {result.seconds:.1f} s ({result.chunks} chunks, '
           f'{result.chunk_cpu_seconds:.1f} s CPU in them; {result.runner})', file=out)

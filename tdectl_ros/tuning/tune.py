@@ -37,8 +37,9 @@ file runs with its own gains, options and nominal plant, perturbed by the
 same factors.
 
 Ctrl-C (or a ``KeyboardInterrupt`` raised by the progress hook) stops the
-search: the best candidate found so far is scored and written as usual, and
-:func:`run_tune` returns exit code 130 (after writing).
+search: the best candidate found so far is scored (in this process) and
+written as usual, and :func:`run_tune` returns exit code 130 (after writing).
+A second Ctrl-C during that scoring writes the file without the scores.
 """
 
 from dataclasses import dataclass, field, replace
@@ -50,7 +51,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, TextI
 
 import numpy as np
 
-from .backends import open_runner, Runner
+from .backends import InProcessRunner, open_runner, Runner
 from .chunks import DEFAULT_CHUNK_SIZE, gather_metrics, ideal_chattering, plan_chunks
 from .objective import Objective
 from .space import Candidate, reference_workspace, Region, search_space, SearchSpace, uses_mbar
@@ -354,8 +355,11 @@ def tune(base: Config, settings: TuneSettings, *, runner: Runner,
                         search_seconds=time.perf_counter() - start, duration=T)
     if best is None or best.config is None:
         return result
+    # After a Ctrl-C the final scoring runs here: a terminal's SIGINT also reaches the
+    # processes of an embedded Dask cluster, which may be gone (the numbers are the same).
+    final = InProcessRunner() if interrupted else runner
     try:
-        result = _final_scores(result, runner, base, compare or {}, plants, T)
+        result = _final_scores(result, final, base, compare or {}, plants, T)
     except KeyboardInterrupt:
         result = replace(result, interrupted=True,
                          stop_reason=result.stop_reason + '; final scoring interrupted')
@@ -431,10 +435,14 @@ def run_tune(config: str, *, overrides: Optional[Mapping[str, Any]] = None,
     base = load_config(path, overrides)
     others = {str(c): load_config(resolve(c)) for c in compare}
     hook = progress if progress is not None else (None if quiet else _progress_line(err))
-    with open_runner(workers=workers, scheduler=scheduler) as runner:
-        if not quiet:
-            print(runner.describe(), file=err, flush=True)
-        result = tune(base, settings, runner=runner, compare=others, progress=hook)
+    try:
+        with open_runner(workers=workers, scheduler=scheduler) as runner:
+            if not quiet:
+                print(runner.describe(), file=err, flush=True)
+            result = tune(base, settings, runner=runner, compare=others, progress=hook)
+    except KeyboardInterrupt:          # while the cluster started or stopped
+        print('\ntdectl tune: interrupted before a result; nothing written', file=err)
+        return INTERRUPTED_EXIT
     if hook is not None and progress is None:
         print(file=err)
     print(summary_text(result, str(path)), file=out)
