@@ -254,8 +254,8 @@ class SearchSpace:
         except ConfigError as err:
             reason = str(err).removeprefix('update: ')     # Config.with_params' source
             return Candidate(u, over, None, f'parameter table: {reason}', math.nan)
-        reason, rho = region.check(cfg)
-        return Candidate(u, over, None if reason else cfg, reason, rho)
+        outside, rho = region.check(cfg)
+        return Candidate(u, over, None if outside else cfg, outside, rho)
 
 
 def _gain_value(cfg: Config, d: Dimension) -> float:

@@ -52,7 +52,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, TextI
 import numpy as np
 
 from .backends import InProcessRunner, open_runner, Runner
-from .chunks import DEFAULT_CHUNK_SIZE, gather_metrics, ideal_chattering, plan_chunks
+from .chunks import Chunk, DEFAULT_CHUNK_SIZE, gather_metrics, ideal_chattering, plan_chunks
 from .objective import Objective
 from .space import Candidate, reference_workspace, Region, search_space, SearchSpace, uses_mbar
 from .variations import apply_factors, Draw, draw_variations, parse_vary, VarySpec
@@ -246,7 +246,9 @@ def score_configs(runner: Runner, configs: Mapping[str, Config], plants: PlantSe
                   ) -> Dict[str, Evaluation]:
     """Score each configuration on ``plants`` (its own nominal plant, the plants' factors)."""
     out: Dict[str, Evaluation] = {}
-    chunks, where, spans = [], [], []
+    chunks: List[Chunk] = []
+    where: List[List[int]] = []
+    spans: List[Tuple[str, int, int, int]] = []
     for label, cfg in configs.items():
         members = plants.overrides_for(cfg)
         c, w = plan_chunks(cfg, members, chunk_size=chunk_size, duration=duration,

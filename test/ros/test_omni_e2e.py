@@ -209,8 +209,12 @@ def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx):
 
         loop.freeze(False)
         k_resume, steps = loop.sim.k, loop.ctrl.loop.state.counters.steps
+        t_resume = time.perf_counter()
         assert loop.spin_until(lambda: loop.ctrl.loop.state.counters.steps >= steps + 2000, 90.0)
-        assert loop.ctrl.loop.state.counters.timeouts == 1
+        ts = np.array([t for t, _ in loop.states if t > t_resume])
+        assert loop.ctrl.loop.state.counters.timeouts == 1, (
+            'longest wait between two states after the freeze (this one process runs '
+            f'the simulator and the controller): {np.diff(ts).max() * 1e3:.1f} ms')
         assert loop.ctrl.diagnostics_status().message == 'running'
         assert np.linalg.norm(loop.forces[-1][1]) > 0.0
         k, q, u, applied = loop.trace()

@@ -75,7 +75,9 @@ class Probe:
         self.states = []      # (steady ns, stamp ns, effort, position, velocity)
         self.commands = []    # (steady ns, data)
         self.rows = []        # (steady ns, ~/state matrix)
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        # deep enough that a probe lagging behind the 1 kHz streams for seconds (this
+        # process is the test runner, on a shared machine) loses nothing
+        qos = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(JointState, '/joint_states', self._on_state, qos)
         self.node.create_subscription(
             Float64MultiArray, '/effort_controller/commands',
@@ -167,6 +169,7 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
         sim = _start('sim_node')
         assert probe.spin_until(lambda: _running(probe), 60.0), _output(sim) + _output(ctrl)
         ctrl.send_signal(signal.SIGSTOP)
+        stopped = time.monotonic_ns()
         probe.spin_for(0.5)
         ctrl.send_signal(signal.SIGCONT)
         resumed = time.monotonic_ns()
@@ -179,6 +182,16 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
     # simulator's states (in order) the longest run of zero torque is the pause, and
     # the command before it was held for at most the timeout plus one period.
     efforts = [s[2] for s in probe.states]
+    stamps = np.array([s[1] for s in probe.states])
+    # the probe saw every state the simulator published (else the runs below are
+    # not the robot's): consecutive stamps one period apart
+    steps = np.diff(stamps)
+    assert np.all(steps == steps[0]), ('the probe missed states', np.unique(steps)[:10])
+    seen = np.array([s[0] for s in probe.states])
+    in_pause = stamps[(seen > stopped) & (seen < resumed)]
+    pause = (f'{len(in_pause)} states received during the {(resumed - stopped) * 1e-6:.0f} ms '
+             f'stop, sim time {(in_pause[-1] - in_pause[0]) * 1e-6 if len(in_pause) else 0:.0f} '
+             'ms')
     zero = np.array([np.all(e == 0.0) for e in efforts])
     first = int(np.argmax(~zero))                       # the loop closes
     runs, i = [], first
@@ -195,7 +208,7 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
     length, z = max(runs)
     # a 0.5 s pause is hundreds of periods, even for a simulator slowed down by a busy
     # machine (seen: 280 ticks in the 0.5 s with other jobs on the two cores)
-    assert length > 100, runs[-5:]
+    assert length > 100, (runs[-5:], pause, _output(sim)[-600:])
     held = 0
     while np.array_equal(efforts[z - 1 - held], efforts[z - 1]):
         held += 1
@@ -279,6 +292,7 @@ def namespaces():
 PROBE_SCRIPT = textwrap.dedent("""
     import json, sys, time
     import rclpy
+    from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
     rclpy.init()
@@ -296,9 +310,11 @@ PROBE_SCRIPT = textwrap.dedent("""
             if not ready and sum(1 for _, u in out[-300:] if any(u)) >= 300:
                 ready = True
                 print('flowing', flush=True)     # the loop is closed through the guard
-    except KeyboardInterrupt:
-        pass
-    json.dump(out, open(sys.argv[1], 'w'))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass        # SIGINT: in Python code, or in spin_once (rclpy's own handler)
+    finally:
+        with open(sys.argv[1], 'w') as f:
+            json.dump(out, f)
 """)
 
 
