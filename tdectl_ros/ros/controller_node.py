@@ -450,13 +450,18 @@ class ControllerNode(LifecycleNode):
         # The executor's own path (a SAFE tick once the input is stale) goes first;
         # this thread only acts when that path itself has stopped.
         timeout = loop.settings.timeout_ns + max(5 * period, loop.settings.timeout_ns // 2)
-        while not self._watchdog_stop.wait(period * 1e-9):
+        # Polled at a twentieth of that (3.75 ms for the 50 ms default), not every
+        # period: a thread waking at 1 kHz competes for the GIL and the two cores
+        # with the executor it watches.  The safe command goes out within
+        # timeout + poll of the last publish.
+        poll = max(period, timeout // 20)
+        while not self._watchdog_stop.wait(poll * 1e-9):
             state = loop.state
             if not state.active or state.last_u is None:
                 continue        # nothing was commanded yet: nothing to take back
             if time.monotonic_ns() - self._last_publish_ns <= timeout:
                 continue
-            got = self._lock.acquire(timeout=period * 1e-9)
+            got = self._lock.acquire(timeout=poll * 1e-9)
             try:
                 self._seq += 1
                 msg = adapter.zero_message(seq=self._seq, stamp_ns=0)

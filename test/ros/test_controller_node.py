@@ -437,3 +437,53 @@ def test_reset_service_is_bumpless_on_a_law_with_memory(ctx, spin_until):
         assert np.abs(before).max() > 10.0 * own    # a cold restart would jump by far more
     finally:
         h.close()
+
+
+def test_watchdog_thread_publishes_the_safe_command_when_the_executor_stops(ctx, spin_until):
+    # The executor thread stops (a callback that never returns, a stopped spin):
+    # nothing in it can publish, so the watchdog thread must.  The probe listens
+    # from a second context with its own executor; the controller's is not spun
+    # after the loop is closed.
+    import time
+    from rclpy.context import Context
+
+    h = Harness(ctx, PD, spin_until)
+    ctx2 = Context()
+    rclpy.init(context=ctx2)
+    probe = rclpy.create_node('probe', context=ctx2)
+    got = []
+    probe.create_subscription(
+        Float64MultiArray, '/effort_controller/commands',
+        lambda m: got.append((time.monotonic_ns(), list(m.data))),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    ex2 = SingleThreadedExecutor(context=ctx2)
+    ex2.add_node(probe)
+    try:
+        assert h.spin_until(lambda: h.ctrl.command_pub.get_subscription_count() >= 2)
+        for _ in range(2000):
+            if any(any(u) for _, u in got):
+                break
+            h.publish(NAMES, [0.1, 0.2])
+            h.executor.spin_once(timeout_sec=0.002)
+            ex2.spin_once(timeout_sec=0.0)
+        assert any(any(u) for _, u in got), 'the loop never closed'
+        # from here on, only ex2 spins
+        stopped = h.ctrl._last_publish_ns
+        n = len(got)
+        assert spin_until(ex2, lambda: any(not any(u) for _, u in got[n:]),
+                          max_iterations=400, timeout_sec=0.005)
+        first_zero = next(t for t, u in got[n:] if not any(u))
+        settings = h.ctrl.loop.settings
+        timeout = settings.timeout_ns + max(5 * settings.period_ns, settings.timeout_ns // 2)
+        poll = max(settings.period_ns, timeout // 20)
+        latency = first_zero - stopped
+        # not before the executor's own (stale -> safe) path would have acted, and
+        # within timeout + one poll (+ 50 ms for a loaded machine's scheduling)
+        assert timeout <= latency <= timeout + poll + 50_000_000, (latency, timeout, poll)
+        assert all(any(u) for _, u in got[n:] if _ < first_zero)   # held until then
+        assert h.ctrl.counters['watchdog'] >= 1
+    finally:
+        ex2.shutdown()
+        probe.destroy_node()
+        rclpy.try_shutdown(context=ctx2)
+        h.close()
