@@ -31,6 +31,7 @@ from .evidence import (chatter_split, ChatterSplit, config_facts, ConfigFacts, l
                        Lemma1Evidence, rho_along, theta_spans, torque_demand, TorqueDemand)
 from .paper import Case
 from ..core import compute_metrics, Config, get_law, load_params_file, Metrics, simulate_batch
+from ..core.backend import resolve_backend
 from ..core.modes import AuxSystem, Compensation, DisturbanceType, Gravity, Mode
 from ..resources import config_path
 
@@ -412,6 +413,8 @@ class RunInfo:
     python: str = field(default_factory=platform.python_version)
     numpy: str = np.__version__
     system: str = field(default_factory=lambda: f'{platform.system()} {platform.release()}')
+    # the core backend of the batches (``core.backend.resolve_backend('auto', batch=True)``)
+    backend: str = field(default_factory=lambda: resolve_backend('auto', batch=True))
 
 
 @dataclass(frozen=True)
