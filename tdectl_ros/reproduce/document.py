@@ -276,4 +276,4 @@ def render_doc(study: Study, *, figures_rel: str = 'reproduction', paper: Paper 
         cpu_time=fmt(sum(t.cpu for t in timings), '.0f'),
         machine=info.machine, cpu_count=str(info.cpu_count), python=info.python,
         numpy=info.numpy, system=info.system, load=fmt(info.load, '.1f'),
-        backend=info.backend, numpy_switch='TDECTL_NUMBA=0')
+        backend=info.backend)
