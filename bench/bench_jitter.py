@@ -53,7 +53,10 @@ def run(cfg: Config, steps: int, jitter_ns: np.ndarray, lost: np.ndarray):
     u = np.array(u_hist)
     chat = np.abs(np.diff(u, axis=0)).sum(axis=0) / (len(u) * cfg.control_period)
     e = np.array([x for x in err if x is not None]).reshape(-1, 2)
-    return chat, np.mean(sat, axis=0), np.sqrt(np.mean(e ** 2, axis=0))
+    rmse = np.sqrt(np.mean(e ** 2, axis=0)) if len(e) else np.full(2, np.nan)
+    c = loop.state.counters.as_dict()
+    counts = ', '.join(f'{k} {v}' for k, v in c.items() if v and k != 'saturated_steps')
+    return chat, np.mean(sat, axis=0), rmse, counts
 
 
 def main(argv=None) -> int:
@@ -82,12 +85,15 @@ def main(argv=None) -> int:
     ref = rows[0]
     print(f'recommended.yaml, L = 1 ms, T = {args.duration:g} s, seed {args.seed}')
     print('| case | chattering j1, j2 [N m/s] | x no jitter | saturated steps j1, j2 | '
-          'RMSE after 1 s j1, j2 [rad] |')
-    print('|---|---|---|---|---|')
-    for label, chat, sat, rmse in rows:
+          'RMSE after 1 s j1, j2 [rad] | loop counters |')
+    print('|---|---|---|---|---|---|')
+    for label, chat, sat, rmse, counts in rows:
         ratio = chat / ref[1]
         print(f'| {label} | {chat[0]:.0f}, {chat[1]:.0f} | {ratio[0]:.2f}, {ratio[1]:.2f} | '
-              f'{100 * sat[0]:.1f} %, {100 * sat[1]:.1f} % | {rmse[0]:.4f}, {rmse[1]:.4f} |')
+              f'{100 * sat[0]:.1f} %, {100 * sat[1]:.1f} % | {rmse[0]:.4f}, {rmse[1]:.4f} | '
+              f'{counts} |')
+    print('(chattering and saturation over the steps the law made; RMSE over its steps '
+          'after 1 s, nan when it made none)')
     return 0
 
 
