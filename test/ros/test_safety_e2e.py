@@ -42,6 +42,11 @@ from tdectl_ros.wire import STATE_SIGNALS  # noqa: E402
 RECOMMENDED = str(config_path('recommended.yaml'))
 PERIOD = 1e-3
 COMMAND_TIMEOUT = 0.02           # sim.command_timeout default
+# The most simulator steps that can apply one command: the ticks that run within the
+# timeout of its arrival (steady clock) are those of the timeout / period + 1 grid points
+# in that window, plus one tick due before the arrival but run after it (a late tick:
+# rcl timers keep their grid, so a late tick is followed by an on-time one).
+MAX_HELD_STEPS = int(round(COMMAND_TIMEOUT / PERIOD)) + 2
 
 
 def _start(module, *ros_args, prefix=(), env=None):
@@ -148,11 +153,12 @@ def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx):
     while start > 0 and np.array_equal(efforts[start - 1], last):
         start -= 1
     held_steps = end - start + 1
-    # In the simulator's own time: the last command is applied for at most the
-    # timeout plus one period (the tick that finds it too old applies zero).
+    # In the simulator's own steps: the last command is applied by the ticks that run
+    # within the timeout of its arrival (MAX_HELD_STEPS); the first tick after that
+    # finds it too old and applies zero.
     print(f'SIGKILL: the last command was applied for {held_steps} sim steps '
           f'(sim.command_timeout {COMMAND_TIMEOUT * 1e3:g} ms at L = {PERIOD * 1e3:g} ms)')
-    assert held_steps <= int(round(COMMAND_TIMEOUT / PERIOD)) + 1, held_steps
+    assert held_steps <= MAX_HELD_STEPS, held_steps
 
 
 def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_the_gap(ctx):
@@ -180,7 +186,7 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
         probe.close()
     # While the controller was stopped the robot did not hold its last command: in the
     # simulator's states (in order) the longest run of zero torque is the pause, and
-    # the command before it was held for at most the timeout plus one period.
+    # the command before it was held for at most MAX_HELD_STEPS simulator steps.
     efforts = [s[2] for s in probe.states]
     stamps = np.array([s[1] for s in probe.states])
     # the probe saw every state the simulator published (else the runs below are
@@ -212,7 +218,7 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
     held = 0
     while np.array_equal(efforts[z - 1 - held], efforts[z - 1]):
         held += 1
-    assert held <= int(round(COMMAND_TIMEOUT / PERIOD)) + 1, held
+    assert held <= MAX_HELD_STEPS, held
     # After the pause the law never differences across a gap: every step either
     # follows the previous one within loop.max_gap_periods (the controller worked
     # through the samples queued while it was stopped; the simulator drops answers to
