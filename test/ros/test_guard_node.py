@@ -96,10 +96,13 @@ def test_safe_command_within_the_timeout_when_commands_stop(effort_guard):
         h.pub.publish(efforts([2.0, -3.0], seq))
         h.ex.spin_once(timeout_sec=0.001)
     assert h.spin_until(lambda: any(list(m.data) == [0.0, 0.0] for _, m in h.got), 2.0)
-    last_fwd = max(t for t, m in h.got if list(m.data) == [2.0, -3.0])
+    # From the guard's receipt of the last command (its own steady-clock time) to the
+    # peer's receipt of the zero: the timeout plus at most a few check periods (1 ms)
+    # and callback latency.  (Not from the peer's receipt of the last forwarded
+    # command: in one executor that callback can run late, after the guard's.)
+    last_in = h.guard._last_ns
     first_zero = min(t for t, m in h.got if list(m.data) == [0.0, 0.0])
-    # the 20 ms timeout plus at most a few check periods (1 ms) and callback latency
-    latency = (first_zero - last_fwd) * 1e-9
+    latency = (first_zero - last_in) * 1e-9
     assert 0.02 <= latency <= 0.02 + 0.03, latency
     assert h.guard.stale and h.guard.counters['timeouts'] == 1
     # a restarted controller counts from 1 again: accepted after the timeout
