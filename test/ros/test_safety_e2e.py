@@ -122,24 +122,7 @@ def _running(probe, n=300):
     return len(probe.states) > n and all(np.any(s[2] != 0.0) for s in probe.states[-n:])
 
 
-@pytest.fixture
-def udp_only(monkeypatch):
-    """
-    Fast DDS over UDP only, for this process's probe and the nodes it starts.
-
-    With the default shared-memory transport, a reader in a stopped or killed process
-    on the same host can hold the writer's buffers; the simulator's state writes then
-    wait (up to Fast DDS's 100 ms ``max_blocking_time`` each).  Seen in full runs of
-    this suite, whose earlier tests leave killed processes' segments in /dev/shm:
-    0-6 simulator ticks during a 0.5 s SIGSTOP of the controller instead of ~500.
-    These tests are about the robot side's command watchdog, not that transport;
-    README ("Safety") says what it means for a deployment.  Requested before ``ctx``
-    so the probe's participant is created with it.
-    """
-    monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
-
-
-def test_sigkill_of_the_controller_zeroes_the_simulated_robot(udp_only, ctx):
+def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx):
     probe = Probe(ctx)
     ctrl = _start('controller_node', '-p', 'safety.joint_state_timeout:=0.2')
     sim = None
@@ -178,8 +161,7 @@ def test_sigkill_of_the_controller_zeroes_the_simulated_robot(udp_only, ctx):
     assert held_steps <= MAX_HELD_STEPS, held_steps
 
 
-def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_the_gap(
-        udp_only, ctx):
+def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_the_gap(ctx):
     probe = Probe(ctx)
     # At zero torque during the stop the simulated arm falls freely (no brakes, no
     # friction to speak of) and its light second link can whip past the default
