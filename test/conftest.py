@@ -12,8 +12,9 @@ default shared-memory transport, a reader in a stopped or killed process on the
 same host can hold a writer's buffers, and the writes then wait (up to Fast
 DDS's 100 ms ``max_blocking_time`` each). Full runs of this suite, whose tests
 kill processes and leave their segments in /dev/shm, showed it: 0-6 simulator
-ticks during a 0.5 s SIGSTOP of the controller instead of ~500. The tests are about the nodes, not that transport;
-README ("Safety") says what it means for a deployment.
+ticks during a 0.5 s SIGSTOP of the controller instead of ~500. The tests are
+about the nodes, not that transport; README ("Safety") says what it means for a
+deployment.
 """
 
 import itertools
