@@ -212,7 +212,7 @@ def cmd_tune(args) -> int:
     from .tuning.objective import Objective
     from .tuning.tune import run_tune, TuneSettings
     objective = Objective(settle=args.settle, rmse_weight=args.rmse_weight,
-                          chatter_weight=args.chatter_weight)
+                          chatter_weight=args.chatter_weight, aggregate=args.aggregate)
     gains = tuple(g.strip() for g in args.gains.split(',') if g.strip()) if args.gains else ()
     settings = TuneSettings(law=args.law, gains=gains, budget=args.budget, robust=args.robust,
                             seed=args.seed, holdout_seed=args.holdout_seed,
@@ -411,6 +411,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='weight of the RMSE, per rad (default 1000: the RMSE in mrad)')
     p.add_argument('--chatter-weight', type=float, default=10.0, metavar='W_C',
                    help='weight of the chattering excess over the ideal torque (default 10)')
+    p.add_argument('--aggregate', choices=('mean', 'worst'), default='mean',
+                   help='score of a candidate: the mean of the terms of its plants (default) or '
+                   'the worst one (trades the median for the tail)')
     p.add_argument('--rho-max', type=float, default=0.9,
                    help='Lemma 1 margin: largest admitted spectral radius (default 0.9)')
     p.add_argument('--max-rate', type=float, default=0.5,

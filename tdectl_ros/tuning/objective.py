@@ -5,6 +5,10 @@ For a candidate scored on ``K`` perturbed plants ``k`` (joints ``i``)::
 
     score = (1 / K) sum_k sum_i [ w_e RMSE_ki + w_c max(0, C_ki / C*_ki - 1) ]
 
+(``aggregate='mean'``, the default), or the largest of the ``K`` plant terms
+(``aggregate='worst'``, ``--aggregate worst``): a candidate is then only as
+good as its worst plant, which trades the median for the tail.
+
 * ``RMSE_ki``: the RMSE of joint ``i`` over the settling window
   ``t >= settle`` (``rmse_settled`` of :mod:`tdectl_ros.core.metrics`), rad;
 * ``C_ki``: the chattering index of the applied torque (total variation per
@@ -28,10 +32,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ['Objective', 'DIVERGED']
+__all__ = ['Objective', 'DIVERGED', 'AGGREGATES']
 
 #: Score of a plant on which the closed loop diverged.
 DIVERGED = 1.0e6
+#: How the plant terms of a candidate are combined into its score.
+AGGREGATES = ('mean', 'worst')
 
 
 @dataclass(frozen=True)
@@ -42,8 +48,12 @@ class Objective:
     rmse_weight: float = 1000.0
     chatter_weight: float = 10.0
     reference_floor: float = 1.0
+    aggregate: str = 'mean'
 
     def __post_init__(self):
+        if self.aggregate not in AGGREGATES:
+            raise ValueError(f'objective: expected aggregate one of {", ".join(AGGREGATES)}, '
+                             f'got {self.aggregate!r}')
         for name in ('settle', 'rmse_weight', 'chatter_weight'):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
@@ -70,12 +80,18 @@ class Objective:
 
     def score(self, rmse_settled: np.ndarray, chattering: np.ndarray,
               reference_chattering: np.ndarray) -> np.ndarray:
-        """Return the score, the mean of :meth:`per_plant` over the plants (axis -1)."""
-        return self.per_plant(rmse_settled, chattering, reference_chattering).mean(axis=-1)
+        """Return the score: :meth:`combine` of :meth:`per_plant` (over axis -1)."""
+        return self.combine(self.per_plant(rmse_settled, chattering, reference_chattering))
+
+    def combine(self, per_plant: np.ndarray) -> np.ndarray:
+        """Return the mean or the largest (``aggregate``) of the plant terms, axis -1."""
+        per = np.asarray(per_plant, dtype=float)
+        return per.mean(axis=-1) if self.aggregate == 'mean' else per.max(axis=-1)
 
     def text(self) -> str:
         """Return the objective in one line."""
-        return (f'mean over the plants of sum_joints [{self.rmse_weight:g}/rad * RMSE(t >= '
+        how = 'mean' if self.aggregate == 'mean' else 'worst'
+        return (f'{how} over the plants of sum_joints [{self.rmse_weight:g}/rad * RMSE(t >= '
                 f'{self.settle:g} s) + {self.chatter_weight:g} * max(0, C / C_ideal - 1)], '
                 'C = chattering index of the applied torque, C_ideal = that of the clipped '
                 'inverse-dynamics torque along the reference')

@@ -261,8 +261,8 @@ def score_configs(runner: Runner, configs: Mapping[str, Config], plants: PlantSe
     for label, a, b, count in spans:
         m = gather_metrics(results[a:b], where[a:b], count)
         per = objective.per_plant(m['rmse_settled'], m['chattering'], m['chattering_ideal'])
-        out[label] = Evaluation(float(per.mean()), per, m['rmse_settled'], m['chattering'],
-                                m['chattering_ideal'])
+        out[label] = Evaluation(float(objective.combine(per)), per, m['rmse_settled'],
+                                m['chattering'], m['chattering_ideal'])
     return out
 
 

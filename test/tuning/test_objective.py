@@ -23,6 +23,13 @@ def test_hand_case():
     # other weights: 2000 / rad and no chattering penalty -> (24 + 48) / 2 = 36
     assert Objective(rmse_weight=2000.0, chatter_weight=0.0).score(rmse, chat, ideal) == \
         pytest.approx(36.0)
+    # --aggregate worst: the larger plant term, 34.0; with the other weights, 48
+    worst = Objective(aggregate='worst')
+    assert worst.score(rmse, chat, ideal) == pytest.approx(34.0)
+    assert Objective(rmse_weight=2000.0, chatter_weight=0.0, aggregate='worst').score(
+        rmse, chat, ideal) == pytest.approx(48.0)
+    assert worst.text().startswith('worst over the plants')
+    assert Objective().text().startswith('mean over the plants')
 
 
 def test_candidates_broadcast_against_the_plants_ideal_torque():
@@ -44,7 +51,7 @@ def test_diverged_plant_and_floor_of_the_ideal_torque():
 
 
 @pytest.mark.parametrize('kwargs', [{'settle': -1.0}, {'rmse_weight': math.nan},
-                                    {'reference_floor': 0.0}])
+                                    {'reference_floor': 0.0}, {'aggregate': 'median'}])
 def test_bad_weights_are_refused(kwargs):
     with pytest.raises(ValueError, match='objective: expected'):
         Objective(**kwargs)
