@@ -6,6 +6,7 @@ started otherwise, one is derived from the process id so parallel runs of
 other checkouts do not see each other's topics.
 """
 
+import gc
 import os
 
 import pytest
@@ -16,16 +17,28 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
 
 @pytest.fixture
 def ctx():
-    """Yield an initialised private Context; shut it down afterwards."""
+    """
+    Yield an initialised private Context; shut it down afterwards.
+
+    The garbage of earlier tests is collected first and what survives is frozen
+    (``gc.freeze``) for the test: by this point of a full run the test process
+    holds ~250 000 objects, and a full collection inside a test (measured: up to
+    221 ms, nodes and contexts of earlier tests being finalised) stalls every
+    node the test runs in this process, longer than the 20-200 ms timeouts the
+    tests check.  A node's own process carries no such heap.
+    """
     rclpy = pytest.importorskip('rclpy')
     from rclpy.context import Context
 
+    gc.collect()
+    gc.freeze()
     context = Context()
     rclpy.init(context=context)
     try:
         yield context
     finally:
         rclpy.try_shutdown(context=context)
+        gc.unfreeze()
 
 
 @pytest.fixture

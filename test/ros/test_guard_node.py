@@ -100,11 +100,22 @@ def test_safe_command_within_the_timeout_when_commands_stop(effort_guard):
     # peer's receipt of the zero: the timeout plus at most a few check periods (1 ms)
     # and callback latency.  (Not from the peer's receipt of the last forwarded
     # command: in one executor that callback can run late, after the guard's.)
+    # A stall of this process longer than the timeout while it was still feeding
+    # commands makes the guard send zero in between, correctly; the zero that
+    # matters is the first one after the last command forwarded (the guard's
+    # output arrives in the order it was published).
+
+    def zero_after_last():
+        data = [list(m.data) for _, m in h.got]
+        last = max(i for i, d in enumerate(data) if d == [2.0, -3.0])
+        return next((h.got[i][0] for i in range(last + 1, len(data))
+                     if data[i] == [0.0, 0.0]), None)
+
+    assert h.spin_until(lambda: zero_after_last() is not None, 2.0)
     last_in = h.guard._last_ns
-    first_zero = min(t for t, m in h.got if list(m.data) == [0.0, 0.0])
-    latency = (first_zero - last_in) * 1e-9
+    latency = (zero_after_last() - last_in) * 1e-9
     assert 0.02 <= latency <= 0.02 + 0.03, latency
-    assert h.guard.stale and h.guard.counters['timeouts'] == 1
+    assert h.guard.stale and h.guard.counters['timeouts'] >= 1
     # a restarted controller counts from 1 again: accepted after the timeout
     h.pub.publish(efforts([1.0, 1.0], 1))
     assert h.spin_until(lambda: list(h.got[-1][1].data) == [1.0, 1.0])
