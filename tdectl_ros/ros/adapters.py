@@ -362,6 +362,14 @@ class OutputAdapter(ABC):
         return self.message(np.zeros(len(self.joints)), answer_ns=answer_ns, seq=seq,
                             stamp_ns=stamp_ns)[0]
 
+    def _wire_efforts(self, u: Any) -> 'array.array[float]':
+        """Return the wire efforts of ``u`` (``jmap``'s effort gain) for a message field."""
+        wire_u = self.jmap._arrays[2] * np.asarray(u, dtype=np.float64)
+        if wire_u.shape != (len(self.joints),) or not np.all(np.isfinite(wire_u)):
+            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got '
+                                  f'{np.asarray(u).tolist()}')
+        return array.array('d', wire_u.tobytes())
+
 
 class Float64ArrayAdapter(OutputAdapter):
     """
@@ -382,7 +390,6 @@ class Float64ArrayAdapter(OutputAdapter):
         self._msg = Float64MultiArray()
         self._dim = MultiArrayDimension(label='', size=n, stride=n)
         self._msg.layout.dim = [self._dim]
-        self._gain = self.jmap._arrays[2]
 
     def msg_type(self) -> Any:
         """Return ``Float64MultiArray``."""
@@ -392,12 +399,8 @@ class Float64ArrayAdapter(OutputAdapter):
     def message(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
                 q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
         """Fill the reused message with the wire efforts of ``u``."""
-        wire_u = self._gain * np.asarray(u, dtype=np.float64)
-        if wire_u.shape != (len(self.joints),) or not np.all(np.isfinite(wire_u)):
-            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got '
-                                  f'{np.asarray(u).tolist()}')
         self._dim.label = wire.command_label(answer_ns, seq)
-        self._msg.data = array.array('d', wire_u.tobytes())
+        self._msg.data = self._wire_efforts(u)
         return self._msg, None
 
 
@@ -412,7 +415,6 @@ class JointStateEffortAdapter(OutputAdapter):
 
         self._msg = JointState()
         self._msg.name = list(self.joints)
-        self._gain = self.jmap._arrays[2]
 
     def msg_type(self) -> Any:
         """Return ``JointState``."""
@@ -422,13 +424,10 @@ class JointStateEffortAdapter(OutputAdapter):
     def message(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
                 q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
         """Fill the reused message; ``header.stamp`` is the answered stamp (or now)."""
-        wire_u = self._gain * np.asarray(u, dtype=np.float64)
-        if wire_u.shape != (len(self.joints),) or not np.all(np.isfinite(wire_u)):
-            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got '
-                                  f'{np.asarray(u).tolist()}')
+        efforts = self._wire_efforts(u)
         sec, nanosec = divmod(int(answer_ns or stamp_ns), 1_000_000_000)
         self._msg.header.stamp.sec, self._msg.header.stamp.nanosec = sec, nanosec
-        self._msg.effort = array.array('d', wire_u.tobytes())
+        self._msg.effort = efforts
         return self._msg, None
 
 

@@ -70,7 +70,8 @@ from tdectl_ros.core.config import Config, CONTROLLER
 from tdectl_ros.core.modes import Trigger as LoopTrigger
 from tdectl_ros.loop import Action, ActionKind, ControlLoop, Sample, SampleVerdict
 from tdectl_ros.ros.adapters import (base_angles_from_joint_state, CartesianForceAdapter,
-                                     make_output_adapter, OutputAdapter)
+                                     JointStateEffortAdapter, make_output_adapter,
+                                     OutputAdapter)
 from tdectl_ros.ros.convert import ConversionError, from_joint_state_msg, JointMap
 from tdectl_ros.ros.params import declare_node_parameters, read_config, updates_from
 from tdectl_ros.ros.qos import profile
@@ -197,8 +198,11 @@ class ControllerNode(LifecycleNode):
         self._entities.append(self.command_pub)
         self.command_js_pub = None
         if cfg.io.command_joint_state_topic:
+            # the same efforts with joint names, through its own adapter (own message)
+            self._command_js = JointStateEffortAdapter(cfg.joints, jmap)
             self.command_js_pub = self.create_publisher(
-                JointState, cfg.io.command_joint_state_topic, profile('command'))
+                self._command_js.msg_type(), cfg.io.command_joint_state_topic,
+                profile('command'))
             self._entities.append(self.command_js_pub)
         self.state_pub = self.create_publisher(Float64MultiArray, '~/state', profile('state'))
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.DIAGNOSTICS_TOPIC,
@@ -383,9 +387,8 @@ class ControllerNode(LifecycleNode):
             self.get_logger().warning(f'safe effort: {action.reason}',
                                       throttle_duration_sec=_THROTTLE)
         if self.command_js_pub is not None:
-            from tdectl_ros.ros.convert import to_joint_state_effort
-            self.command_js_pub.publish(to_joint_state_effort(
-                loop.config.joints, u.tolist(), self.get_clock().now().to_msg(), jmap=self.jmap))
+            msg, _ = self._command_js.message(u, stamp_ns=self.get_clock().now().nanoseconds)
+            self.command_js_pub.publish(msg)
         if action.kind is ActionKind.STEP and action.result is not None:
             every = loop.config.io.state_decimation
             if every and loop.state.counters.steps % every == 0:

@@ -487,3 +487,25 @@ def test_watchdog_thread_publishes_the_safe_command_when_the_executor_stops(ctx,
         probe.destroy_node()
         rclpy.try_shutdown(context=ctx2)
         h.close()
+
+
+def test_command_joint_state_echo_carries_the_names_and_the_published_efforts(ctx, spin_until):
+    # io.command_joint_state_topic: every command again as a JointState with the joint
+    # names, the same wire efforts (here x2 by input.effort_scale), stamped now.
+    h = Harness(ctx, {**PD, 'io.command_joint_state_topic': '/test/command_echo',
+                      'input.effort_scale': [2.0, 2.0]}, spin_until)
+    echoes = []
+    h.driver.create_subscription(JointState, '/test/command_echo', echoes.append,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        assert h.spin_until(lambda: h.ctrl.command_js_pub.get_subscription_count() >= 1)
+        assert h.feed_until(NAMES, [0.1, 0.2], lambda: len(echoes) >= 3 and h.commands)
+        h.spin_until(lambda: len(echoes) >= len(h.commands))
+        # PD, zero reference: u = -kp q = [-1, -4] N m, on the wire x2
+        np.testing.assert_allclose(h.commands[-1], [-2.0, -8.0], rtol=1e-12)
+        last = echoes[-1]
+        assert list(last.name) == NAMES
+        np.testing.assert_allclose(list(last.effort), [-2.0, -8.0], rtol=1e-12)
+        assert last.header.stamp.sec > 0
+    finally:
+        h.close()
