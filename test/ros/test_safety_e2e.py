@@ -15,6 +15,7 @@ Times are compared on the steady clock (``time.monotonic_ns``), which every
 process and every network namespace of the machine shares.
 """
 
+import contextlib
 import json
 import os
 import shutil
@@ -122,22 +123,31 @@ def _running(probe, n=300):
     return len(probe.states) > n and all(np.any(s[2] != 0.0) for s in probe.states[-n:])
 
 
-def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx):
-    probe = Probe(ctx)
-    ctrl = _start('controller_node', '-p', 'safety.joint_state_timeout:=0.2')
+@contextlib.contextmanager
+def _closed_loop(probe, *ctrl_args):
+    """Start the controller, then ``sim_robot``; yield both once the loop is closed; kill both."""
+    ctrl = _start('controller_node', *ctrl_args)
     sim = None
     try:
         assert probe.spin_until(lambda: probe.node.count_publishers('/tde_controller/state'),
                                 60.0), _output(ctrl)
         sim = _start('sim_node')
         assert probe.spin_until(lambda: _running(probe), 60.0), _output(sim) + _output(ctrl)
-        ctrl.send_signal(signal.SIGKILL)
-        ctrl.wait(timeout=10)
-        n = len(probe.states)
-        # at least 0.3 s of the robot's states after the kill (a busy probe may lag)
-        assert probe.spin_until(lambda: len(probe.states) > n + 300, 10.0)
+        yield ctrl, sim
     finally:
         _kill(*[p for p in (ctrl, sim) if p is not None])
+
+
+def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx):
+    probe = Probe(ctx)
+    try:
+        with _closed_loop(probe, '-p', 'safety.joint_state_timeout:=0.2') as (ctrl, sim):
+            ctrl.send_signal(signal.SIGKILL)
+            ctrl.wait(timeout=10)
+            n = len(probe.states)
+            # at least 0.3 s of the robot's states after the kill (a busy probe may lag)
+            assert probe.spin_until(lambda: len(probe.states) > n + 300, 10.0)
+    finally:
         probe.close()
     # The states carry the torque applied over the period before them.  After the
     # controller died, the last non-zero torque applied is its last command, held
@@ -166,23 +176,18 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
     # At zero torque during the stop the simulated arm falls freely (no brakes, no
     # friction to speak of) and its light second link can whip past the default
     # plausibility limit; that rule has its own tests, this one is about the gap.
-    ctrl = _start('controller_node', '-p', 'safety.joint_state_timeout:=1.0',
-                  '-p', 'io.state_decimation:=1', '-p', 'safety.max_joint_speed:=[1000.0, 1000.0]')
-    sim = None
+    args = ('-p', 'safety.joint_state_timeout:=1.0', '-p', 'io.state_decimation:=1',
+            '-p', 'safety.max_joint_speed:=[1000.0, 1000.0]')
     try:
-        assert probe.spin_until(lambda: probe.node.count_publishers('/tde_controller/state'),
-                                60.0), _output(ctrl)
-        sim = _start('sim_node')
-        assert probe.spin_until(lambda: _running(probe), 60.0), _output(sim) + _output(ctrl)
-        ctrl.send_signal(signal.SIGSTOP)
-        stopped = time.monotonic_ns()
-        probe.spin_for(0.5)
-        ctrl.send_signal(signal.SIGCONT)
-        resumed = time.monotonic_ns()
-        assert probe.spin_until(lambda: any(t > resumed for t, _ in probe.rows), 10.0)
-        probe.spin_for(0.3)
+        with _closed_loop(probe, *args) as (ctrl, sim):
+            ctrl.send_signal(signal.SIGSTOP)
+            stopped = time.monotonic_ns()
+            probe.spin_for(0.5)
+            ctrl.send_signal(signal.SIGCONT)
+            resumed = time.monotonic_ns()
+            assert probe.spin_until(lambda: any(t > resumed for t, _ in probe.rows), 10.0)
+            probe.spin_for(0.3)
     finally:
-        _kill(*[p for p in (ctrl, sim) if p is not None])
         probe.close()
     # While the controller was stopped the robot did not hold its last command: in the
     # simulator's states (in order) the longest run of zero torque is the pause, and
