@@ -58,7 +58,7 @@ def replay_steps(ctrl, cfg, q, u, *, worker=None, paced=False):
     L = cfg.control_period
     anticipating = ctrl.name == 'anticipating'
     if anticipating:
-        ctrl.inline_planning = False
+        ctrl.planning.inline = False
     ctrl.reset(0.0, q[0])
     times = np.empty(len(q), dtype=np.int64)
     grid = ref.evaluate(np.arange(len(q)) * L)
@@ -74,11 +74,11 @@ def replay_steps(ctrl, cfg, q, u, *, worker=None, paced=False):
         times[k] = time.perf_counter_ns() - t0
         applied = u[k]
         if anticipating:
-            req = ctrl.take_plan_request()
+            req = ctrl.planning.take_request()
             if req is not None:
                 if worker is None:
                     p0 = time.perf_counter()
-                    ctrl.offer_plan(compute_plan(req))
+                    ctrl.planning.offer(compute_plan(req))
                     plans.append(time.perf_counter() - p0)
                 else:
                     worker.submit(req)
@@ -125,7 +125,7 @@ def main(argv=None):
         sys.setswitchinterval(interval)
         try:
             ctrl = build_controller(cfg)
-            with PlannerWorker(ctrl.offer_plan) as worker:
+            with PlannerWorker(ctrl.planning.offer) as worker:
                 t_w, _ = replay_steps(ctrl, cfg, q, u, worker=worker, paced=True)
             w = _percentiles(t_w)
             print(f'  anticipating, planner thread, switch {interval * 1e3:.1f} ms  '

@@ -30,7 +30,8 @@ from dataclasses import dataclass
 from typing import Optional, Tuple
 
 __all__ = [
-    'CLOCK_TOPIC', 'COMMAND_TOPIC', 'DIAGNOSTICS_TOPIC', 'JOINT_STATES_TOPIC', 'QoS',
+    'CLOCK_TOPIC', 'COMMAND_TOPIC', 'DIAGNOSTIC_SIGNALS', 'DIAGNOSTICS_TOPIC', 'KERNEL_SIGNALS',
+    'PLANNING_SIGNALS', 'STEP_SIGNALS', 'JOINT_STATES_TOPIC', 'QoS',
     'RECORDED_TOPICS', 'STATE_SIGNALS', 'STATE_TOPIC', 'CONTROLLER_NODE', 'command_label',
     'joint_label', 'parse_command_label', 'parse_labels', 'signal_label', 'QOS',
 ]
@@ -116,6 +117,20 @@ STATE_SIGNALS: Tuple[str, ...] = (
     'model_error',        # N m, forward-validation RMS error of the demand model
     'anticipation_mode',  # 0 reactive, 1 learning, 2 active, 3 fallback
 )
+
+#: Rows of ``~/state`` the controller fills from the step itself (time, measurement, the
+#: torques, the limits); every other row is a law diagnostic.
+STEP_SIGNALS: Tuple[str, ...] = ('stamp', 'q', 'tau_cmd', 'u', 'saturated', 'effort_min',
+                                 'effort_max')
+#: Rows a planning law fills around its tracker's step (NaN for the other laws).
+PLANNING_SIGNALS: Tuple[str, ...] = ('plan_offset', 'tau_plan', 'demand_hat', 'inertia_hat',
+                                     'model_error', 'anticipation_mode')
+#: The law diagnostics (``StepResult.diagnostics``), in ``STATE_SIGNALS`` order; a law that
+#: lacks a quantity reports NaN for it (never a zero that looks real).
+DIAGNOSTIC_SIGNALS: Tuple[str, ...] = tuple(s for s in STATE_SIGNALS if s not in STEP_SIGNALS)
+#: The diagnostics a scalar law kernel writes: one output row each, in this order.
+KERNEL_SIGNALS: Tuple[str, ...] = tuple(s for s in DIAGNOSTIC_SIGNALS
+                                        if s not in PLANNING_SIGNALS)
 
 _STAMP = 'stamp_ns='
 _SEQ = 'seq='

@@ -31,7 +31,7 @@ import numpy as np
 from ..core import load_config
 from ..core.build import build_controller, build_disturbance, build_model, build_reference
 from ..core.config import Config
-from ..core.controllers.anticipating import PlannerStats
+from ..core.controller import PlannerStats
 from ..core.planning.planner import MODE_ACTIVE
 from ..core.simulate import SimResult, simulate, simulate_batch
 from ..core.stability import check_lemma1

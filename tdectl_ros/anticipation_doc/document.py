@@ -4,7 +4,7 @@
 All the prose is in the template's blocks; every number is a ``${field}``
 filled here from the :class:`~.study.Study` (its records, settings and run
 information).  The method section is the law's module docstring
-(:mod:`tdectl_ros.core.controllers.anticipating`) converted to markdown by
+(:mod:`tdectl_ros.core.laws.anticipating`) converted to markdown by
 :func:`method_markdown`: one source for the method.  :func:`render_doc` is a
 pure function of the study, so a study whose numbers are all NaN renders a
 document whose only digits are the allowed ones
@@ -22,7 +22,7 @@ import numpy as np
 from .study import CaseRecord, LAW, MonteCarloRecord, Study, WINDOW_NAMES
 from ..bound.summary import WINDOWS
 from ..core.config import param_table
-from ..core.controllers import anticipating as _law_module
+from ..core.laws import anticipating as _law_module
 from ..core.laws import get_law
 from ..docgen import Filler, read_blocks
 from ..reproduce.tables import fmt, markdown_table

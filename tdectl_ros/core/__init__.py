@@ -6,26 +6,30 @@ controller and its baselines behind one interface, the fixed-step
 closed-loop simulator (single and batched), metrics, the Lemma 1 checker and
 the validated configuration.  Nothing here imports ROS.
 
-Controllers, plants and simulations run on a backend (``backend='auto'``,
-``'numba'``, ``'python'``, ``'numpy'``; see :mod:`tdectl_ros.core.backend`);
-:func:`warm_up` prepares the compiled one before a loop starts.
+Every law is one module of :mod:`tdectl_ros.core.laws` (its parameters, its
+scalar kernel, its rules), run by a :class:`KernelController` on a backend
+(``backend='auto'``, ``'numba'``, ``'python'``; see
+:mod:`tdectl_ros.core.backend`); :func:`warm_up` prepares the compiled one
+before a loop starts.  The numpy reference implementations the kernels are
+tested against are in :mod:`tdectl_ros.core.oracle`.
 """
 
 from .backend import BACKENDS, warm_up
 from .build import build_controller, build_disturbance, build_model, build_reference
 from .config import Config, load_config, load_params_file, node_params, param_table
-from .controllers.base import Controller, DIAGNOSTIC_SIGNALS, StepResult
+from .controller import Controller, KernelController, Planning, StepResult
 from .errors import ConfigError, CoreError, ShapeError
-from .laws import get_law, LAW_NAMES, law_params, LAWS, LawSpec
+from .laws import get_law, law_names, law_params, laws, LawSpec
 from .metrics import compute_metrics, format_table, Metrics
 from .model import RobotModel, TwoLinkArm
 from .saturation import TorqueLimits
 from .simulate import Plant, SimResult, simulate, simulate_batch
 from .stability import check_lemma1, Lemma1Report, workspace_grid
+from ..wire import DIAGNOSTIC_SIGNALS
 
 __all__ = [
     'BACKENDS', 'Config', 'ConfigError', 'Controller', 'CoreError', 'DIAGNOSTIC_SIGNALS',
-    'LAWS', 'LAW_NAMES', 'LawSpec', 'Lemma1Report',
+    'KernelController', 'LawSpec', 'Lemma1Report', 'Planning', 'law_names', 'laws',
     'Metrics', 'Plant', 'RobotModel', 'ShapeError', 'SimResult', 'StepResult', 'TorqueLimits',
     'TwoLinkArm', 'build_controller', 'build_disturbance', 'build_model', 'build_reference',
     'check_lemma1', 'compute_metrics', 'format_table', 'get_law', 'law_params', 'load_config',

@@ -1,76 +1,71 @@
 """
-Execution backends of the control core: which implementation runs a step.
+Execution backends of the control core: which executor runs the scalar kernels.
 
-* ``'numpy'``: the reference implementation (array code in
-  :mod:`tdectl_ros.core.controllers`, :mod:`tdectl_ros.core.model`), serving a
-  single robot ``(n,)`` and a batch ``(B, n)`` alike;
-* ``'python'``: the scalar kernels of :mod:`tdectl_ros.core.kernels` run by
-  CPython on lists (always available, single robot only);
-* ``'numba'``: the same kernels compiled by numba (``pip install
-  "tdectl_ros[fast]"``), single robot and batch;
-* ``'auto'`` (default): ``numba`` when it can be imported, else ``python``
-  for a single robot and ``numpy`` for a batch; ``numpy`` for a law, model or
-  reference without a kernel.
+* ``'python'``: the scalar kernels (:mod:`tdectl_ros.core.kernels` and each
+  law's step, :mod:`tdectl_ros.core.laws`) run by CPython on lists (always
+  available);
+* ``'numba'``: the same functions compiled by numba (``pip install
+  "tdectl_ros[fast]"``);
+* ``'auto'`` (default): ``numba`` when it can be imported, else ``python``.
 
 Setting the environment variable ``TDECTL_NUMBA=0`` makes ``auto`` ignore an
-installed numba (the pure-Python fallback then runs).
+installed numba.  The numpy classes of :mod:`tdectl_ros.core.oracle` are the
+reference the kernels are tested against; no product path runs them.
+(:class:`~tdectl_ros.core.simulate.Plant` keeps a numpy path of its own, for
+robot models without a kernel.)
 
-Compilation happens once per process and group of entry points
-(:data:`GROUPS`: a controller needs ``step``, a plant ``plant``, ...), in
-:func:`numba_kernels`, when the first numba-backed object that needs the
-group is built (or in :func:`warm_up`, which a node calls at configure time
-and which returns the seconds it took), never inside a control period:
-every entry point is compiled eagerly for its explicit signature, so a call
-with other types fails instead of compiling.
+Compiling.  :func:`compile_kernel` compiles one kernel function and every
+kernel function it calls (functions of modules that declare ``KERNEL_MODULE
+= True``), each with the globals of its own module frozen in, once per
+process.  The entry points (:data:`GROUPS`) have explicit signatures and
+take the law's step as a first-class function, so one compiled loop serves
+every law, a law's step is compiled once for its signature
+(:data:`LAW_SIGNATURE`), and a call with other types fails instead of
+compiling inside a control period.  :func:`numba_kernels` returns the entry
+points of some groups, :func:`numba_law` a law's compiled step; a node calls
+:func:`warm_up` (or :func:`prepare_in_background`) before its loop runs.
 
-The compiled code is cached on disk (numba's ``cache=True``).  That cache is
-valid by construction: numba (>= 0.68, the version the ``fast`` extra
-requires) keys every entry by the SHA-256 of the source file's content, the
-numba version, the function's bytecode, its signature and the CPU, and
-:mod:`tdectl_ros.core.kernels` holds every compiled function, every
-constant they read (it imports only :mod:`math`) and the compiler options
-(:data:`~tdectl_ros.core.kernels.JIT_OPTIONS`; numba's key does not include
-options, so they must not live anywhere else), so any change to the
-compiled code changes that file and invalidates the cache.
+The on-disk cache.  numba keys each cached function by the content of its own
+source file; a kernel also freezes in code and constants from other files
+(the shared helpers, the law layouts, the signal list of
+:mod:`tdectl_ros.wire`).  So the cache lives in a directory of its own
+(:func:`cache_dir`) named by a hash of every source file of
+``tdectl_ros/core`` and of ``wire.py`` and of the numba version: a change to any
+of them starts a new cache, and a stale compiled kernel is never loaded.
 """
 
 import functools
+import hashlib
 import os
+from pathlib import Path
+import sys
+import threading
 import time
 import types
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Iterable, Optional, Sequence, Tuple
 
 from . import kernels as _k
 from .errors import ConfigError
 
-__all__ = ['BACKENDS', 'GROUPS', 'numba_module', 'numba_kernels', 'python_kernels',
-           'resolve_backend', 'warm_up', 'INSTALL_HINT']
+__all__ = ['BACKENDS', 'GROUPS', 'INSTALL_HINT', 'cache_dir', 'compile_kernel', 'numba_law',
+           'numba_module', 'numba_kernels', 'python_kernels', 'resolve_backend', 'warm_up']
 
-BACKENDS = ('auto', 'numba', 'python', 'numpy')
+BACKENDS = ('auto', 'numba', 'python')
 
 #: The one line printed when numba is requested but missing.
 INSTALL_HINT = 'numba is not installed: pip install "tdectl_ros[fast]"'
 
-#: Kernels compiled lazily (typed from their callers) and cached.
-_HELPERS = (
-    'sin', 'cos', 'clip1', 'snap', 'all_finite', 'solve_small', 'ref_eval', 'dist_eval',
-    'friction', 'tl_gravity', 'tl_mass', 'tl_bias', 'tl_forward', 'om_angles', 'om_full_mass',
-    'om_mass', 'om_gravity', 'om_dm', 'om_bias', 'model_mass', 'model_bias', 'model_gravity',
-    'generic_forward', 'model_forward', 'nan_rows', 'tde_front', 'tde_advance', 'bs_step',
-    'tdc_step', 'pd_step', 'mb_step',
-)
-
 #: Entry points compiled together, for one kind of user: a controller (``step``),
 #: a batch controller, a plant, ``simulate``, ``simulate_batch``.
 GROUPS: Dict[str, Tuple[str, ...]] = {
-    'step': ('law_step', 'checked_step'),
+    'step': ('checked_step',),
     'batch_step': ('batch_step',),
     'plant': ('plant_step',),
     'simulate': ('closed_loop',),
     'batch': ('batch_loop',),
 }
-_DEPENDS: Dict[str, Tuple[str, ...]] = {
-    'batch_step': ('step',), 'simulate': ('step', 'plant'), 'batch': ('step', 'plant')}
+
+_LOCK = threading.RLock()
 
 
 def numba_module() -> Optional[types.ModuleType]:
@@ -93,57 +88,76 @@ def resolve_backend(requested: str, *, batch: bool = False, has_kernel: bool = T
     requested:
         One of :data:`BACKENDS`.
     batch:
-        True for a batch of closed loops (``python`` does not serve batches).
+        True for a batch of closed loops (kept for the callers; both backends
+        serve batches).
     has_kernel:
-        False when the law, model or reference has no scalar kernel
-        (only ``numpy`` can serve it).
+        False when the law, model or reference cannot run on the kernels.
 
     Raises
     ------
     ConfigError
-        For an unknown name, ``numba`` without numba, or a backend that
-        cannot serve the request.
+        For an unknown name, ``numba`` without numba, or no kernel.
 
     """
     if requested not in BACKENDS:
         raise ConfigError(f'backend: expected one of {BACKENDS}, got {requested!r}')
-    if requested == 'auto':
-        if not has_kernel:
-            return 'numpy'
-        if numba_module() is not None:
-            return 'numba'
-        return 'numpy' if batch else 'python'
-    if requested == 'numpy':
-        return 'numpy'
     if not has_kernel:
-        raise ConfigError(f'backend: {requested!r} needs a scalar kernel for this law, model '
-                          "and reference; use 'numpy' or 'auto'")
-    if requested == 'python' and batch:
-        raise ConfigError("backend: 'python' runs a single robot; use 'numba' or 'numpy' "
-                          'for a batch')
+        raise ConfigError('backend: this law, robot model and reference have no scalar kernel')
+    if requested == 'auto':
+        return 'numba' if numba_module() is not None else 'python'
     if requested == 'numba' and numba_module() is None:
         raise ConfigError(INSTALL_HINT)
     return requested
 
 
 def python_kernels() -> types.ModuleType:
-    """Return the kernels as plain Python functions (the ``python`` backend)."""
+    """Return the shared kernels as plain Python functions (the ``python`` backend)."""
     return _k
 
 
-def _jit(numba: types.ModuleType, ns: Dict[str, Any], name: str, signature: Any) -> Any:
-    """Wrap kernel ``name`` with numba in ``ns`` (callees resolve from ``ns``)."""
-    src = getattr(_k, name)
-    fn = types.FunctionType(src.__code__, ns, name, src.__defaults__, src.__closure__)
-    fn.__doc__ = src.__doc__
-    jit = numba.njit(**_k.JIT_OPTIONS) if signature is None \
-        else numba.njit(signature, **_k.JIT_OPTIONS)
-    ns[name] = jit(fn)
-    return ns[name]
+# --------------------------------------------------------------------------- the cache
+def _source_files() -> Iterable[Path]:
+    core = Path(__file__).resolve().parent
+    yield from sorted(core.rglob('*.py'))
+    yield core.parent / 'wire.py'
+
+
+@functools.lru_cache(maxsize=None)
+def source_hash() -> str:
+    """Return the hash of every source that compiled kernels freeze in (and numba's version)."""
+    numba = numba_module()
+    h = hashlib.sha256(str(getattr(numba, '__version__', '')).encode())
+    h.update(sys.version.encode())
+    for path in _source_files():
+        h.update(str(path.name).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """
+    Return the directory of the compiled kernels' on-disk cache.
+
+    ``$NUMBA_CACHE_DIR`` (numba's own setting) when set, else
+    ``$XDG_CACHE_HOME/tdectl_ros/numba`` (``~/.cache/tdectl_ros/numba``), then a
+    subdirectory named by :func:`source_hash`.
+    """
+    root = os.environ.get('NUMBA_CACHE_DIR') or os.path.join(
+        os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache'),
+        'tdectl_ros', 'numba')
+    return Path(root) / source_hash()
+
+
+# --------------------------------------------------------------------------- compiling
+def _is_kernel_function(value: Any) -> bool:
+    if not isinstance(value, types.FunctionType):
+        return False
+    module = sys.modules.get(value.__module__)
+    return bool(getattr(module, 'KERNEL_MODULE', False))
 
 
 def _signatures() -> Dict[str, Any]:
-    """Return the explicit signature of every entry point."""
+    """Return the explicit signature of every entry point and of a law's step."""
     from numba import boolean, float64, int64, types as nt, void
     f1 = float64[:]
     f2 = float64[:, :]
@@ -151,54 +165,85 @@ def _signatures() -> Dict[str, Any]:
     r1 = nt.Array(float64, 1, 'A', readonly=True)       # inputs a caller may pass read-only
     r2 = nt.Array(float64, 2, 'A', readonly=True)
     i = int64
+    law = i(f1, f1, f1, float64, r1, r1, i, r1, r1, r1, i, r1, i, i, f1, i, b1, i, f1)
+    fn = nt.FunctionType(law)
     return {
-        'law_step': i(i, f1, f1, f1, float64, r1, r1, i, r1, r1, r1, i, r1, i, i, f1, i, b1, i,
-                      f1),
-        'checked_step': i(i, f1, f1, f1, f1, float64, r1, r1, i, r1, i, i, f1, b1, f1),
-        'batch_step': i(i, f2, f2, f2, float64, r2, r2, i, r1, r1, r1, r2, i, i, i, f1, b1, f2),
+        'law': law,
+        'checked_step': i(fn, f1, f1, f1, f1, float64, r1, r1, i, r1, i, i, f1, b1, f1),
+        'batch_step': i(fn, f2, f2, f2, float64, r2, r2, i, r1, r1, r1, r2, i, i, i, f1, b1,
+                        f2),
         'plant_step': void(f1, f1, f1, float64, float64, i, r1, r1, r1, i, f1, f1, f1),
-        'closed_loop': i(i, f1, f1, f1, r1, r1, r1, f1, f1, f1, float64, i, i, i, i, i, i, f1,
-                         f1, f1, b1, f1, f1, f1, f1),
-        'batch_loop': i(i, f2, f2, f2, r1, r1, r1, f2, f1, f2, float64, i, i, i, i, i, i, i, f1,
-                        f1, f1, b1, f2, f2, f2, f2),
+        'closed_loop': i(fn, f1, f1, f1, r1, r1, r1, f1, f1, f1, float64, i, i, i, i, i, i,
+                         f1, f1, f1, b1, f1, f1, f1, f1),
+        'batch_loop': i(fn, f2, f2, f2, r1, r1, r1, f2, f1, f2, float64, i, i, i, i, i, i, i,
+                        f1, f1, f1, b1, f2, f2, f2, f2),
     }
 
 
-@functools.lru_cache(maxsize=None)
-def _namespace() -> Dict[str, Any]:
-    """Return the kernels' namespace with every helper wrapped by numba (typed lazily)."""
-    numba = numba_module()
-    if numba is None:
-        raise ConfigError(INSTALL_HINT)
-    ns = dict(vars(_k))
-    for name in _HELPERS:
-        _jit(numba, ns, name, None)
-    return ns
+_COMPILED: Dict[Any, Any] = {}
+
+
+def compile_kernel(fn: Any, signature: Any = None) -> Any:
+    """
+    Return ``fn`` compiled by numba, with every kernel function it calls compiled too.
+
+    Each compiled copy runs with a copy of its module's globals in which the
+    kernel functions it names are replaced by their compiled versions;
+    ``signature`` (explicit: compiled now) or ``None`` (typed from the first
+    call, for helpers).  Memoised per function and signature; the cache is
+    :func:`cache_dir`.
+    """
+    key = (fn, None if signature is None else str(signature))
+    with _LOCK:
+        done = _COMPILED.get(key)
+        if done is not None:
+            return done
+        numba = numba_module()
+        if numba is None:
+            raise ConfigError(INSTALL_HINT)
+        module = sys.modules[fn.__module__]
+        ns = dict(vars(module))
+        for name in fn.__code__.co_names:
+            value = ns.get(name)
+            if value is not fn and _is_kernel_function(value):
+                ns[name] = compile_kernel(value)
+        copy = types.FunctionType(fn.__code__, ns, fn.__name__, fn.__defaults__,
+                                  fn.__closure__)
+        copy.__doc__ = fn.__doc__
+        copy.__qualname__ = fn.__qualname__
+        options = dict(_k.JIT_OPTIONS)
+        saved = numba.config.CACHE_DIR
+        numba.config.CACHE_DIR = str(cache_dir())
+        try:
+            jit = numba.njit(**options) if signature is None else numba.njit(signature, **options)
+            compiled = jit(copy)
+        finally:
+            numba.config.CACHE_DIR = saved
+        if fn.__name__ in fn.__code__.co_names:      # a recursive kernel calls itself compiled
+            ns[fn.__name__] = compiled
+        _COMPILED[key] = compiled
+        return compiled
 
 
 @functools.lru_cache(maxsize=None)
-def _compiled(group: str) -> Tuple[float, Dict[str, Any]]:
-    """Compile (or load) the entry points of ``group``; return (seconds, dispatchers)."""
-    seconds = sum(_compiled(dep)[0] for dep in _DEPENDS.get(group, ()))
-    ns = _namespace()
-    numba = numba_module()
-    assert numba is not None              # _namespace() raised otherwise
+def _group(group: str) -> Tuple[float, Dict[str, Any]]:
     signatures = _signatures()
     t0 = time.perf_counter()
-    entries = {name: _jit(numba, ns, name, signatures[name]) for name in GROUPS[group]}
-    return seconds + time.perf_counter() - t0, entries
+    entries = {name: compile_kernel(getattr(_k, name), signatures[name])
+               for name in GROUPS[group]}
+    return time.perf_counter() - t0, entries
 
 
 def numba_kernels(*groups: str) -> types.SimpleNamespace:
     """
-    Compile (or load from numba's cache) the kernels of ``groups``, once per process.
+    Compile (or load from the cache) the entry points of ``groups``, once per process.
 
     ``groups`` are keys of :data:`GROUPS` (default: all).  Returns a namespace
-    with the compiled entry points of those groups (``checked_step``,
-    ``law_step``, ``batch_step``, ``plant_step``, ``closed_loop``,
-    ``batch_loop``), ``compile_seconds`` (the time their first compilation
-    or cache load took in this process) and ``helpers``: the lower-level
-    kernels (compiled for the types of their first call; for tests).
+    with the compiled entry points (``checked_step``, ``batch_step``,
+    ``plant_step``, ``closed_loop``, ``batch_loop``), ``compile_seconds`` (what
+    their first compilation or cache load took in this process) and
+    ``helpers``: :func:`helper` (a kernel function compiled for the types of
+    its first call; for tests).
 
     Raises
     ------
@@ -209,28 +254,34 @@ def numba_kernels(*groups: str) -> types.SimpleNamespace:
     entries: Dict[str, Any] = {}
     seconds = 0.0
     for group in groups or tuple(GROUPS):
-        spent, compiled = _compiled(group)
+        spent, compiled = _group(group)
         seconds += spent
         entries.update(compiled)
-    ns = _namespace()
-    helpers = types.SimpleNamespace(**{name: ns[name] for name in _HELPERS})
+    helpers = types.SimpleNamespace(**{
+        name: compile_kernel(value) for name, value in vars(_k).items()
+        if _is_kernel_function(value) and value.__module__ == _k.__name__
+        and name not in sum(GROUPS.values(), ())})
     return types.SimpleNamespace(**entries, helpers=helpers, compile_seconds=seconds)
 
 
-def warm_up(backend: str = 'auto', groups: Sequence[str] = ()) -> float:
+def numba_law(step: Callable[..., int]) -> Any:
+    """Return a law's step compiled for :data:`LAW_SIGNATURE` (once per process)."""
+    return compile_kernel(step, _signatures()['law'])
+
+
+def warm_up(backend: str = 'auto', groups: Sequence[str] = (),
+            laws: Sequence[Callable[..., int]] = ()) -> float:
     """
     Prepare ``backend`` before any control loop starts; return the seconds it took.
 
-    For numba this compiles the kernels of ``groups`` (default: all of
-    :data:`GROUPS`) or loads them from the cache, once per process;
-    ``auto`` without numba, ``python`` and ``numpy`` need nothing (0.0 is
-    returned).  Building a numba-backed controller or plant compiles what it
-    needs at construction; calling this at configure time makes the cost
-    explicit.  Afterwards no step compiles anything.
+    For numba this compiles the entry points of ``groups`` (default: all of
+    :data:`GROUPS`) and the steps ``laws`` or loads them from the cache, once
+    per process; ``python`` needs nothing (0.0 is returned).
     """
-    resolved = resolve_backend(backend)
-    if resolved != 'numba':
+    if resolve_backend(backend) != 'numba':
         return 0.0
     t0 = time.perf_counter()
     numba_kernels(*groups)
+    for step in laws:
+        numba_law(step)
     return time.perf_counter() - t0

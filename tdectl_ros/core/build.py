@@ -2,14 +2,13 @@
 
 from typing import Any, Dict, Optional, Sequence
 
-import numpy as np
-
 from .config import Config
-from .controllers.anticipating import AnticipatingParams
-from .controllers.base import Controller
+from .controller import Controller, KernelController
 from .errors import ConfigError
 from .laws import get_law
+from .laws.spec import stack_flat
 from .model import RobotModel, TwoLinkArm
+from .modes import DisturbanceType, PlantModel, ReferenceType
 from .reference import (ConstantReference, Disturbance, NoDisturbance,
                         paper_experiment_disturbance, paper_simulation_disturbance, Reference,
                         SinusoidReference, StepReference)
@@ -20,11 +19,11 @@ __all__ = ['build_model', 'build_reference', 'build_disturbance', 'build_control
 def build_model(cfg: Config) -> RobotModel:
     """Build the plant model named by ``plant.model``."""
     p = cfg.plant
-    if p.model == 'two_link':
+    if p.model is PlantModel.TWO_LINK:
         return TwoLinkArm(m1=p.masses[0], m2=p.masses[1], r1=p.lengths[0], r2=p.lengths[1],
                           g=p.g, gravity_mode=p.gravity, friction_mode=p.friction,
                           friction_coeff=p.friction_coeff, joint_names=tuple(cfg.joints))
-    if p.model == 'omni':
+    if p.model is PlantModel.OMNI:
         try:
             from .omni import omni_model_from_config
         except ImportError as err:  # pragma: no cover
@@ -39,9 +38,9 @@ def build_model(cfg: Config) -> RobotModel:
 def build_reference(cfg: Config) -> Reference:
     """Build the desired trajectory named by ``reference.type``."""
     r = cfg.reference
-    if r.type == 'sinusoid':
+    if r.type is ReferenceType.SINUSOID:
         return SinusoidReference(r.offset, r.sin_amplitude, r.cos_amplitude, r.omega)
-    if r.type == 'constant':
+    if r.type is ReferenceType.CONSTANT:
         return ConstantReference(r.offset)
     return StepReference(r.offset, r.step_height, r.step_time)
 
@@ -50,37 +49,14 @@ def build_disturbance(cfg: Config) -> Disturbance:
     """Build the plant disturbance named by ``disturbance.type``."""
     d = cfg.disturbance
     n = cfg.n_joints
-    if d.type == 'none':
+    if d.type is DisturbanceType.NONE:
         return NoDisturbance(n)
-    if d.type == 'paper_experiment':
+    if d.type is DisturbanceType.PAPER_EXPERIMENT:
         return paper_experiment_disturbance(n, scale=d.scale)
     if n != 2:
         raise ConfigError(f'disturbance.type: {d.type} is defined for 2 joints, got {n}')
-    return paper_simulation_disturbance(as_printed=d.type.endswith('as_printed'), scale=d.scale)
-
-
-def _stack_params(params: Sequence):
-    """Stack parameter dataclasses of one law into ``(B, n)`` / ``(B, 1)`` arrays."""
-    first = params[0]
-    if isinstance(first, AnticipatingParams):
-        planners = {p.planner for p in params}
-        if len(planners) != 1:
-            raise ConfigError('anticipation: a batch must share the planner settings')
-        return AnticipatingParams(_stack_params([p.tracker for p in params]), first.planner)
-    out = {}
-    for name, value in vars(first).items():
-        if isinstance(value, np.ndarray):
-            vals = [np.asarray(getattr(p, name), dtype=float) for p in params]
-            if value.ndim == 0:
-                out[name] = np.array(vals)[:, None]
-            else:
-                out[name] = np.stack(vals)
-        else:
-            others = {getattr(p, name) for p in params}
-            if len(others) != 1:
-                raise ConfigError(f'{name}: a batch must share this option, got {others}')
-            out[name] = value
-    return type(first)(**out)
+    return paper_simulation_disturbance(
+        as_printed=d.type is DisturbanceType.PAPER_SIMULATION_AS_PRINTED, scale=d.scale)
 
 
 def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
@@ -104,7 +80,7 @@ def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
     else:
         if any(c.law != cfg.law for c in batch):
             raise ConfigError('law: every member of a batch must use the same law')
-        params = _stack_params([spec.params(c) for c in batch])
+        params = (spec.stack or stack_flat)([spec.params(c) for c in batch])
         b = len(batch)
     kwargs: Dict[str, Any] = {}
     if spec.needs_model(cfg):
@@ -113,7 +89,8 @@ def build_controller(cfg: Config, *, reference: Optional[Reference] = None,
         # a law that looks ahead along the reference needs each member's own
         kwargs['member_references'] = [build_reference(c) for c in batch]
         ref = None
-    ctrl = spec.controller(params, ref, limits, cfg.control_period, batch=b, backend=backend,
-                           **kwargs)
-    ctrl.name = spec.name
-    return ctrl
+    if spec.controller is not None:
+        return spec.controller(spec, params, ref, limits, cfg.control_period, batch=b,
+                               backend=backend, **kwargs)
+    return KernelController(spec, params, ref, limits, cfg.control_period, batch=b,
+                            backend=backend, model=kwargs.get('model'))

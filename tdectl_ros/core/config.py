@@ -37,7 +37,7 @@ from typing import (Any, Callable, Dict, FrozenSet, List, Mapping, Optional, Tup
                     Union)
 
 from .errors import ConfigError
-from .laws import get_law, LAW_NAMES
+from .laws import DEFAULT_LAW, get_law, law_names
 from .modes import (AuxSystem, choices, Compensation, DisturbanceType, FakeDriver,
                     ForceMessage, Friction, Gravity, GuardMessage, Integration, Mode,
                     OmniParameterSet,
@@ -65,10 +65,11 @@ _ROS_OWNED_PREFIXES = ('qos_overrides.',)
 def _p(default: Any, description: str, unit: str = '', *, lo: Optional[float] = None,
        hi: Optional[float] = None, lo_open: bool = False, hi_open: bool = False,
        mode: Optional[Type[Mode]] = None, read_only: bool = False, per_joint: bool = False,
-       nodes: Tuple[str, ...] = _CORE) -> Any:
+       nodes: Tuple[str, ...] = _CORE,
+       choices_of: Optional[Callable[[], Tuple[str, ...]]] = None) -> Any:
     meta = {'description': description, 'unit': unit, 'min': lo, 'max': hi,
             'min_open': lo_open, 'max_open': hi_open, 'mode': mode, 'read_only': read_only,
-            'per_joint': per_joint, 'nodes': nodes}
+            'per_joint': per_joint, 'nodes': nodes, 'choices_of': choices_of}
     if isinstance(default, list):
         return field(default_factory=lambda: tuple(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -479,7 +480,9 @@ class Config:
                                  'order (mapped by name)', read_only=True, nodes=_CORE + (GUARD,))
     control_period: float = _p(0.001, 'control period L (also the TDE delay)', 's',
                                lo=1e-5, hi=0.1, read_only=True)
-    law: str = _p('proposed', 'control law (core/laws.py)', read_only=True)
+    law: str = _p(DEFAULT_LAW, "control law (core/laws: the package's laws and those "
+                  'installed through the tdectl_ros.laws entry points)', read_only=True,
+                  choices_of=law_names)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     gains: Gains = field(default_factory=Gains)
     options: Options = field(default_factory=Options)
@@ -564,6 +567,7 @@ class ParamSpec:
     read_only: bool
     per_joint: bool
     nodes: Tuple[str, ...]
+    choices_of: Optional[Callable[[], Tuple[str, ...]]] = None
 
     @property
     def section(self) -> str:
@@ -572,11 +576,11 @@ class ParamSpec:
 
     @property
     def choices(self) -> Tuple[str, ...]:
-        """Return the allowed strings (empty unless the parameter is a mode or ``law``)."""
+        """Return the allowed strings (a mode's, or those of the row's provider; else empty)."""
         if self.mode is not None:
             return choices(self.mode)
-        if self.name == 'law':
-            return LAW_NAMES
+        if self.choices_of is not None:
+            return self.choices_of()
         return ()
 
     @property
@@ -716,7 +720,7 @@ def _specs_of(cls: type, prefix: str) -> List[ParamSpec]:
         default = f.default_factory() if f.default_factory is not MISSING else f.default
         out.append(ParamSpec(prefix + f.name, default, m['description'], m['unit'], m['min'],
                              m['max'], m['min_open'], m['max_open'], m['mode'],
-                             m['read_only'], m['per_joint'], m['nodes']))
+                             m['read_only'], m['per_joint'], m['nodes'], m['choices_of']))
     return out
 
 
@@ -798,9 +802,11 @@ def one_value_per_joint(cfg: Config) -> Optional[str]:
 
 
 def law_is_registered(cfg: Config) -> Optional[str]:
-    """Check that ``law`` names an entry of the law registry."""
-    if cfg.law not in LAW_NAMES:
-        return f'law: expected one of {list(LAW_NAMES)}, got {cfg.law!r}'
+    """Check that ``law`` names a law of the registry (the message names a broken plugin)."""
+    try:
+        get_law(cfg.law)
+    except ConfigError as err:
+        return str(err)
     return None
 
 
@@ -834,19 +840,23 @@ def two_link_has_two_joints(cfg: Config) -> Optional[str]:
     return None
 
 
-def tdc_has_a_position_gain(cfg: Config) -> Optional[str]:
-    """Check: classic TDC needs ``kp > 0`` on at least one joint."""
-    if cfg.law == 'tdc' and not any(cfg.gains.kp):
-        return 'gains.kp: expected a value > 0 for at least one joint for law tdc'
+def options_the_law_reads(cfg: Config) -> Optional[str]:
+    """Check that ``options.integration: euler`` is set only for a law that reads it."""
+    if cfg.options.integration is Integration.EULER and cfg.law in law_names() and \
+            'integration' not in get_law(cfg.law).options:
+        return (f'options.integration: euler applies to the laws that read it (the TDE '
+                f'backstepping laws), not to {cfg.law}')
     return None
 
 
-def euler_only_for_backstepping(cfg: Config) -> Optional[str]:
-    """Check that ``options.integration: euler`` applies to the TDE backstepping family only."""
-    if cfg.options.integration is Integration.EULER and cfg.law in LAW_NAMES and \
-            not get_law(cfg.law).backstepping:
-        return (f'options.integration: euler applies to the TDE backstepping laws only, not '
-                f'to {cfg.law}')
+def law_rules(cfg: Config) -> Optional[str]:
+    """Check the rules the law declares itself (:attr:`LawSpec.rules`)."""
+    if cfg.law not in law_names():
+        return None
+    for rule in get_law(cfg.law).rules:
+        reason = rule(cfg)
+        if reason is not None:
+            return reason
     return None
 
 
@@ -909,49 +919,39 @@ def gains_act_within_a_period(cfg: Config) -> Optional[str]:
     A first-order error dynamics ``e_dot = -K e`` sampled at ``L`` becomes
     ``e_{k+1} = (1 - K L) e_k``: for ``K L >= 1`` the error changes sign every
     period and the torque goes bang-bang between the limits (``K L > 2``:
-    it diverges).  So every rate gain of the law in use must satisfy
-    ``K L < 1``: ``k1``, ``k2``, ``p1``, the observer ``j`` (TDE backstepping
-    family, model backstepping), ``kd`` of TDC, and ``kp L^2 < 1`` for TDC's
-    position gain (its ``1/s^2`` units).  PD gains are torques per error; they
-    are bounded through the inertia the TDE laws assume, ``Mbar``:
-    ``kd L / Mbar < 1`` and ``kp L^2 / Mbar < 1``.
+    it diverges).  So every rate gain the law declares
+    (:attr:`~tdectl_ros.core.laws.spec.LawSpec.rate_gains`) must satisfy
+    ``K L < 1`` (order 1, 1/s), ``K L^2 < 1`` (order 2, 1/s^2); a torque gain
+    that acts through the inertia the TDE laws assume is divided by ``Mbar``
+    first (``K L / Mbar < 1``, ``K L^2 / Mbar < 1``).
     """
+    if cfg.law not in law_names():
+        return None
     L = cfg.control_period
     g = cfg.gains
-    law = cfg.law
-    checks: List[Tuple[str, Tuple[float, ...], float, str]] = []
-    if law in LAW_NAMES and get_law(law).backstepping:
-        checks += [('k1', g.k1, L, '1/L'), ('k2', g.k2, L, '1/L'), ('p1', g.p1, L, '1/L'),
-                   ('j', g.j, L, '1/L')]
-    elif law == 'model_backstepping':
-        checks += [('k1', g.k1, L, '1/L'), ('k2', g.k2, L, '1/L'), ('p1', g.p1, L, '1/L')]
-    elif law == 'tdc':
-        checks += [('kd', g.kd, L, '1/L'), ('kp', g.kp, L * L, '1/L^2')]
-    elif law == 'pd':
-        checks += [('kd', tuple(k / m for k, m in zip(g.kd, g.mbar)), L, 'Mbar/L'),
-                   ('kp', tuple(k / m for k, m in zip(g.kp, g.mbar)), L * L, 'Mbar/L^2')]
-    for name, values, scale, bound in checks:
-        for i, v in enumerate(values):
+    for rate in get_law(cfg.law).rate_gains:
+        raw = getattr(g, rate.gain)
+        raw = tuple(raw) if isinstance(raw, tuple) else (float(raw),) * cfg.n_joints
+        scale = L ** rate.order
+        bound = ('Mbar/' if rate.per_mbar else '1/') + \
+            ('L' if rate.order == 1 else f'L^{rate.order}')
+        for i, value in enumerate(raw):
+            v = value / g.mbar[i] if rate.per_mbar else value
             if v * scale >= 1.0:
-                return (f'gains.{name}[{i}]: expected a value below {bound} = '
-                        f'{(g.mbar[i] if bound.startswith("Mbar") else 1.0) / scale:.6g} for '
-                        f'law {law} at L = {L:g} s, got {_gain_value(g, name, i):.6g}: with '
-                        'it the error would reverse sign every period and the torque go '
+                limit = (g.mbar[i] if rate.per_mbar else 1.0) / scale
+                return (f'gains.{rate.gain}[{i}]: expected a value below {bound} = {limit:.6g} '
+                        f'for law {cfg.law} at L = {L:g} s, got {float(value):.6g}: with it '
+                        'the error would reverse sign every period and the torque go '
                         'bang-bang between the limits')
     return None
-
-
-def _gain_value(g: Gains, name: str, i: int) -> float:
-    return float(getattr(g, name)[i])
 
 
 #: The cross-field rules, checked in this order; the first failure is reported.
 RULES: Tuple[Rule, ...] = (
     joints_named_once, one_value_per_joint, law_is_registered, limits_ordered,
-    omni_locked_angles_are_three, two_link_has_two_joints, tdc_has_a_position_gain,
-    euler_only_for_backstepping, input_signs_are_unit, output_axes_are_a_signed_permutation,
-    output_base_joints_distinct, fake_driver_needs_omni, guard_bounds_ordered,
-    gains_act_within_a_period,
+    omni_locked_angles_are_three, two_link_has_two_joints, law_rules, options_the_law_reads,
+    input_signs_are_unit, output_axes_are_a_signed_permutation, output_base_joints_distinct,
+    fake_driver_needs_omni, guard_bounds_ordered, gains_act_within_a_period,
 )
 
 

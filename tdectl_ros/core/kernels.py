@@ -1,31 +1,35 @@
 """
-Scalar per-step kernels of the laws, the plants, the references and the disturbances.
+Scalar per-step kernels every law shares: references, models, the plant, the loops.
 
 One source, two executors.  Every function here is plain Python over
 indexable containers of floats: explicit loops over joint indices, ``math``
 only, no numpy call, no allocation, no object.  CPython runs them as they are
 on lists (the ``python`` backend); numba compiles the very same functions for
-float64 arrays (the ``numba`` backend, :mod:`tdectl_ros.core.backend`).  The
-numpy classes in :mod:`tdectl_ros.core.controllers` and
-:mod:`tdectl_ros.core.model` stay the reference implementation; each kernel
-repeats their floating-point operations in the same order, so the two agree
-to rounding (``math.tanh`` and ``math.exp`` may differ from numpy's SIMD
-versions in the last bit; ``sin`` and ``cos`` agree exactly), which the
-property tests in ``test/core/test_kernels.py`` check to 1e-12.
+float64 arrays (the ``numba`` backend, :mod:`tdectl_ros.core.backend`).  Each
+law's own step lives in its module under :mod:`tdectl_ros.core.laws` and
+follows the calling convention of :mod:`tdectl_ros.core.laws.spec`; the
+entry points here (:func:`checked_step`, :func:`batch_step`,
+:func:`closed_loop`, :func:`batch_loop`) take that step as their first
+argument (a function: numba passes it as a first-class function, so one
+compiled loop serves every law).  The numpy classes of
+:mod:`tdectl_ros.core.oracle` and :mod:`tdectl_ros.core.model` are the
+reference these kernels are tested against (``test/core/test_kernels.py``,
+1e-12 per step).
 
-This file must import nothing but :mod:`math` and define every constant its
-kernels read: numba freezes global values into the compiled code, and the
-on-disk cache of the compiled kernels is keyed by a hash of this file's bytes
-(:mod:`tdectl_ros.core.backend`), which is then a complete key.
+A module whose functions may be compiled says so with ``KERNEL_MODULE =
+True``; the backend compiles a law's step and every kernel function it calls,
+with the module constants they read frozen in.  The on-disk cache of the
+compiled code lives in a directory keyed by a hash of every kernel module's
+source (:mod:`tdectl_ros.core.backend`), so a change to any of them, or to
+the signal list they read from :mod:`tdectl_ros.wire`, invalidates it.
 
 Flat layouts (``n`` joints, per-joint blocks joint-major):
 
-* law parameters ``P``: header of :data:`HDR` entries (``H_*``), then ``n``
-  blocks of :data:`PW` (``J_*``); the model of a model-based law in ``MP``;
-* law state ``S``: ``[t, t_2]`` then ``n`` blocks of :data:`SW` (``S_*``);
+* law parameters ``P`` and state ``S``: declared by each law
+  (:class:`~tdectl_ros.core.laws.spec.Layout`);
 * step output ``OUT``: :data:`NROWS` rows of ``n``: ``R_TAU``, ``R_U``, then
-  the diagnostics in the order of ``DIAGNOSTIC_SIGNALS`` (NaN where a law
-  lacks the signal); ``SAT`` the saturation flags;
+  :data:`KERNEL_SIGNALS` (NaN where a law lacks the signal); ``SAT`` the
+  saturation flags;
 * references ``R``, disturbances ``D``, models ``MP``, limits ``LIM``: see
   the ``REF_*``, ``DIST_*``, ``MODEL_*`` and ``LIM_*`` constants.
 
@@ -36,6 +40,11 @@ non-finite input: nothing was changed).
 """
 
 import math
+
+from .. import wire as _wire
+
+#: The backend may compile the functions of this module.
+KERNEL_MODULE = True
 
 #: Options of ``numba.njit`` for every kernel.  They live here, not in the backend,
 #: because numba's cache key does not include them: a change must change this file.
@@ -53,83 +62,25 @@ ERR_Q = 2
 ERR_QD = 3
 ERR_UMEAS = 4
 
-# -- law identifiers ----------------------------------------------------------------------
-LAW_BACKSTEPPING = 0      # proposed, tde_backstepping, aux_backstepping
-LAW_TDC = 1
-LAW_PD = 2
-LAW_MODEL_BACKSTEPPING = 3
-
-# -- law parameter header -----------------------------------------------------------------
-H_L = 0          # control period L, s
-H_VEL = 1        # 1: velocity_source measured
-H_UPREV = 2      # u_prev source: 0 applied, 1 commanded, 2 measured
-H_FILT = 3       # 1: acceleration/u_prev filter on
-H_GRAV = 4       # pd: 1 = add the model gravity
-H_MINV2 = 5      # |Mbar^-1|^2
-H_OBS = 6        # 1: observer on
-H_AUX = 7        # auxiliary system: 0 off, 1 no_norm_term, 2 full
-H_ADAPT = 8      # 1: adaptive bound on
-H_COMP = 9       # compensation: 0 none, 1 paper, 2 derived
-H_EXACT = 10     # 1: exact integration of z, lambda; 0: explicit Euler
-HDR = 12
-
-# -- law parameters per joint (block of PW) -----------------------------------------------
-J_LO = 0         # effort limits and the torque closest to zero inside them
-J_HI = 1
-J_SAFE = 2
-J_FILT = 3       # filter coefficient 1 - exp(-2 pi fc L)
-J_MBAR = 4
-J_K1 = 5
-J_K2 = 6
-J_P1 = 7
-J_P2 = 8
-J_J = 9
-J_SIGMA = 10
-J_INV_MBAR = 11
-J_EXP_J = 12
-J_EXP_P1 = 13
-J_GAIN_P1 = 14
-J_P2_MBAR = 15
-J_THETA_GAIN = 16
-J_THETA_LEAK = 17
-J_COMP_GAIN = 18
-J_KP = 19
-J_KD = 20
-J_GAMMA = 21     # model_backstepping
-J_BETA = 22
-J_EXP_A0 = 23    # exp(-p2 Mbar^-1 L): exp(-a L) while the deviation term is zero
-PW = 24
-
-# -- law state ----------------------------------------------------------------------------
-S_T = 0          # time of q_{k-1}
-S_T2 = 1         # time of q_{k-2}
-S_Q1 = 0         # per joint: q_{k-1}
-S_Q2 = 1         # q_{k-2}
-S_UPREV = 2      # torque applied during the previous period (TDE)
-S_ACCF = 3       # filtered acceleration
-S_UF = 4         # filtered u_prev
-S_Z = 5          # observer state
-S_LAM1 = 6       # auxiliary states (model_backstepping too)
-S_LAM2 = 7
-S_THETA = 8      # adaptive bound (model_backstepping: rho)
-SHDR = 2
-SW = 9
-
-# -- step output rows ---------------------------------------------------------------------
+# -- step output rows: R_TAU, R_U, then the signals a kernel can write --------------------
+#: The diagnostic signals a law kernel can write, one output row each, in this order
+#: (:data:`tdectl_ros.wire.KERNEL_SIGNALS`); the composed laws' signals come after them.
+KERNEL_SIGNALS = _wire.KERNEL_SIGNALS
 R_TAU = 0
 R_U = 1
-R_YD = 2
-R_YD_DOT = 3
-R_ERROR = 4
-R_QD_EST = 5
-R_ACC_EST = 6
-R_E1 = 7
-R_E2 = 8
-R_D_HAT = 9
-R_LAMBDA1 = 10
-R_LAMBDA2 = 11
-R_THETA_HAT = 12
-NROWS = 13
+ROW = {name: 2 + i for i, name in enumerate(KERNEL_SIGNALS)}
+R_YD = ROW['yd']
+R_YD_DOT = ROW['yd_dot']
+R_ERROR = ROW['error']
+R_QD_EST = ROW['qd_est']
+R_ACC_EST = ROW['acc_est']
+R_E1 = ROW['e1']
+R_E2 = ROW['e2']
+R_D_HAT = ROW['D_hat']
+R_LAMBDA1 = ROW['lambda1']
+R_LAMBDA2 = ROW['lambda2']
+R_THETA_HAT = ROW['theta_hat']
+NROWS = 2 + len(KERNEL_SIGNALS)
 
 # -- references: [kind, step_time] then per joint (a, b, c, d) ------------------------------
 REF_SINUSOID = 0      # (offset, sin amplitude, cos amplitude, omega)
@@ -152,6 +103,7 @@ MODEL_OMNI = 2        # [kind, -, friction, c, a0, a2, a3, b, m22, m33, k2, k3,
 FRIC_POSITION = 0
 FRIC_VELOCITY = 1
 FRIC_NONE = 2
+_FRICTION_CODES = {'position': FRIC_POSITION, 'velocity': FRIC_VELOCITY, 'none': FRIC_NONE}
 TL_GRAV = 1
 TL_FRIC = 2
 TL_M1 = 3
@@ -175,6 +127,11 @@ LIM_W = 3
 #: Length of the scratch array ``W`` for ``n`` joints is ``wsize(n)``.
 W_PER_JOINT = 40
 W_FIXED = 96
+
+
+def friction_code(mode):
+    """Return the ``FRIC_*`` code of a friction mode (``position``, ``velocity``, ``none``)."""
+    return float(_FRICTION_CODES[str(mode)])
 
 
 def wsize(n):
@@ -623,330 +580,17 @@ def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
 
 
 # =========================================================================================
-# the laws
+# stepping a law
 # =========================================================================================
-def nan_rows(OUT, o0, n, rows_from, rows_to):
-    """Fill output rows ``[rows_from, rows_to)`` with NaN."""
-    for r in range(rows_from, rows_to):
-        for i in range(n):
-            OUT[o0 + r * n + i] = math.nan
-
-
-def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W):
-    """
-    TDE estimates of ``TDEState.estimates``: ``x2`` and ``acc`` to the output rows.
-
-    ``u_{k-1}`` (filtered when the filter is on) goes to ``W[0:n]``.  Returns
-    the sample interval ``h1``; nothing is changed when it is not > 0.
-    """
-    period = P[H_L]
-    h1 = snap(t - S[S_T], period)
-    if not h1 > 0.0:
-        return h1
-    h2 = snap(S[S_T] - S[S_T2], period)
-    meas_v = P[H_VEL] != 0.0 and has_qd != 0
-    meas_u = P[H_UPREV] == 2.0 and has_um != 0
-    filt_on = P[H_FILT] != 0.0
-    uniform = h1 == period and h2 == period
+def nan_row(OUT, o0, n, row):
+    """Fill output row ``row`` with NaN (a signal the law does not have)."""
     for i in range(n):
-        s = SHDR + SW * i
-        qi = q[i]
-        q1 = S[s + S_Q1]
-        q2 = S[s + S_Q2]
-        if meas_v:
-            x2 = qd[i]
-        else:
-            x2 = (qi - q1) / h1
-        if uniform:
-            acc = (qi - 2.0 * q1 + q2) / (period * period)
-        else:
-            acc = 2.0 * ((qi - q1) / h1 - (q1 - q2) / h2) / (h1 + h2)
-        up = um[i] if meas_u else S[s + S_UPREV]
-        if filt_on:
-            a = P[HDR + PW * i + J_FILT]
-            if a != 0.0:            # fc = 0 for this member or joint: no filter
-                acc = S[s + S_ACCF] + a * (acc - S[s + S_ACCF])
-                up = S[s + S_UF] + a * (up - S[s + S_UF])
-            S[s + S_ACCF] = acc
-            S[s + S_UF] = up
-        OUT[o0 + R_QD_EST * n + i] = x2
-        OUT[o0 + R_ACC_EST * n + i] = acc
-        W[i] = up
-    return h1
-
-
-def tde_advance(P, S, t, q, n, OUT, o0):
-    """Shift the TDE delay line after a step (``TDEState.advance``)."""
-    commanded = P[H_UPREV] == 1.0
-    for i in range(n):
-        s = SHDR + SW * i
-        S[s + S_Q2] = S[s + S_Q1]
-        S[s + S_Q1] = q[i]
-        S[s + S_UPREV] = OUT[o0 + R_TAU * n + i] if commanded else OUT[o0 + R_U * n + i]
-    S[S_T2] = S[S_T]
-    S[S_T] = t
-
-
-def bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, SAT, s0, W):
-    """One period of the TDE backstepping family (``BacksteppingTDE.step_arrays``)."""
-    h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W)
-    if not h1 > 0.0:
-        return ERR_INTERVAL
-    period = P[H_L]
-    observer = P[H_OBS] != 0.0
-    comp = P[H_COMP]
-    aux = P[H_AUX]
-    adaptive = P[H_ADAPT] != 0.0
-    exact = P[H_EXACT] != 0.0
-    dsum = 0.0
-    for i in range(n):
-        b = HDR + PW * i
-        s = SHDR + SW * i
-        x2 = OUT[o0 + R_QD_EST * n + i]
-        acc = OUT[o0 + R_ACC_EST * n + i]
-        lam1 = S[s + S_LAM1]
-        lam2 = S[s + S_LAM2]
-        theta = S[s + S_THETA]
-        p1 = P[b + J_P1]
-        k1 = P[b + J_K1]
-        y_dot = ydd[r0 + i]
-        d_hat = S[s + S_Z] + P[b + J_J] * x2 if observer else 0.0
-        e = q[i] - yd[r0 + i]
-        e1 = e - lam1
-        lam1dot = lam2 - p1 * lam1
-        alpha = y_dot - k1 * e1 - p1 * lam1
-        e2 = x2 - alpha - lam2
-        alpha_dot = yddd[r0 + i] - k1 * (x2 - y_dot) + (k1 - p1) * lam1dot
-        tau = W[i] + P[b + J_MBAR] * (alpha_dot - P[b + J_K2] * e2 - e1 - acc - d_hat) \
-            - P[b + J_P2] * lam2
-        if comp == 1.0:
-            tau = tau + P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * lam2 * theta
-        elif comp == 2.0:
-            tau = tau - P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * abs(lam2) * theta
-        lo = P[b + J_LO]
-        hi = P[b + J_HI]
-        u = clip1(tau, lo, hi, P[b + J_SAFE])
-        dtau = u - tau
-        dsum = dsum + dtau * dtau
-        OUT[o0 + R_TAU * n + i] = tau
-        OUT[o0 + R_U * n + i] = u
-        OUT[o0 + R_YD * n + i] = yd[r0 + i]
-        OUT[o0 + R_YD_DOT * n + i] = y_dot
-        OUT[o0 + R_ERROR * n + i] = e
-        OUT[o0 + R_E1 * n + i] = e1
-        OUT[o0 + R_E2 * n + i] = e2
-        OUT[o0 + R_D_HAT * n + i] = d_hat if observer else math.nan
-        OUT[o0 + R_LAMBDA1 * n + i] = lam1
-        OUT[o0 + R_LAMBDA2 * n + i] = lam2
-        OUT[o0 + R_THETA_HAT * n + i] = theta if adaptive else math.nan
-        SAT[s0 + i] = tau > hi or tau < lo
-    minv2 = P[H_MINV2]
-    for i in range(n):
-        b = HDR + PW * i
-        s = SHDR + SW * i
-        x2 = OUT[o0 + R_QD_EST * n + i]
-        acc = OUT[o0 + R_ACC_EST * n + i]
-        tau = OUT[o0 + R_TAU * n + i]
-        u = OUT[o0 + R_U * n + i]
-        e2 = OUT[o0 + R_E2 * n + i]
-        lam1 = S[s + S_LAM1]
-        lam2 = S[s + S_LAM2]
-        inv_mbar = P[b + J_INV_MBAR]
-        if observer:
-            jg = P[b + J_J]
-            z = S[s + S_Z]
-            w = (u - W[i]) * inv_mbar + acc + jg * x2
-            if exact:
-                S[s + S_Z] = -w + P[b + J_EXP_J] * (z + w)
-            else:
-                S[s + S_Z] = z - period * jg * (z + w)
-        if aux != 0.0:
-            rate = P[b + J_P2_MBAR]
-            if aux == 2.0:
-                rate = rate + minv2 * dsum
-            forcing = (u - tau) * inv_mbar
-            if exact:
-                S[s + S_LAM1] = P[b + J_EXP_P1] * lam1 + P[b + J_GAIN_P1] * lam2
-                # the same number numpy's exp gives whenever the deviation term is zero
-                e_a = P[b + J_EXP_A0] if rate == P[b + J_P2_MBAR] else math.exp(-rate * period)
-                S[s + S_LAM2] = e_a * lam2 + (1.0 - e_a) / rate * forcing
-            else:
-                S[s + S_LAM1] = lam1 + period * (lam2 - P[b + J_P1] * lam1)
-                S[s + S_LAM2] = lam2 + period * (forcing - rate * lam2)
-        if adaptive:
-            lam_term = lam2 if comp == 1.0 else abs(lam2)
-            S[s + S_THETA] = P[b + J_THETA_LEAK] * S[s + S_THETA] \
-                + P[b + J_THETA_GAIN] * abs(e2) * lam_term
-    tde_advance(P, S, t, q, n, OUT, o0)
-    return OK
-
-
-def tdc_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, SAT, s0, W):
-    """One period of classic TDC (``ClassicTDC.step_arrays``)."""
-    h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W)
-    if not h1 > 0.0:
-        return ERR_INTERVAL
-    for i in range(n):
-        b = HDR + PW * i
-        x2 = OUT[o0 + R_QD_EST * n + i]
-        acc = OUT[o0 + R_ACC_EST * n + i]
-        mbar = P[b + J_MBAR]
-        y_dot = ydd[r0 + i]
-        e = q[i] - yd[r0 + i]
-        tau = W[i] - mbar * acc + mbar * (yddd[r0 + i] - P[b + J_KD] * (x2 - y_dot)
-                                          - P[b + J_KP] * e)
-        lo = P[b + J_LO]
-        hi = P[b + J_HI]
-        OUT[o0 + R_TAU * n + i] = tau
-        OUT[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
-        OUT[o0 + R_YD * n + i] = yd[r0 + i]
-        OUT[o0 + R_YD_DOT * n + i] = y_dot
-        OUT[o0 + R_ERROR * n + i] = e
-        SAT[s0 + i] = tau > hi or tau < lo
-    nan_rows(OUT, o0, n, R_E1, NROWS)
-    tde_advance(P, S, t, q, n, OUT, o0)
-    return OK
-
-
-def pd_step(P, MP, S, t, q, qd, has_qd, yd, ydd, r0, n, OUT, o0, SAT, s0, W):
-    """One period of joint PD (``PDController.step_arrays``)."""
-    h = snap(t - S[S_T], P[H_L])
-    if not h > 0.0:
-        return ERR_INTERVAL
-    meas_v = P[H_VEL] != 0.0 and has_qd != 0
-    grav = P[H_GRAV] != 0.0
-    if grav:
-        model_gravity(MP, q, n, W, 0, W, n)
-    for i in range(n):
-        b = HDR + PW * i
-        s = SHDR + SW * i
-        x2 = qd[i] if meas_v else (q[i] - S[s + S_Q1]) / h
-        y_dot = ydd[r0 + i]
-        e = q[i] - yd[r0 + i]
-        tau = -P[b + J_KP] * e - P[b + J_KD] * (x2 - y_dot)
-        if grav:
-            tau = tau + W[i]
-        lo = P[b + J_LO]
-        hi = P[b + J_HI]
-        OUT[o0 + R_TAU * n + i] = tau
-        OUT[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
-        OUT[o0 + R_YD * n + i] = yd[r0 + i]
-        OUT[o0 + R_YD_DOT * n + i] = y_dot
-        OUT[o0 + R_ERROR * n + i] = e
-        OUT[o0 + R_QD_EST * n + i] = x2
-        SAT[s0 + i] = tau > hi or tau < lo
-        S[s + S_Q1] = q[i]
-    nan_rows(OUT, o0, n, R_ACC_EST, NROWS)
-    S[S_T] = t
-    return OK
-
-
-def mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, OUT, o0, SAT, s0, W):
-    """One period of model-based backstepping (``ModelBackstepping.step_arrays``)."""
-    period = P[H_L]
-    h = snap(t - S[S_T], period)
-    if not h > 0.0:
-        return ERR_INTERVAL
-    meas_v = P[H_VEL] != 0.0 and has_qd != 0
-    # scratch: x2 (n), v (n), M (n*n), cg (n), friction (n), lhs (n*n), rhs (n), free
-    wx = 0
-    wv = n
-    wm = 2 * n
-    wc = 2 * n + n * n
-    wf = 3 * n + n * n
-    wl = 4 * n + n * n
-    wr = 4 * n + 2 * n * n
-    wfree = 5 * n + 2 * n * n
-    for i in range(n):
-        s = SHDR + SW * i
-        W[wx + i] = qd[i] if meas_v else (q[i] - S[s + S_Q1]) / h
-    x2v = W[wx:wx + n]
-    for i in range(n):
-        b = HDR + PW * i
-        s = SHDR + SW * i
-        x2 = W[wx + i]
-        lam1 = S[s + S_LAM1]
-        lam2 = S[s + S_LAM2]
-        k1 = P[b + J_K1]
-        p1 = P[b + J_P1]
-        y_dot = ydd[r0 + i]
-        e = q[i] - yd[r0 + i]
-        e1 = e - lam1
-        alpha = -k1 * e1 + y_dot - p1 * lam1
-        e2 = x2 - alpha - lam2
-        alpha_dot = yddd[r0 + i] - k1 * (x2 - y_dot) + (k1 - p1) * (-p1 * lam1 + lam2)
-        W[wv + i] = -P[b + J_K2] * e2 - e1 + alpha_dot \
-            - S[s + S_THETA] * math.tanh(P[b + J_SIGMA] * e2)
-        OUT[o0 + R_YD * n + i] = yd[r0 + i]
-        OUT[o0 + R_YD_DOT * n + i] = y_dot
-        OUT[o0 + R_ERROR * n + i] = e
-        OUT[o0 + R_QD_EST * n + i] = x2
-        OUT[o0 + R_E1 * n + i] = e1
-        OUT[o0 + R_E2 * n + i] = e2
-        OUT[o0 + R_LAMBDA1 * n + i] = lam1
-        OUT[o0 + R_LAMBDA2 * n + i] = lam2
-        OUT[o0 + R_THETA_HAT * n + i] = S[s + S_THETA]
-        OUT[o0 + R_ACC_EST * n + i] = math.nan
-        OUT[o0 + R_D_HAT * n + i] = math.nan
-    model_mass(MP, q, n, W, wm, W, wfree)
-    model_bias(MP, q, x2v, n, W, wc, W, wfree)
-    friction(MP, q, x2v, n, W, wf)
-    for i in range(n):
-        b = HDR + PW * i
-        s = SHDR + SW * i
-        mv = 0.0
-        for j in range(n):
-            mv = mv + W[wm + i * n + j] * W[wv + j]
-        tau = mv + (W[wc + i] - W[wf + i]) - P[b + J_P2] * S[s + S_LAM2]
-        lo = P[b + J_LO]
-        hi = P[b + J_HI]
-        u = clip1(tau, lo, hi, P[b + J_SAFE])
-        OUT[o0 + R_TAU * n + i] = tau
-        OUT[o0 + R_U * n + i] = u
-        SAT[s0 + i] = tau > hi or tau < lo
-    for i in range(n):
-        b = HDR + PW * i
-        s = SHDR + SW * i
-        lam2 = S[s + S_LAM2]
-        mv = 0.0
-        for j in range(n):
-            mij = W[wm + i * n + j]
-            mv = mv + mij * S[SHDR + SW * j + S_LAM2]
-            W[wl + i * n + j] = mij + period * P[b + J_P2] if i == j else mij + 0.0
-        dtau = OUT[o0 + R_U * n + i] - OUT[o0 + R_TAU * n + i]
-        W[wr + i] = mv + period * dtau
-        e_p1 = P[b + J_EXP_P1]
-        S[s + S_LAM1] = e_p1 * S[s + S_LAM1] + (1.0 - e_p1) / P[b + J_P1] * lam2
-    solve_small(W, wl, W, wr, n, W, wfree)
-    for i in range(n):
-        b = HDR + PW * i
-        s = SHDR + SW * i
-        S[s + S_LAM2] = W[wfree + i]
-        rho = S[s + S_THETA]
-        e2 = OUT[o0 + R_E2 * n + i]
-        S[s + S_THETA] = rho + period * P[b + J_GAMMA] * (abs(e2) - P[b + J_BETA] * rho)
-        S[s + S_Q1] = q[i]
-    S[S_T] = t
-    return OK
-
-
-def law_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0,
-             SAT, s0, W):
-    """Step the law ``law`` (a ``LAW_*`` identifier); returns a status code."""
-    if law == LAW_BACKSTEPPING:
-        return bs_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0,
-                       SAT, s0, W)
-    if law == LAW_TDC:
-        return tdc_step(P, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0,
-                        SAT, s0, W)
-    if law == LAW_PD:
-        return pd_step(P, MP, S, t, q, qd, has_qd, yd, ydd, r0, n, OUT, o0, SAT, s0, W)
-    return mb_step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, n, OUT, o0, SAT, s0, W)
+        OUT[o0 + row * n + i] = math.nan
 
 
 def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W):
     """
-    Validate the inputs, evaluate the reference at ``t`` and step the law (``Controller.step``).
+    Validate the inputs, evaluate the reference at ``t`` and step ``law`` (``Controller.step``).
 
     Returns :data:`ERR_Q`, :data:`ERR_QD` or :data:`ERR_UMEAS` for a
     non-finite input, before anything is changed.
@@ -962,13 +606,12 @@ def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W)
     ydd = W[wr + n:wr + 2 * n]
     yddd = W[wr + 2 * n:wr + 3 * n]
     ref_eval(R, n, t, yd, ydd, yddd)
-    return law_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, 0, um, has_um, n, OUT, 0,
-                    SAT, 0, W)
+    return law(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, 0, um, has_um, n, OUT, 0, SAT, 0, W)
 
 
 def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb, OUT, SAT, W):
     """
-    Step ``nb`` members of a batch (rows ``P[b]``, ``S[b]``, ``q[b]``, ...).
+    Step ``nb`` members of a batch with ``law`` (rows ``P[b]``, ``S[b]``, ``q[b]``, ...).
 
     The reference rows are ``yd[b * n:(b + 1) * n]``; member ``b`` writes its
     output rows at ``b * NROWS * n`` and its flags at ``b * n``.  The members
@@ -976,8 +619,8 @@ def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb
     before any state changed.
     """
     for b in range(nb):
-        status = law_step(law, P[b], MP[b], S[b], t, q[b], qd[b], has_qd, yd, ydd, yddd, b * n,
-                          um[b], has_um, n, OUT, b * NROWS * n, SAT, b * n, W[b])
+        status = law(P[b], MP[b], S[b], t, q[b], qd[b], has_qd, yd, ydd, yddd, b * n, um[b],
+                     has_um, n, OUT, b * NROWS * n, SAT, b * n, W[b])
         if status != OK:
             return status
     return OK
@@ -989,7 +632,7 @@ def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb
 def closed_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measured, n,
                 k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied):
     """
-    Run steps ``k0 <= k < k1`` of one offline closed loop (the loop of ``simulate``).
+    Run steps ``k0 <= k < k1`` of one offline closed loop of ``law`` (``simulate``).
 
     ``qs``, ``vs`` hold the plant state at step ``k0`` and ``applied`` the
     torque the robot reports (zero at the start); all three are updated.  The
@@ -1004,8 +647,8 @@ def closed_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measur
     for k in range(k0, k1):
         t = k * period
         o0 = k * NROWS * n
-        law_step(law, P, MPc, S, t, qs, vs, measured, yd, ydd, yddd, k * n, applied, 1, n,
-                 out_o, o0, out_sat, k * n, W)
+        law(P, MPc, S, t, qs, vs, measured, yd, ydd, yddd, k * n, applied, 1, n, out_o, o0,
+            out_sat, k * n, W)
         for i in range(n):
             out_q[k * n + i] = qs[i]
             out_qd[k * n + i] = vs[i]
@@ -1053,8 +696,8 @@ def batch_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measure
             qb = qs[b]
             vb = vs[b]
             ab = applied[b]
-            law_step(law, P[b], MPc[b], S[b], t, qb, vb, measured, yd, ydd, yddd, row * n, ab,
-                     1, n, out_o, o0, out_sat, row * n, Wb)
+            law(P[b], MPc[b], S[b], t, qb, vb, measured, yd, ydd, yddd, row * n, ab, 1, n,
+                out_o, o0, out_sat, row * n, Wb)
             for i in range(n):
                 out_q[row * n + i] = qb[i]
                 out_qd[row * n + i] = vb[i]

@@ -87,6 +87,16 @@ class RobotModel(ABC):
         """Kinetic energy 0.5 qd^T M(q) qd, J."""
         return 0.5 * np.einsum('...i,...ij,...j->...', qd, self.mass_matrix(q), qd)
 
+    def kernel_vector(self, batch: Optional[int] = None) -> Optional[np.ndarray]:
+        """
+        Return the model as a kernel vector (:mod:`.kernels`, ``MODEL_*``), or ``None``.
+
+        ``(MODEL_LEN,)``, or ``(batch, MODEL_LEN)`` for a batch (a model may then
+        carry per-member parameters).  ``None``: this model has no scalar kernel
+        (a law that needs the model then cannot run; the plant runs on numpy).
+        """
+        return None
+
 
 @dataclass(frozen=True)
 class TwoLinkArm(RobotModel):
@@ -125,6 +135,22 @@ class TwoLinkArm(RobotModel):
     joint_names: Tuple[str, ...] = ('joint1', 'joint2')
 
     n_joints = 2
+
+    def kernel_vector(self, batch: Optional[int] = None) -> Optional[np.ndarray]:
+        """Return the arm as a kernel vector (``MODEL_TWO_LINK``; see :class:`RobotModel`)."""
+        from . import kernels as K
+        pre = () if batch is None else (batch,)
+        values = [np.asarray(getattr(self, f), dtype=float)
+                  for f in ('m1', 'm2', 'r1', 'r2', 'g', 'friction_coeff')]
+        if batch is None and any(v.ndim for v in values):
+            return None
+        out = np.zeros(pre + (K.MODEL_LEN,))
+        out[..., 0] = K.MODEL_TWO_LINK
+        out[..., K.TL_GRAV] = 0.0 if self.gravity_mode == 'corrected' else 1.0
+        out[..., K.TL_FRIC] = K.friction_code(self.friction_mode)
+        for slot, v in zip((K.TL_M1, K.TL_M2, K.TL_R1, K.TL_R2, K.TL_G, K.TL_C), values):
+            out[..., slot] = np.broadcast_to(v, pre)
+        return out
 
     def __post_init__(self):
         if self.gravity_mode not in GRAVITY_MODES:

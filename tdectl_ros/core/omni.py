@@ -416,6 +416,19 @@ class PhantomOmni(RobotModel):
         object.__setattr__(self, '_c', tuple(float(v) for v in c))
 
     # -- full 3-joint quantities in controller angles -------------------------------
+    def kernel_vector(self, batch: Optional[int] = None) -> Optional[np.ndarray]:
+        """Return the Omni as a kernel vector (``MODEL_OMNI``; see ``RobotModel``)."""
+        from . import kernels as K
+        out = np.zeros((() if batch is None else (batch,)) + (K.MODEL_LEN,))
+        out[..., 0] = K.MODEL_OMNI
+        out[..., K.OM_FRIC] = K.friction_code(self.friction_mode)
+        out[..., K.OM_C] = self.friction_coeff
+        out[..., K.OM_A0:K.OM_A0 + 8] = self._c
+        out[..., K.OM_NACT] = len(self.active)
+        out[..., K.OM_ACT:K.OM_ACT + len(self.active)] = self.active
+        out[..., K.OM_LOCK:K.OM_LOCK + 3] = self.locked
+        return out
+
     def full_q(self, q: Any) -> np.ndarray:
         """Return the 3 base-joint angles with the locked joints filled in, ``(..., 3)``."""
         q = np.asarray(q, dtype=float)

@@ -40,6 +40,17 @@ def _time(t) -> Tuple[np.ndarray, bool]:
     return (arr[:, None], True) if arr.ndim == 1 else (arr, False)
 
 
+def _ref_vector(kind: int, step_time: float, cols) -> np.ndarray:
+    from . import kernels as K
+    code = (K.REF_SINUSOID, K.REF_CONSTANT, K.REF_STEP)[kind]
+    n = len(cols[0])
+    out = np.zeros(K.REF_HDR + K.REF_W * n)
+    out[0] = code
+    out[1] = step_time
+    out[K.REF_HDR:] = np.stack(cols, -1).ravel()
+    return out
+
+
 class Reference(ABC):
     """A desired joint trajectory with analytic first and second derivatives."""
 
@@ -58,6 +69,15 @@ class Reference(ABC):
     @abstractmethod
     def evaluate(self, t) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return ``(yd [rad], yd_dot [rad/s], yd_ddot [rad/s^2])`` at time ``t`` [s]."""
+
+    def kernel_vector(self) -> Optional[np.ndarray]:
+        """
+        Return the reference as a kernel vector (:mod:`.kernels`, ``REF_*``), or ``None``.
+
+        ``None``: no scalar kernel evaluates this reference; a controller then
+        evaluates it with numpy (:meth:`evaluate`) before each step.
+        """
+        return None
 
 
 @dataclass(frozen=True)
@@ -120,6 +140,10 @@ class SinusoidReference(Reference):
         ydd = -w * w * (a * s + b * c)
         return y, yd, ydd
 
+    def kernel_vector(self) -> Optional[np.ndarray]:
+        """Return ``[REF_SINUSOID, 0]`` then ``(offset, a, b, w)`` per joint."""
+        return _ref_vector(0, 0.0, self._arrs)  # type: ignore[attr-defined]
+
 
 @dataclass(frozen=True)
 class ConstantReference(Reference):
@@ -140,6 +164,11 @@ class ConstantReference(Reference):
         tt, _ = _time(t)
         y = self._v + 0.0 * tt  # type: ignore[attr-defined]
         return y, np.zeros_like(y), np.zeros_like(y)
+
+    def kernel_vector(self) -> Optional[np.ndarray]:
+        """Return ``[REF_CONSTANT, 0]`` then ``(value, 0, 0, 0)`` per joint."""
+        v = self._v  # type: ignore[attr-defined]
+        return _ref_vector(1, 0.0, [v, 0.0 * v, 0.0 * v, 0.0 * v])
 
 
 @dataclass(frozen=True)
@@ -176,6 +205,11 @@ class StepReference(Reference):
         y = self._a + self._h * (tt >= self.step_time)  # type: ignore[attr-defined]
         return y, np.zeros_like(y), np.zeros_like(y)
 
+    def kernel_vector(self) -> Optional[np.ndarray]:
+        """Return ``[REF_STEP, step_time]`` then ``(initial, height, 0, 0)`` per joint."""
+        a, h = self._a, self._h  # type: ignore[attr-defined]
+        return _ref_vector(2, float(self.step_time), [a, h, 0.0 * a, 0.0 * a])
+
 
 def paper_trajectory(n: int = 2) -> SinusoidReference:
     """
@@ -196,6 +230,10 @@ class Disturbance(ABC):
     def __call__(self, t) -> np.ndarray:
         """Disturbance torque at time ``t`` [s]: ``(n,)`` or ``(K, n)``."""
 
+    def kernel_vector(self) -> Optional[np.ndarray]:
+        """Return the disturbance as a kernel vector (``DIST_*``), or ``None`` (numpy only)."""
+        return None
+
 
 @dataclass(frozen=True)
 class NoDisturbance(Disturbance):
@@ -208,6 +246,11 @@ class NoDisturbance(Disturbance):
         tt, _ = _time(t)
         return np.zeros(np.shape(tt)[:-1] + (self.n_joints,)) if np.ndim(tt) else \
             np.zeros(self.n_joints)
+
+    def kernel_vector(self) -> Optional[np.ndarray]:
+        """Return ``[DIST_NONE, 0, 0]``."""
+        from . import kernels as K
+        return np.array([float(K.DIST_NONE), 0.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -249,6 +292,16 @@ class SinusoidSumDisturbance(Disturbance):
         tt = np.asarray(t, dtype=float)[..., None, None]
         s = np.sum(self._amp * np.sin(self._w * tt + self._ph), axis=-1)  # type: ignore
         return self.scale * (self._bias + s)  # type: ignore[attr-defined]
+
+    def kernel_vector(self) -> Optional[np.ndarray]:
+        """Return ``[DIST_SINSUM, scale, width]`` then per joint ``bias, (A, w, phi) x width``."""
+        from . import kernels as K
+        amp, w, ph = self._amp, self._w, self._ph  # type: ignore[attr-defined]
+        n, width = amp.shape
+        blocks = np.concatenate([self._bias[:, None],  # type: ignore[attr-defined]
+                                 np.stack([amp, w, ph], -1).reshape(n, -1)], 1)
+        return np.concatenate([[float(K.DIST_SINSUM), float(self.scale), float(width)],
+                               blocks.ravel()])
 
 
 def paper_simulation_disturbance(*, as_printed: bool = False,

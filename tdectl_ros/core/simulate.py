@@ -14,12 +14,12 @@ time), for gain sweeps and Monte Carlo studies.
 
 Backends (:mod:`tdectl_ros.core.backend`): with ``'numba'`` the whole closed
 loop (law, plant, disturbance; the reference evaluated on the time grid by
-numpy as before) runs as one compiled kernel, single or batch; with
-``'python'`` the same kernel runs in CPython (single runs); ``'numpy'`` is
-the reference implementation, a Python loop over time around the numpy
-controller and plant.  ``'auto'`` takes the fastest that serves the
-configuration; a law, model, reference or disturbance without a kernel runs
-on numpy.
+numpy) runs as one compiled kernel, single or batch; with ``'python'`` the
+same kernel runs in CPython for a single run, and a batch steps the law's
+kernels per member around the numpy plant (vectorised over the batch).  A
+composed law (``anticipating``), a controller given by the caller (e.g. a
+numpy reference law of :mod:`.oracle`) or a model or disturbance without a
+kernel runs as a Python loop over time around the controller and the plant.
 """
 
 import array
@@ -30,14 +30,16 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from . import kernels as K
-from .backend import numba_kernels, python_kernels, resolve_backend
+from .backend import numba_kernels, python_kernels
 from .build import build_controller, build_disturbance, build_model, build_reference
 from .config import Config
-from .controllers.base import Controller, DIAGNOSTIC_SIGNALS
+from .controller import Controller, KernelController
+from .engine import limits_vector, make_plant_engine
 from .errors import ConfigError
 from .model import RobotModel, TwoLinkArm
 from .reference import Disturbance
 from .saturation import TorqueLimits
+from ..wire import DIAGNOSTIC_SIGNALS, KERNEL_SIGNALS
 
 __all__ = ['Plant', 'SimResult', 'simulate', 'simulate_batch', 'substeps_for']
 
@@ -72,10 +74,9 @@ class Plant:
         self.period = float(period)
         self.substeps = substeps_for(period, substeps)
         self._frac = np.arange(2 * self.substeps + 1) / (2 * self.substeps)
-        from .fastpath import make_plant_engine
         #: The backend of :meth:`step` for one robot: ``'numba'``, ``'python'`` or ``'numpy'``.
         self.backend: str
-        self.backend, self._engine = make_plant_engine(self, backend)
+        self.backend, self.engine = make_plant_engine(self, backend)
 
     def stage_times(self, t: float) -> np.ndarray:
         """Return the times at which the disturbance is needed over ``[t, t + L]``."""
@@ -89,8 +90,8 @@ class Plant:
         ``d_stages`` (shape ``(2S + 1, ..., n)``) are the disturbance values at
         :meth:`stage_times`; computed here when not given.  Returns new arrays.
         """
-        if self._engine is not None and d_stages is None and np.ndim(q) == 1:
-            return self._engine.step(t, q, qd, u)
+        if self.engine is not None and d_stages is None and np.ndim(q) == 1:
+            return self.engine.step(t, q, qd, u)
         u = self.limits.clip(u)
         if d_stages is None:
             d_stages = self.disturbance(self.stage_times(t))
@@ -173,7 +174,7 @@ def _run(ctrl: Controller, plant: Plant, q0: np.ndarray, qd0: np.ndarray, steps:
     diag = {k: np.empty_like(out_q) for k in DIAGNOSTIC_SIGNALS}
     yd_all, ydd_all, yddd_all = yd_grid
     q, qd = q0.copy(), qd0.copy()
-    measured = getattr(ctrl.params, 'velocity_source', 'difference') == 'measured'
+    measured = ctrl.measured_velocity
     ctrl.reset(0.0, q, qd if measured else None)      # as the controller node does
     applied = np.zeros(shape)     # torque held over the last period, as a robot reports it
     every = max(1, steps // 100)
@@ -210,22 +211,21 @@ def _chunks(steps: int, progress: Optional[Callable[[int, int], None]]) -> List[
 def _kernel_outputs(out_q, out_qd, out_o, out_sat, lead: Tuple[int, ...], n: int):
     """Shape the flat outputs of a kernel loop as :func:`_run` returns them."""
     rows = np.asarray(out_o, dtype=float).reshape(lead + (K.NROWS, n))
-    computed = DIAGNOSTIC_SIGNALS[:K.NROWS - K.R_YD]
-    diag = {name: rows[..., K.R_YD + i, :] for i, name in enumerate(computed)}
+    diag = {name: rows[..., K.ROW[name], :] for name in KERNEL_SIGNALS}
     nan = np.broadcast_to(np.float64(np.nan), lead + (n,))        # read-only, no memory
-    diag.update({name: nan for name in DIAGNOSTIC_SIGNALS[len(computed):]})
+    diag.update({name: nan for name in DIAGNOSTIC_SIGNALS if name not in diag})
     return (np.asarray(out_q, dtype=float).reshape(lead + (n,)),
             np.asarray(out_qd, dtype=float).reshape(lead + (n,)),
             rows[..., K.R_TAU, :], rows[..., K.R_U, :],
             np.asarray(out_sat, dtype=bool).reshape(lead + (n,)), diag)
 
 
-def _run_kernels(ctrl: Controller, plant: Plant, q0: np.ndarray, qd0: np.ndarray, steps: int,
-                 yd_grid: Tuple[np.ndarray, np.ndarray, np.ndarray],
+def _run_kernels(ctrl: KernelController, plant: Plant, q0: np.ndarray, qd0: np.ndarray,
+                 steps: int, yd_grid: Tuple[np.ndarray, np.ndarray, np.ndarray],
                  progress: Optional[Callable[[int, int], None]]):
     """:func:`_run` of one robot as one kernel loop (``closed_loop``), same results."""
-    eng, peng = ctrl._engine, plant._engine
-    assert eng is not None and peng is not None
+    eng, peng = ctrl.engine, plant.engine
+    assert peng is not None
     n = q0.shape[-1]
     k: Any
     out_q: Any
@@ -236,7 +236,7 @@ def _run_kernels(ctrl: Controller, plant: Plant, q0: np.ndarray, qd0: np.ndarray
     qs: Any
     vs: Any
     applied: Any
-    measured = getattr(ctrl.params, 'velocity_source', 'difference') == 'measured'
+    measured = ctrl.measured_velocity
     ctrl.reset(0.0, q0, qd0 if measured else None)      # as the controller node does
     grids = [np.ascontiguousarray(g, dtype=float).ravel() for g in yd_grid]
     if ctrl.backend == 'numba':
@@ -299,10 +299,10 @@ def simulate(cfg: Config, *, duration: Optional[float] = None,
     progress:
         Called as ``progress(done, total)`` about 100 times.
     backend:
-        ``'auto'``, ``'numba'``, ``'python'`` or ``'numpy'`` for the
-        controller built here (module docstring); a given ``controller``
-        keeps its own.  The plant runs on the controller's backend when its
-        model and disturbance have kernels, else on numpy.
+        ``'auto'``, ``'numba'`` or ``'python'`` for the controller built here
+        (module docstring); a given ``controller`` keeps its own.  The plant
+        runs on the controller's backend when its model and disturbance have
+        kernels (and numpy for a numpy reference controller), else on numpy.
 
     """
     steps = _steps(cfg, duration)
@@ -310,11 +310,9 @@ def simulate(cfg: Config, *, duration: Optional[float] = None,
     ref = build_reference(cfg)
     ctrl = build_controller(cfg, reference=ref, model=model, backend=backend) \
         if controller is None else controller
-    from .fastpath import disturbance_vector, model_vector
     dist = build_disturbance(cfg)
-    plant_kernel = model_vector(model) is not None and disturbance_vector(dist) is not None
     plant = Plant(model, cfg.torque_limits, dist, cfg.control_period, cfg.simulation.substeps,
-                  backend=ctrl.backend if plant_kernel else 'numpy')
+                  backend=ctrl.backend if ctrl.backend in ('numba', 'python') else 'numpy')
     t = np.arange(steps) * cfg.control_period
     yd_grid = ref.evaluate(t)
 
@@ -323,9 +321,8 @@ def simulate(cfg: Config, *, duration: Optional[float] = None,
 
     q0 = np.asarray(cfg.simulation.q0, dtype=float)
     qd0 = np.asarray(cfg.simulation.qd0, dtype=float)
-    fast = ctrl.batch is None and ctrl._engine is not None and plant._engine is not None \
-        and ctrl.backend == plant.backend
-    if fast:
+    if isinstance(ctrl, KernelController) and ctrl.batch is None and plant.engine is not None \
+            and ctrl.backend == plant.backend:
         q, qd, tau, u, sat, diag = _run_kernels(ctrl, plant, q0, qd0, steps, yd_grid, progress)
     else:
         q, qd, tau, u, sat, diag = _run(ctrl, plant, q0, qd0, steps, yd_grid, disturb,
@@ -351,16 +348,15 @@ def _batched_model(configs: Sequence[Config]) -> RobotModel:
     return replace(first, **arrays)  # type: ignore[arg-type]
 
 
-def _run_batch_kernels(ctrl: Controller, model_p: np.ndarray, limits: TorqueLimits,
+def _run_batch_kernels(ctrl: KernelController, model_p: np.ndarray, limits: TorqueLimits,
                        dists: List[np.ndarray], substeps: int, q0: np.ndarray,
                        qd0: np.ndarray, steps: int,
                        yd_grid: Tuple[np.ndarray, np.ndarray, np.ndarray],
                        progress: Optional[Callable[[int, int], None]]):
     """:func:`_run` of a batch as one compiled loop (``batch_loop``), same results."""
-    from .fastpath import limits_vector
-    eng = ctrl._engine
+    eng = ctrl.engine
     nb, n = q0.shape
-    measured = getattr(ctrl.params, 'velocity_source', 'difference') == 'measured'
+    measured = ctrl.measured_velocity
     ctrl.reset(0.0, q0, qd0 if measured else None)
     grids = [np.ascontiguousarray(g, dtype=float).ravel() for g in yd_grid]
     dist = np.zeros((nb, max(len(d) for d in dists)))
@@ -396,7 +392,7 @@ def simulate_batch(configs: Sequence[Config], *, duration: Optional[float] = Non
     duration, the limits, the string/boolean options and the plant's gravity
     and friction modes; gains, plant masses and lengths, references,
     disturbances and initial states may differ.  ``backend``: ``'auto'``
-    (numba when installed, else numpy), ``'numba'`` or ``'numpy'``.
+    (numba when installed, else python), ``'numba'`` or ``'python'``.
     """
     if not configs:
         raise ConfigError('simulate_batch: expected at least one configuration')
@@ -422,14 +418,11 @@ def simulate_batch(configs: Sequence[Config], *, duration: Optional[float] = Non
     dists = [build_disturbance(c) for c in configs]
     q0 = np.array([c.simulation.q0 for c in configs], dtype=float)
     qd0 = np.array([c.simulation.qd0 for c in configs], dtype=float)
-    from .fastpath import disturbance_vector, model_rows
-    model_p = model_rows(model, len(configs))
-    dist_p = [disturbance_vector(d) for d in dists]
-    has_kernel = model_p is not None and all(d is not None for d in dist_p)
-    resolved = resolve_backend(backend, batch=True, has_kernel=has_kernel)
-    ctrl = build_controller(cfg, reference=None, model=model, batch=configs,
-                            backend='numpy' if resolved == 'numpy' else backend)
-    if ctrl.backend == 'numba' and ctrl._engine is not None and model_p is not None:
+    model_p = model.kernel_vector(len(configs))
+    dist_p = [d.kernel_vector() for d in dists]
+    ctrl = build_controller(cfg, reference=None, model=model, batch=configs, backend=backend)
+    if isinstance(ctrl, KernelController) and ctrl.backend == 'numba' and model_p is not None \
+            and all(d is not None for d in dist_p):
         q, qd, tau, u, sat, diag = _run_batch_kernels(
             ctrl, model_p, cfg.torque_limits, [d for d in dist_p if d is not None],
             substeps_for(cfg.control_period, cfg.simulation.substeps), q0, qd0, steps, yd_grid,

@@ -1,7 +1,7 @@
 """
 The ROS-free control loop: what to do with each joint-state sample and each tick.
 
-:class:`ControlLoop` owns one :class:`~tdectl_ros.core.controllers.base.Controller`
+:class:`ControlLoop` owns one :class:`~tdectl_ros.core.controller.Controller`
 and every rule that decides when the law steps, holds or yields the safe
 effort.  A node only converts messages into :class:`Sample` objects, calls
 :meth:`ControlLoop.on_sample` and :meth:`ControlLoop.tick`, and publishes the
@@ -64,23 +64,34 @@ answered with the same command (``RESEND``), an older one is dropped.
 Runtime changes
 ---------------
 :meth:`request_update` stores a validated :class:`~tdectl_ros.core.config.Config`;
-it is applied at the top of the next tick.  Gains are ramped linearly over
-``safety.gain_ramp_time``; a change of a discrete option is applied at once
-with a bumpless re-initialisation of the law.
+it is applied at the top of the next tick.  The law says how its parameters
+change (:meth:`Controller.change <tdectl_ros.core.controller.Controller.change>`):
+numbers are ramped over ``safety.gain_ramp_time`` (the law's own
+interpolation), a change of a discrete option is applied at once with a
+bumpless re-initialisation of the law, an unchanged law is left alone.
+
+Planning
+--------
+A law that plans (:attr:`Controller.planning <tdectl_ros.core.controller.Controller.planning>`)
+plans inside its step unless the loop is given a ``planner``: then the loop
+hands every request of the law to it after the step (the node passes a
+:class:`~tdectl_ros.core.planning.process.PlannerProcess`, whose plans never
+hold this process's interpreter lock).
 """
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from enum import Enum
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
 from .stamps import StampGrid
 from ..core.build import build_controller, build_reference
 from ..core.config import Config
-from ..core.controllers.base import Controller, StepResult
+from ..core.controller import Controller, Planning, StepResult
 from ..core.errors import CoreError
 from ..core.laws import law_params
+from ..core.laws.spec import ChangeKind
 from ..core.modes import StampSource, Trigger
 
 __all__ = ['Action', 'ActionKind', 'ControlLoop', 'LoopSettings', 'LoopState', 'Sample',
@@ -280,42 +291,39 @@ class ControlLoop:
         The validated configuration (law, limits, loop and safety settings).
     controller : Controller, optional
         The law; by default built from ``config``.
-    planner_thread : bool
-        For a law that plans (``anticipating``): compute its plans in a
-        :class:`~tdectl_ros.core.planning.worker.PlannerWorker` thread instead of
-        inside the step (a real-time node).  Off (the default) the law plans
-        inline at the same defined steps, which is what lock-step and the
-        offline simulation do; with a thread that finishes within the law's
-        ``anticipation.install_delay`` the numbers are the same.
-    planner_solve : callable, optional
-        The worker's planning function (tests inject a slow one).
+    planner : callable, optional
+        For a law that plans (its ``planning`` capability): ``planner(planning)``
+        returns a started planner (``submit(request)``, ``stop()``,
+        ``status()``) that computes the law's plans outside its step, e.g. a
+        :class:`~tdectl_ros.core.planning.process.PlannerProcess` in a real-time
+        node.  Without one the law plans inline at the same defined steps,
+        which is what lock-step and the offline simulation do; with a planner
+        that answers within the law's ``anticipation.install_delay`` the
+        numbers are the same.  Ignored for a law that does not plan.
 
     """
 
     def __init__(self, config: Config, controller: Optional[Controller] = None, *,
-                 planner_thread: bool = False, planner_solve: Any = None):
+                 planner: Optional[Callable[[Planning], Any]] = None):
         self.config = config
         self.settings = LoopSettings.from_config(config)
         self.controller = build_controller(config) if controller is None else controller
         self.limits = config.torque_limits
         self.safe_u = self.limits.safe_torque()
         self.period = config.control_period
-        self._measured_velocity = config.options.velocity_source == 'measured'
         self.state = LoopState()
         self._grid = StampGrid(self.settings.period_ns, self.settings.jitter_tolerance)
         self._pending: Optional[Config] = None
         self._ramp: Optional[_Ramp] = None
         self._status_prev: Optional[Tuple[int, int]] = None
+        self.planning: Optional[Planning] = self.controller.planning
         self.planner: Any = None
-        if planner_thread and hasattr(self.controller, 'take_plan_request'):
-            from ..core.planning.worker import PlannerWorker
-            kwargs = {} if planner_solve is None else {'solve': planner_solve}
-            setattr(self.controller, 'inline_planning', False)
-            self.planner = PlannerWorker(getattr(self.controller, 'offer_plan'), **kwargs)
-            self.planner.start()
+        if planner is not None and self.planning is not None:
+            self.planning.inline = False
+            self.planner = planner(self.planning)
 
     def close(self) -> None:
-        """Stop the planner thread, if any (the loop steps no more afterwards)."""
+        """Stop the planner, if any (the loop steps no more afterwards)."""
         if self.planner is not None:
             self.planner.stop(timeout=2.0)
             self.planner = None
@@ -581,8 +589,8 @@ class ControlLoop:
             s.history = []
             return self._safe(s.last_error, sample.stamp_ns)
         self._remember(law_ns, sample.q)
-        if self.planner is not None:
-            request = getattr(self.controller, 'take_plan_request')()
+        if self.planner is not None and self.planning is not None:
+            request = self.planning.take_request()
             if request is not None:
                 self.planner.submit(request)
         s.counters.steps += 1
@@ -611,7 +619,7 @@ class ControlLoop:
         """
         s = self.state
         u_prev = s.reset_u
-        qd = sample.qd if self._measured_velocity else None
+        qd = sample.qd if self.controller.measured_velocity else None
         # samples of the last few periods only: older ones say nothing about now
         recent = [(n, q) for n, q in s.history
                   if 0 < law_ns - n <= _HISTORY_PERIODS * self.settings.period_ns]
@@ -681,16 +689,17 @@ class ControlLoop:
         if new.reference != old.reference:
             self.controller.reference = build_reference(new)
         target = law_params(new)
-        current = self._ramp.target if self._ramp is not None else law_params(old)
-        if _same_params(target, current):
+        current = self._ramp.target if self._ramp is not None else self.controller.params
+        kind = self.controller.change(current, target)
+        if kind is ChangeKind.SAME:
             return
-        if not _rampable(current, target) or self.settings.gain_ramp_steps < 1:
+        if kind is ChangeKind.SWITCH or self.settings.gain_ramp_steps < 1:
             self._ramp = None
             self.controller.set_params(target)
-            self._reset_from_applied()
+            if kind is ChangeKind.SWITCH:
+                self._reset_from_applied()
             return
-        start = self.controller.params
-        self._ramp = _Ramp(start, target, self.settings.gain_ramp_steps)
+        self._ramp = _Ramp(self.controller.params, target, self.settings.gain_ramp_steps)
 
     def _advance_ramp(self) -> None:
         ramp = self._ramp
@@ -701,7 +710,7 @@ class ControlLoop:
             self._ramp = None
             return
         a = ramp.done / ramp.steps
-        self.controller.set_params(_interpolate(ramp.start, ramp.target, a))
+        self.controller.set_params(self.controller.interpolate(ramp.start, ramp.target, a))
 
     @property
     def ramping(self) -> bool:
@@ -748,44 +757,10 @@ class ControlLoop:
             'rate_hz': rate, 'nominal_rate_hz': 1.0 / self.period,
             'saturated_fraction': frac, 'ramping_gains': self.ramping,
             'last_error': s.last_error, **c.as_dict()}
-        stats = getattr(self.controller, 'stats', None)
-        if stats is not None and hasattr(stats, 'late'):
-            values.update({'planner': 'thread' if self.planner is not None else 'inline',
+        if self.planning is not None:
+            stats = self.planning.stats
+            values.update({'planner': 'inline', 'plans_requested': stats.requests,
                            'plans_installed': stats.installed, 'plans_late': stats.late})
+            if self.planner is not None:
+                values.update(self.planner.status())
         return Status(level, text, values)
-
-
-def _array_fields(params: Any) -> Tuple[str, ...]:
-    return tuple(f.name for f in fields(params)
-                 if isinstance(getattr(params, f.name), np.ndarray))
-
-
-def _same_params(a: Any, b: Any) -> bool:
-    """Field-by-field equality of two law parameter dataclasses (arrays compared by value)."""
-    if type(a) is not type(b):
-        return False
-    for f in fields(a):
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-            if np.shape(x) != np.shape(y) or not np.array_equal(x, y):
-                return False
-        elif x != y:
-            return False
-    return True
-
-
-def _rampable(a: Any, b: Any) -> bool:
-    """Tell whether only numbers differ (same law, same discrete options)."""
-    if type(a) is not type(b):
-        return False
-    arrays = set(_array_fields(a))
-    for f in fields(a):
-        if f.name not in arrays and getattr(a, f.name) != getattr(b, f.name):
-            return False
-    return True
-
-
-def _interpolate(a: Any, b: Any, w: float) -> Any:
-    """Parameters ``(1 - w) a + w b`` for every numeric field."""
-    return replace(a, **{name: getattr(a, name) + w * (getattr(b, name) - getattr(a, name))
-                         for name in _array_fields(a)})

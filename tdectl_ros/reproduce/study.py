@@ -57,7 +57,7 @@ class Law(Mode):
     @property
     def uses_mbar(self) -> bool:
         """Return True for the time-delay-estimation laws (the ones with an Mbar)."""
-        return get_law(self.value).backstepping
+        return get_law(self.value).uses_mbar
 
 
 class Reading(Mode):

@@ -46,7 +46,6 @@ the node is destroyed, since an effort controller holds the last command.
 
 import array
 import copy
-import sys
 import threading
 import time
 from typing import Any, Dict, List, Optional, Tuple
@@ -67,7 +66,9 @@ from std_srvs.srv import SetBool, Trigger
 from tdectl_ros import wire
 from tdectl_ros.core import build_controller, ConfigError, CoreError
 from tdectl_ros.core.config import Config, CONTROLLER
+from tdectl_ros.core.controller import Planning
 from tdectl_ros.core.modes import Trigger as LoopTrigger
+from tdectl_ros.core.planning.process import PlannerProcess
 from tdectl_ros.loop import Action, ActionKind, ControlLoop, Sample, SampleVerdict
 from tdectl_ros.ros.adapters import (base_angles_from_joint_state, CartesianForceAdapter,
                                      JointStateEffortAdapter, make_output_adapter,
@@ -144,6 +145,7 @@ class ControllerNode(LifecycleNode):
         self._watchdog_stop = threading.Event()
         self._force_info: Any = None
         self._last_sample_extra: Any = None
+        self._planner_seen = (0, 0)
         self.command_pub: Any = None
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/set_enabled', self._on_set_enabled)
@@ -185,13 +187,11 @@ class ControllerNode(LifecycleNode):
         self.config = cfg
         self.jmap = jmap
         self.adapter = adapter
-        # A law that plans (anticipating) plans in its own thread in real time; in
-        # lock-step inline at the same defined steps, as tdectl simulate does.
-        self.loop = ControlLoop(cfg, controller, planner_thread=not cfg.loop.lockstep)
-        if self.loop.planner is not None:
-            # The planner holds the GIL between numpy calls: switch threads often enough
-            # that the control callback is not kept waiting for a 5 ms default slice.
-            sys.setswitchinterval(2e-4)
+        # A law that plans (anticipating) plans in a process of its own in real time
+        # (its plans never hold this process's lock); in lock-step inline at the same
+        # defined steps, as tdectl simulate does.
+        self.loop = ControlLoop(cfg, controller,
+                                planner=None if cfg.loop.lockstep else self._start_planner)
         self._seq = 0
         topic = cfg.output.topic or cfg.io.command_topic
         self.command_pub = self.create_publisher(adapter.msg_type(), topic, profile('command'))
@@ -286,6 +286,13 @@ class ControllerNode(LifecycleNode):
             self.loop.close()
         self.loop = None
 
+    def _start_planner(self, planning: Planning) -> PlannerProcess:
+        """Start the planner process of a planning law (its losses are logged once each)."""
+        planner = PlannerProcess(planning.offer, on_lost=planning.planner_lost,
+                                 on_restored=planning.planner_restored)
+        planner.start()
+        return planner
+
     # ------------------------------------------------------------------ input
     def _on_joint_state(self, msg: JointState) -> None:
         """Convert, hand to the loop; in lock-step or sample mode, tick at once."""
@@ -329,6 +336,7 @@ class ControllerNode(LifecycleNode):
         loop = self.loop
         if loop is None or loop.settings.lockstep:
             return
+        self._check_planner(loop)
         n = self.js_sub.get_publisher_count()
         self.counters['publishers'] = n
         if n > 1 and not loop.config.safety.allow_multiple_publishers:
@@ -339,6 +347,22 @@ class ControllerNode(LifecycleNode):
             loop.set_external_fault(reason)
         elif loop.state.external_fault is not None:
             loop.set_external_fault(None)
+
+    def _check_planner(self, loop: ControlLoop) -> None:
+        """Log each loss and each restart of the planner process once."""
+        planner = loop.planner
+        if not isinstance(planner, PlannerProcess):
+            return
+        seen = self._planner_seen
+        if planner.losses > seen[0]:
+            self.get_logger().error(
+                f'planner lost ({planner.last_error}; {planner.losses} so far): the law '
+                'returns bumplessly to its reactive tracker'
+                + ('' if planner.restarts < planner.max_restarts else
+                   '; no more restarts'))
+        if planner.ready and planner.restarts > seen[1]:
+            self.get_logger().info('planner process restarted: anticipation resumes')
+        self._planner_seen = (planner.losses, planner.restarts if planner.ready else seen[1])
 
     # ------------------------------------------------------------------ output
     def _publish(self, action: Action, tick_ns: int = 0) -> None:

@@ -30,10 +30,13 @@ margin keeps the discrete loop far from that edge.  Every value is rounded
 to 6 significant digits, so the gains written to the output file are exactly
 the ones that were scored.
 
-The default gains per law (:data:`LAW_GAINS`): Mbar, K1, K2, J for
-``proposed`` and ``anticipating``; Mbar, K1, K2 for ``tde_backstepping`` and
-``aux_backstepping`` (no observer, so no J); K1, K2 for
-``model_backstepping``; Mbar, kp, kd for ``tdc``; kp, kd for ``pd``.
+The gains tuned by default are the law's own choice
+(:attr:`~tdectl_ros.core.laws.spec.LawSpec.tunable`); a gain the law declares
+as a rate gain (:attr:`~tdectl_ros.core.laws.spec.LawSpec.rate_gains`) is
+searched up to ``r`` times the table's bound on it: ``r / L`` for a rate,
+``r / L^2`` for a square rate, times ``Mbar_ii`` for a torque gain that acts
+through the inertia (the ``kp``, ``kd`` rows above: the first range is that
+of a rate gain, the second that of a torque gain).
 
 Admissible region
 -----------------
@@ -66,19 +69,8 @@ from ..core.errors import ConfigError
 from ..core.laws import get_law
 from ..core.stability import check_lemma1, Lemma1Report, workspace_grid
 
-__all__ = ['LAW_GAINS', 'TUNABLE', 'Dimension', 'SearchSpace', 'Region', 'Candidate',
-           'search_space', 'reference_workspace', 'round_gain', 'uses_mbar']
-
-#: The gains tuned by default, per law.
-LAW_GAINS: Mapping[str, Tuple[str, ...]] = {
-    'proposed': ('mbar', 'k1', 'k2', 'j'),
-    'anticipating': ('mbar', 'k1', 'k2', 'j'),
-    'tde_backstepping': ('mbar', 'k1', 'k2'),
-    'aux_backstepping': ('mbar', 'k1', 'k2'),
-    'model_backstepping': ('k1', 'k2'),
-    'tdc': ('mbar', 'kp', 'kd'),
-    'pd': ('kp', 'kd'),
-}
+__all__ = ['TUNABLE', 'Dimension', 'SearchSpace', 'Region', 'Candidate', 'search_space',
+           'reference_workspace', 'round_gain', 'uses_mbar']
 
 #: Every gain that can be tuned (``--gains``), with whether it has one value per joint.
 TUNABLE: Mapping[str, bool] = {
@@ -98,7 +90,7 @@ def round_gain(value: float) -> float:
 
 def uses_mbar(law: str) -> bool:
     """Return True for the laws with an Mbar (where Lemma 1 applies)."""
-    return get_law(law).backstepping or law == 'tdc'
+    return get_law(law).uses_mbar
 
 
 @dataclass(frozen=True)
@@ -283,8 +275,7 @@ def search_space(cfg: Config, *, law: Optional[str] = None,
 
     """
     law = cfg.law if law is None else law
-    get_law(law)
-    names = tuple(LAW_GAINS[law] if not gains else gains)
+    names = tuple(get_law(law).tunable if not gains else gains)
     for name in names:
         if name not in TUNABLE:
             raise ConfigError(f'gains: expected names among {list(TUNABLE)}, got {name!r}')
@@ -324,9 +315,10 @@ def _range(cfg: Config, law: str, name: str, i: Optional[int], rate: float, L: f
     if name == 'mbar':
         dmin, dmax = _mass_diagonal(cfg, workspace)
         return 0.05 * float(dmin[i]), 2.0 * float(dmax[i]), True
-    mbar = float(cfg.gains.mbar[i])
-    if name == 'kp':
-        return (1.0, rate * rate, True) if law == 'tdc' else \
-            (0.1, max_rate * mbar / (L * L), True)
-    # kd
-    return (0.1, rate, True) if law == 'tdc' else (0.01, max_rate * mbar / L, True)
+    # kp, kd: as the law declares them (a rate or a torque gain through Mbar)
+    declared = {r.gain: r for r in get_law(law).rate_gains}.get(name)
+    order = declared.order if declared is not None else (2 if name == 'kp' else 1)
+    if declared is not None and declared.per_mbar:
+        return (0.1 if order == 2 else 0.01), max_rate * float(cfg.gains.mbar[i]) / L ** order, \
+            True
+    return (1.0 if order == 2 else 0.1), rate ** order, True

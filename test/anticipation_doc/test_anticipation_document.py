@@ -32,7 +32,7 @@ from tdectl_ros.anticipation_doc import document as D
 from tdectl_ros.anticipation_doc import render_doc, RunInfo, verdict
 from tdectl_ros.anticipation_doc.study import LAW, MonteCarloRecord
 from tdectl_ros.core.config import param_table
-from tdectl_ros.core.controllers import anticipating
+from tdectl_ros.core.laws import anticipating
 from tdectl_ros.docgen import nanize, SENTINEL_INT, template_fields, typed_digits
 
 ALLOWED = [

@@ -16,12 +16,12 @@ from tdectl_ros.core import load_config, simulate, simulate_batch
 from tdectl_ros.core.build import build_controller, build_disturbance, build_model, \
     build_reference
 from tdectl_ros.core.config import param_table
-from tdectl_ros.core.controllers.base import DIAGNOSTIC_SIGNALS
-from tdectl_ros.core.laws import LAW_NAMES as LAWS, law_params
+from tdectl_ros.core.laws import law_names, law_params
 from tdectl_ros.core.planning.planner import MODE_ACTIVE, MODE_LEARNING, MODE_REACTIVE
 from tdectl_ros.core.reference import SinusoidReference
 from tdectl_ros.core.simulate import Plant
 from tdectl_ros.core.stability import check_lemma1
+from tdectl_ros.wire import DIAGNOSTIC_SIGNALS
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'anticipating.yaml'
 PI = math.pi
@@ -184,7 +184,7 @@ def test_set_params_swaps_tracker_gains_and_planner_settings():
 
 
 def test_config_and_gains():
-    assert 'anticipating' in LAWS
+    assert 'anticipating' in law_names()
     names = {s.name for s in param_table()}
     assert {'anticipation.grid', 'anticipation.deadband', 'anticipation.max_deviation'} <= names
     cfg = load_config(CONFIG)

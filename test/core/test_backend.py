@@ -1,12 +1,16 @@
 """Backend selection: what runs, what it reports, the fallback without numba, compilation."""
 
 import numpy as np
+from oracles import build_oracle
 import pytest
 
 from tdectl_ros.core import backend, build_controller, Config, Plant, simulate, simulate_batch
 from tdectl_ros.core.build import build_disturbance, build_model
 from tdectl_ros.core.errors import ConfigError
-from tdectl_ros.core.laws import LAW_NAMES as LAWS
+from tdectl_ros.core.laws import get_law, law_names
+
+
+LAWS = law_names()
 
 HAVE_NUMBA = backend.numba_module() is not None
 needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason='numba is not installed')
@@ -20,17 +24,16 @@ def no_numba(monkeypatch):
 
 def test_resolution_rules(no_numba):
     assert backend.resolve_backend('auto') == 'python'
-    assert backend.resolve_backend('auto', batch=True) == 'numpy'
-    assert backend.resolve_backend('auto', has_kernel=False) == 'numpy'
-    assert backend.resolve_backend('numpy') == 'numpy'
+    assert backend.resolve_backend('auto', batch=True) == 'python'
+    assert backend.resolve_backend('python', batch=True) == 'python'
     with pytest.raises(ConfigError, match=r'pip install "tdectl_ros\[fast\]"'):
         backend.resolve_backend('numba')
-    with pytest.raises(ConfigError, match="'python' runs a single robot"):
-        backend.resolve_backend('python', batch=True)
-    with pytest.raises(ConfigError, match='needs a scalar kernel'):
+    with pytest.raises(ConfigError, match='no scalar kernel'):
         backend.resolve_backend('python', has_kernel=False)
-    with pytest.raises(ConfigError, match='backend: expected one of'):
-        backend.resolve_backend('gpu')
+    # the numpy reference is the tests' oracle (core.oracle), not a backend of the product
+    for name in ('gpu', 'numpy'):
+        with pytest.raises(ConfigError, match='backend: expected one of'):
+            backend.resolve_backend(name)
 
 
 def test_environment_variable_disables_numba(monkeypatch):
@@ -43,8 +46,7 @@ def test_environment_variable_disables_numba(monkeypatch):
 def test_every_law_reports_the_path_it_takes(recommended, law, no_numba):
     cfg = recommended.with_params({'law': law, 'options.gravity_compensation': True})
     assert build_controller(cfg).backend == 'python'
-    assert build_controller(cfg, backend='numpy').backend == 'numpy'
-    assert build_controller(cfg, batch=[cfg, cfg]).backend == 'numpy'
+    assert build_controller(cfg, batch=[cfg, cfg]).backend == 'python'
 
 
 @needs_numba
@@ -61,14 +63,19 @@ def test_the_node_configuration_runs_on_a_kernel(recommended):
     assert build_controller(recommended).backend == ('numba' if HAVE_NUMBA else 'python')
 
 
-def test_a_model_without_kernel_falls_back_to_numpy(recommended, linear_plant):
+def test_a_model_without_kernel_is_refused_by_a_law_and_integrated_by_numpy(
+        recommended, linear_plant):
+    # A law that needs the model runs its kernel, so the model needs a kernel vector; the
+    # simulated plant integrates any RobotModel (numpy, when it has none).
     cfg = recommended.with_params({'law': 'model_backstepping'})
-    ctrl = build_controller(cfg, model=linear_plant([0.3, 0.05]))
-    assert ctrl.backend == 'numpy'
-    with pytest.raises(ConfigError, match='needs a scalar kernel'):
-        build_controller(cfg, model=linear_plant([0.3, 0.05]), backend='python')
+    with pytest.raises(ConfigError, match=r'no kernel vector \(LinearPlant\)'):
+        build_controller(cfg, model=linear_plant([0.3, 0.05]))
     plant = Plant(linear_plant([0.3, 0.05]), cfg.torque_limits, build_disturbance(cfg), 1e-3)
     assert plant.backend == 'numpy'
+    # a law that does not need the model runs on its kernel around that plant
+    r = simulate(recommended.with_params({'simulation.duration': 0.05}),
+                 model=linear_plant([0.3, 0.05]), backend='python')
+    assert np.all(np.isfinite(r.q))
 
 
 def test_plant_reports_its_backend(recommended, no_numba):
@@ -80,28 +87,31 @@ def test_plant_reports_its_backend(recommended, no_numba):
 
 def test_python_fallback_gives_the_numbers_of_the_numba_path(recommended, monkeypatch):
     cfg = recommended.with_params({'simulation.duration': 0.5})
-    reference = simulate(cfg, backend='numpy')
+    reference = simulate(cfg, controller=build_oracle(cfg))
     compiled = simulate(cfg) if HAVE_NUMBA else None
     monkeypatch.setattr(backend, 'numba_module', lambda: None)
     fallback = simulate(cfg)
     assert build_controller(cfg).backend == 'python'
     for r in [compiled] if compiled is not None else []:
+        # the same kernels: the same numbers, bit for bit
         for a, b in ((r.q, fallback.q), (r.u, fallback.u), (r.tau_cmd, fallback.tau_cmd)):
-            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(a, b)
     # and both are the reference implementation's numbers to rounding
     np.testing.assert_allclose(fallback.q, reference.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fallback.u, reference.u, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(fallback.saturated, reference.saturated)
 
 
-def test_batch_without_numba_uses_numpy_and_matches(recommended, no_numba):
+def test_batch_without_numba_runs_the_python_kernels_and_matches(recommended, no_numba):
+    # The members' law steps run on the CPython kernels, the plant on numpy (vectorised
+    # over the batch); the single runs integrate the plant on the kernels too, which
+    # agree with numpy's to rounding.
     configs = [recommended.with_params({'gains.k2': [k, k]}) for k in (10.0, 30.0)]
     batch = simulate_batch(configs, duration=0.2)
+    assert build_controller(configs[0], batch=configs).backend == 'python'
     for b, cfg in enumerate(configs):
         np.testing.assert_allclose(batch.q[:, b], simulate(cfg, duration=0.2).q, rtol=0,
                                    atol=1e-12)
-    with pytest.raises(ConfigError, match="'python' runs a single robot"):
-        simulate_batch(configs, duration=0.2, backend='python')
 
 
 @needs_numba
@@ -109,8 +119,9 @@ def test_warm_up_compiles_once_and_steps_never_compile(recommended):
     seconds = backend.warm_up()
     assert seconds >= 0.0
     k = backend.numba_kernels()
-    entry = (k.checked_step, k.law_step, k.batch_step, k.plant_step, k.closed_loop,
-             k.batch_loop)
+    laws = {get_law(law).kernel.step for law in LAWS}
+    entry = (k.checked_step, k.batch_step, k.plant_step, k.closed_loop, k.batch_loop,
+             *(backend.numba_law(step) for step in laws))
     before = [len(f.signatures) for f in entry]
     assert before == [1] * len(entry)          # compiled for one explicit signature each
     ctrl = build_controller(recommended)
@@ -122,7 +133,7 @@ def test_warm_up_compiles_once_and_steps_never_compile(recommended):
                          [0.0, 0.0])
     simulate(recommended, duration=0.01)
     assert [len(f.signatures) for f in entry] == before
-    assert backend.warm_up('numpy') == 0.0
+    assert backend.warm_up('python') == 0.0
 
 
 def test_warm_up_without_numba_costs_nothing(no_numba):

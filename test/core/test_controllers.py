@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from tdectl_ros.core import build_controller, Config, simulate, simulate_batch, TorqueLimits
-from tdectl_ros.core.controllers.base import DIAGNOSTIC_SIGNALS
 from tdectl_ros.core.errors import ShapeError
-from tdectl_ros.core.laws import LAW_NAMES as LAWS
-from tdectl_ros.core.laws import law_params
+from tdectl_ros.core.laws import law_names, law_params
+from tdectl_ros.wire import DIAGNOSTIC_SIGNALS
+
+LAWS = law_names()
 
 PI = math.pi
 
@@ -50,9 +51,10 @@ def test_saturated_step_updates_the_auxiliary_system_exactly(recommended):
     a = np.array([260 / 0.25, 260 / 0.035]) + (1 / 0.035) ** 2 * np.sum(dtau ** 2)
     expected = (1 - np.exp(-a * 1e-3)) / a * dtau / np.array([0.25, 0.035])
     np.testing.assert_array_equal(res.u, [1.0, 1.0])
-    np.testing.assert_allclose(ctrl.state.lambda2, expected, rtol=1e-5)
-    np.testing.assert_array_equal(ctrl.state.lambda1, 0.0)
-    np.testing.assert_array_equal(ctrl.state.tde.u_prev, [1.0, 1.0])    # the applied torque
+    state = ctrl.snapshot()
+    np.testing.assert_allclose(state['lam2'], expected, rtol=1e-5)
+    np.testing.assert_array_equal(state['lam1'], 0.0)
+    np.testing.assert_array_equal(state['uprev'], [1.0, 1.0])    # the applied torque
 
 
 def _linear_case(plant_cls, law, period, **params):
@@ -107,9 +109,12 @@ def test_applied_torque_never_leaves_the_limits(law, data):
     ctrl = build_controller(cfg)
     # Gains beyond what the parameter table accepts (K L < 1): the clip must hold
     # whatever parameters reach the law.
+    tracked = ctrl.params.tracker if law == 'anticipating' else ctrl.params
     big = {name: np.full(2, gain) for name in ('k2', 'kp', 'j')
-           if hasattr(ctrl.params, name)}
-    ctrl.set_params(dataclasses.replace(ctrl.params, **big))
+           if hasattr(tracked, name)}
+    tracked = dataclasses.replace(tracked, **big)
+    ctrl.set_params(dataclasses.replace(ctrl.params, tracker=tracked)
+                    if law == 'anticipating' else tracked)
     q = np.array(data.draw(st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=2)))
     ctrl.reset(0.0, q)
     for k in range(20):
@@ -163,7 +168,7 @@ def test_step_validates_its_inputs(recommended):
     with pytest.raises(ShapeError, match='q: expected finite values'):
         ctrl.step(0.0, [0.0, float('nan')])
     after = ctrl.snapshot()
-    np.testing.assert_array_equal(before.tde.q_1, after.tde.q_1)     # nothing was fed in
+    np.testing.assert_array_equal(before['q1'], after['q1'])     # nothing was fed in
 
 
 def test_reset_with_the_current_torque_is_bumpless(recommended):
@@ -191,7 +196,7 @@ def test_set_params_swaps_gains_and_keeps_the_state(recommended):
     ctrl.step(0.0, [0.5, 0.5])
     state = ctrl.snapshot()
     ctrl.set_params(law_params(recommended.with_params({'gains.k2': [30.0, 30.0]})))
-    np.testing.assert_array_equal(ctrl.state.tde.q_1, state.tde.q_1)
+    np.testing.assert_array_equal(ctrl.snapshot()['q1'], state['q1'])
     np.testing.assert_array_equal(ctrl.params.k2, [30.0, 30.0])
     with pytest.raises(ValueError, match='expected BacksteppingParams'):
         ctrl.set_params(law_params(recommended.with_params({'law': 'tdc'})))
@@ -245,13 +250,13 @@ def test_acceleration_filter_is_applied_to_u_prev_identically(recommended):
     ctrl.reset(0.0, [0.5, 0.5], u_prev=[2.0, 1.0])
     # The first step is at the reset's measurement: acc = 0, u_f = u_prev = (2, 1).
     u0 = ctrl.step(0.0, [0.5, 0.5]).u
-    np.testing.assert_allclose(ctrl.state.tde.u_f, [2.0, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(ctrl.snapshot()['uf'], [2.0, 1.0], rtol=1e-12)
     q1 = np.array([0.5 + 1e-4, 0.5 - 2e-4])        # acc = (q1 - 2 q0 + q0) / L^2 = dq / L^2
     ctrl.step(L, q1)
-    s = ctrl.state.tde
-    np.testing.assert_allclose(s.acc_f, a * (q1 - 0.5) / L ** 2, rtol=1e-9)
+    s = ctrl.snapshot()
+    np.testing.assert_allclose(s['accf'], a * (q1 - 0.5) / L ** 2, rtol=1e-9)
     # u_prev of this step is the torque applied after the first one: u_f moves towards it
-    np.testing.assert_allclose(s.u_f, [2.0, 1.0] + a * (u0 - [2.0, 1.0]), rtol=1e-12)
+    np.testing.assert_allclose(s['uf'], [2.0, 1.0] + a * (u0 - [2.0, 1.0]), rtol=1e-12)
 
 
 @pytest.mark.parametrize('kwargs, match', [
@@ -259,10 +264,10 @@ def test_acceleration_filter_is_applied_to_u_prev_identically(recommended):
     ({'j': [float('nan'), 1.0]}, r'gains.j: expected finite values >= 0'),
     ({'accel_filter_hz': -1.0}, r'options.accel_filter_hz: expected finite values >= 0'),
     ({'mu': 1.0}, r'gains.mu: expected 0 < mu < 1'),
-    ({'compensation': 'both'}, r"options.compensation: expected one of \('derived'"),
+    ({'compensation': 'both'}, r"options.compensation: expected one of \['derived'"),
 ])
 def test_law_parameters_are_validated_on_their_own(kwargs, match):
-    from tdectl_ros.core.controllers.proposed import BacksteppingParams
+    from tdectl_ros.core.laws.backstepping import BacksteppingParams
     base = {'mbar': [0.25, 0.035], 'k1': 2.0, 'k2': 20.0, 'p1': 2.0, 'p2': 260.0, 'j': 50.0}
     with pytest.raises(ValueError, match=match):
         BacksteppingParams(**{**base, **kwargs})

@@ -20,23 +20,29 @@ import pytest
 
 from tdectl_ros.core import kernels as K
 from tdectl_ros.core.backend import numba_module
-from tdectl_ros.core.controllers.base import DIAGNOSTIC_SIGNALS
-from tdectl_ros.core.controllers.baselines import (ClassicTDC, ModelBackstepping,
-                                                   ModelBacksteppingParams, PDController,
-                                                   PDParams, TDCParams)
-from tdectl_ros.core.controllers.proposed import BacksteppingParams, BacksteppingTDE
-from tdectl_ros.core.fastpath import (COMPOSED_LAWS, disturbance_vector, KERNEL_SIGNALS,
-                                      LAW_KERNELS, model_vector, reference_vector)
-from tdectl_ros.core.laws import LAW_NAMES as LAWS
+from tdectl_ros.core.controller import KernelController, LawState
+from tdectl_ros.core.laws import get_law, law_names
+from tdectl_ros.core.laws.backstepping import BacksteppingParams
+from tdectl_ros.core.laws.model_backstepping import ModelBacksteppingParams
+from tdectl_ros.core.laws.pd import PDParams
+from tdectl_ros.core.laws.spec import stack_flat
+from tdectl_ros.core.laws.tdc import TDCParams
 from tdectl_ros.core.model import TwoLinkArm
 from tdectl_ros.core.omni import PARAMETER_SETS, PhantomOmni
+from tdectl_ros.core.oracle import (BacksteppingTDE, ClassicTDC, ModelBackstepping,
+                                    PDController)
 from tdectl_ros.core.reference import (ConstantReference, NoDisturbance, SinusoidReference,
                                        SinusoidSumDisturbance, StepReference)
 from tdectl_ros.core.saturation import TorqueLimits
 from tdectl_ros.core.simulate import Plant
+from tdectl_ros.wire import DIAGNOSTIC_SIGNALS, KERNEL_SIGNALS
 
 HAVE_NUMBA = numba_module() is not None
-KERNEL_LAWS = [law for law in LAWS if law in LAW_KERNELS]     # the laws with a kernel
+#: The numpy reference of every kernel law of the package.
+ORACLES = {'proposed': BacksteppingTDE, 'tde_backstepping': BacksteppingTDE,
+           'aux_backstepping': BacksteppingTDE, 'tdc': ClassicTDC, 'pd': PDController,
+           'model_backstepping': ModelBackstepping}
+KERNEL_LAWS = [law for law in law_names() if get_law(law).controller is None]
 KERNEL_BACKENDS = ('python', 'numba') if HAVE_NUMBA else ('python',)
 PROPERTY = settings(max_examples=60, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -56,15 +62,32 @@ def agree(ref, got, what):
                                err_msg=what)
 
 
-def agree_state(ref_state, got_state, what):
-    """Compare two state dataclasses field by field (nested TDE state included)."""
-    assert type(ref_state) is type(got_state), what
-    for f in fields(ref_state):
-        a, b = getattr(ref_state, f.name), getattr(got_state, f.name)
-        if hasattr(a, '__dataclass_fields__'):
-            agree_state(a, b, f'{what}.{f.name}')
+#: The oracle's state fields and the kernel's state slots that hold the same quantity.
+SLOTS = {'t': 't', 't_2': 't2', 'q_1': 'q1', 'q_2': 'q2', 'u_prev': 'uprev', 'acc_f': 'accf',
+         'u_f': 'uf', 'z': 'z', 'lambda1': 'lam1', 'lambda2': 'lam2', 'theta': 'theta',
+         'rho': 'rho'}
+
+
+def oracle_slots(state, out=None):
+    """Return the oracle's state dataclass (nested TDE state included) by kernel slot name."""
+    out = {} if out is None else out
+    for f in fields(state):
+        value = getattr(state, f.name)
+        if hasattr(value, '__dataclass_fields__'):
+            oracle_slots(value, out)
         else:
-            agree(a, b, f'{what}.{f.name}')
+            out[SLOTS[f.name]] = value
+    return out
+
+
+def agree_state(ref_state, got_state, what):
+    """Compare the oracle's state with a kernel's, slot by slot (every slot of both)."""
+    assert isinstance(got_state, LawState), what
+    want = oracle_slots(ref_state)
+    assert set(want) == set(got_state.values), (what, sorted(want), sorted(got_state.values))
+    for name, value in want.items():
+        got = got_state[name]      # a time is one per member in a batch's flat state
+        agree(np.broadcast_to(value, np.shape(got)), got, f'{what}.{name}')
 
 
 # -- strategies -----------------------------------------------------------------------------
@@ -200,7 +223,10 @@ def law_cases(draw, law):
     kwargs = {} if model is None else {'model': model}
 
     def make(backend):
-        return cls(params, reference, limits, period, backend=backend, **kwargs)
+        if backend == 'numpy':
+            return cls(params, reference, limits, period, **kwargs)
+        return KernelController(get_law(law), params, reference, limits, period,
+                                backend=backend, model=model)
 
     return make, n, period
 
@@ -224,23 +250,47 @@ def sequences(draw, n, period, steps=8):
     return reset, samples
 
 
-# -- the law registry of the fast path ------------------------------------------------------
-def test_every_law_has_a_kernel_and_every_kernel_a_law():
-    # A law runs on its own kernel or, composed, on another law's (its tracker).
-    assert set(LAW_KERNELS) | set(COMPOSED_LAWS) == set(LAWS)
-    assert not set(LAW_KERNELS) & set(COMPOSED_LAWS)
-    assert set(COMPOSED_LAWS.values()) <= set(LAW_KERNELS)
-    for law, spec in LAW_KERNELS.items():
-        assert spec.cls.name in LAW_KERNELS, law
+# -- the law registry ----------------------------------------------------------------------
+def test_every_kernel_law_has_its_oracle_and_a_composed_law_runs_a_kernel_law():
+    # A law runs its own kernel, or (composed) a controller of its own around another
+    # law's kernel; every kernel law of the package is checked against a numpy reference.
+    assert set(KERNEL_LAWS) == set(ORACLES)
+    kernels = {get_law(law).kernel for law in KERNEL_LAWS}
+    for law in law_names():
+        assert get_law(law).kernel in kernels, law
 
 
-def test_kernel_output_rows_follow_the_diagnostic_signals():
-    rows = [K.R_YD, K.R_YD_DOT, K.R_ERROR, K.R_QD_EST, K.R_ACC_EST, K.R_E1, K.R_E2, K.R_D_HAT,
-            K.R_LAMBDA1, K.R_LAMBDA2, K.R_THETA_HAT]
+def test_kernel_output_rows_follow_the_kernel_signals():
+    rows = [K.R_QD_EST, K.R_YD, K.R_YD_DOT, K.R_ERROR, K.R_D_HAT, K.R_THETA_HAT, K.R_LAMBDA1,
+            K.R_LAMBDA2, K.R_E1, K.R_E2, K.R_ACC_EST]
     assert rows == list(range(2, K.NROWS))
-    names = ('yd', 'yd_dot', 'error', 'qd_est', 'acc_est', 'e1', 'e2', 'D_hat', 'lambda1',
-             'lambda2', 'theta_hat')
+    names = ('qd_est', 'yd', 'yd_dot', 'error', 'D_hat', 'theta_hat', 'lambda1', 'lambda2',
+             'e1', 'e2', 'acc_est')
     assert DIAGNOSTIC_SIGNALS[:len(names)] == names == KERNEL_SIGNALS
+
+
+@pytest.mark.parametrize('law', KERNEL_LAWS)
+def test_a_law_writes_no_signal_it_does_not_declare(law):
+    spec = get_law(law)
+    model = TwoLinkArm() if law in ('pd', 'model_backstepping') else None
+    params = PDParams(kp=np.array([3.0, 4.0]), kd=np.array([0.5, 0.5]),
+                      gravity_compensation=True) if law == 'pd' else None
+    from tdectl_ros.core import Config
+    cfg = Config.from_params({'law': law}) if params is None else None
+    params = spec.params(cfg) if params is None else params
+    ctrl = KernelController(spec, params, SinusoidReference((0.1, 0.2), (0.3, 0.3),
+                                                            (0.0, 0.1), (3.0, 3.0)),
+                            TorqueLimits((-16.0, -16.0), (15.0, 15.0)), 1e-3, model=model,
+                            backend='python')
+    ctrl.reset(0.0, np.array([0.2, 0.3]))
+    res = ctrl.step(1e-3, np.array([0.2, 0.31]))
+    assert set(spec.kernel.signals) <= set(KERNEL_SIGNALS)
+    for name in DIAGNOSTIC_SIGNALS:
+        if name not in spec.kernel.signals:       # declared: may be NaN (a part off)
+            assert np.isnan(res.diagnostics[name]).all(), (law, name)
+    # the proposed law, every part on, writes every signal it declares
+    if law == 'proposed':
+        assert all(np.isfinite(res.diagnostics[name]).all() for name in spec.kernel.signals)
 
 
 # -- laws -----------------------------------------------------------------------------------
@@ -258,7 +308,7 @@ def test_law_kernels_agree_with_numpy_over_step_sequences(law, data):
         c.reset(t0, q0, qd0, u_prev=u0)
     for c in fast:
         assert c.backend != 'numpy'
-        agree_state(ref.state, c.state, 'after reset')
+        agree_state(ref.state, c.snapshot(), 'after reset')
     for k, (t, q, qd, um) in enumerate(samples):
         if k % 2:        # alternate the checked step and the unchecked one
             want = ref.step(t, q, qd, um)
@@ -276,7 +326,7 @@ def test_law_kernels_agree_with_numpy_over_step_sequences(law, data):
             assert list(res.diagnostics) == list(DIAGNOSTIC_SIGNALS)
             for name in DIAGNOSTIC_SIGNALS:
                 agree(want.diagnostics[name], res.diagnostics[name], f'{what} {name}')
-            agree_state(ref.state, c.state, what + ' state')
+            agree_state(ref.state, c.snapshot(), what + ' state')
 
 
 @pytest.mark.filterwarnings('ignore::RuntimeWarning')
@@ -286,7 +336,6 @@ def test_law_kernels_agree_with_numpy_over_step_sequences(law, data):
           suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_batch_kernels_agree_with_the_numpy_batch(law, data):
-    from tdectl_ros.core.build import _stack_params
     cases = [data.draw(law_cases(law)) for _ in range(3)]
     # one law, one shape, one model: rebuild the three members around the first one's layout
     make0, n, period = cases[0]
@@ -302,10 +351,12 @@ def test_batch_kernels_agree_with_the_numpy_batch(law, data):
                 value = value * data.draw(floats(0.5, 2.0))
             changed[f.name] = value
         members.append(type(p)(**changed))
-    params = _stack_params(members)
-    kwargs = {'model': first.model} if hasattr(first, 'model') else {}
-    ref = type(first)(params, None, first.limits, period, batch=3, backend='numpy', **kwargs)
-    got = type(first)(params, None, first.limits, period, batch=3, backend='numba', **kwargs)
+    params = stack_flat(members)
+    model = getattr(first, 'model', None)
+    kwargs = {} if model is None else {'model': model}
+    ref = type(first)(params, None, first.limits, period, batch=3, **kwargs)
+    got = KernelController(get_law(law), params, None, first.limits, period, batch=3,
+                           backend='numba', model=model)
     assert got.backend == 'numba'
     q0 = data.draw(vectors(3 * n, -2, 2)).reshape(3, n)
     for c in (ref, got):
@@ -321,7 +372,7 @@ def test_batch_kernels_agree_with_the_numpy_batch(law, data):
         for name in DIAGNOSTIC_SIGNALS:
             want = np.broadcast_to(a.diagnostics[name], (3, n))
             agree(want, b.diagnostics[name], f'{law} batch {name} {k}')
-        agree_state(ref.state, got.state, f'{law} batch state {k}')
+        agree_state(ref.state, got.snapshot(), f'{law} batch state {k}')
 
 
 # -- plant, models, references, disturbances ------------------------------------------------
@@ -367,7 +418,7 @@ def test_model_kernels_agree_with_numpy(data):
     n = model.n_joints
     q = data.draw(vectors(n, -3, 3))
     qd = data.draw(vectors(n, -5, 5))
-    mp = model_vector(model)
+    mp = model.kernel_vector()
     for name, k, vec in _kernel_impls():
         out, mass, work = vec([0.0] * n), vec([0.0] * (n * n)), vec([0.0] * K.wsize(n))
         k.model_mass(vec(mp), vec(q), n, mass, 0, work, 0)
@@ -387,7 +438,7 @@ def test_reference_and_disturbance_kernels_agree_with_numpy(data):
     ref = data.draw(references(n))
     dist = data.draw(disturbances(n))
     times = data.draw(st.lists(floats(-10, 1e3), min_size=1, max_size=5))
-    rv, dv = reference_vector(ref), disturbance_vector(dist)
+    rv, dv = ref.kernel_vector(), dist.kernel_vector()
     for name, k, vec in _kernel_impls():
         for t in times:
             yd, ydd, yddd = vec([0.0] * n), vec([0.0] * n), vec([0.0] * n)

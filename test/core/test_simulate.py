@@ -1,10 +1,12 @@
-"""Offline loops on the kernel backends give the numbers of the numpy loops."""
+"""Offline loops: the compiled closed loops give the numbers of the Python loop over time."""
 
 import numpy as np
+from oracles import build_oracle
 import pytest
 
 from tdectl_ros.core import simulate, simulate_batch
 from tdectl_ros.core.backend import numba_module
+
 
 needs_numba = pytest.mark.skipif(numba_module() is None, reason='numba is not installed')
 
@@ -26,10 +28,12 @@ def _same(a, b):
 
 @needs_numba
 @pytest.mark.filterwarnings('ignore::RuntimeWarning')
-def test_numba_batch_follows_the_divergence_rule_of_the_numpy_batch(recommended):
-    # All members diverge: the loop stops after the last one dies, NaN from there on.
+def test_numba_batch_follows_the_divergence_rule_of_the_python_batch(recommended):
+    # The python batch is the Python loop over time (the law's kernels per member, the
+    # plant on numpy).  All members diverge: the loop stops after the last one dies, NaN
+    # from there on.
     every = [_unstable(recommended, 1e300), _unstable(recommended, 1e20)]
-    a = simulate_batch(every, duration=0.5, backend='numpy')
+    a = simulate_batch(every, duration=0.5, backend='python')
     b = simulate_batch(every, duration=0.5, backend='numba')
     assert np.isnan(a.q[-1]).all() and np.isnan(a.u[-1]).all()
     died = [int(np.argmax(np.isnan(a.q[:, m]).all(axis=1))) for m in range(2)]
@@ -38,7 +42,7 @@ def test_numba_batch_follows_the_divergence_rule_of_the_numpy_batch(recommended)
     # One member diverges alone: it goes on with NaN (the safe torque applied), the
     # other one is untouched.
     one = [_unstable(recommended, 1e300), _unstable(recommended, 1.0)]
-    a = simulate_batch(one, duration=0.5, backend='numpy')
+    a = simulate_batch(one, duration=0.5, backend='python')
     b = simulate_batch(one, duration=0.5, backend='numba')
     assert np.isnan(a.q[-1, 0]).all() and np.isfinite(a.q[:, 1]).all()
     _same(a, b)
@@ -47,7 +51,7 @@ def test_numba_batch_follows_the_divergence_rule_of_the_numpy_batch(recommended)
 @pytest.mark.filterwarnings('ignore::RuntimeWarning')
 def test_single_kernel_loop_follows_the_divergence_rule(recommended):
     cfg = _unstable(recommended, 1e20)
-    a = simulate(cfg, duration=0.2, backend='numpy')
+    a = simulate(cfg, duration=0.2, controller=build_oracle(cfg))      # the numpy loop
     b = simulate(cfg, duration=0.2, backend='python')
     assert np.isnan(a.q[-1]).all()
     _same(a, b)
@@ -57,15 +61,17 @@ def test_progress_is_reported_as_by_the_numpy_loop(recommended):
     calls = {}
     for backend in ('numpy', 'python'):
         seen = []
-        simulate(recommended, duration=0.25, backend=backend,
-                 progress=lambda done, total, seen=seen: seen.append((done, total)))
+        extra = {'controller': build_oracle(recommended)} if backend == 'numpy' else \
+            {'backend': backend}
+        simulate(recommended, duration=0.25,
+                 progress=lambda done, total, seen=seen: seen.append((done, total)), **extra)
         calls[backend] = seen
     assert calls['python'] == calls['numpy']
     assert calls['numpy'][0] == (1, 250) and calls['numpy'][-1] == (250, 250)
 
 
-@pytest.mark.parametrize('backend', ['numpy'] + (['numba'] if numba_module() is not None
-                                                 else []))
+@pytest.mark.parametrize('backend', ['python'] + (['numba'] if numba_module() is not None
+                                                  else []))
 def test_a_batch_member_without_filter_is_not_filtered(recommended, backend):
     # accel_filter_hz = 0 means no filter for that member even when another one has a
     # filter (it used to mean a coefficient of 0: an acceleration estimate frozen at 0).

@@ -387,7 +387,7 @@ def test_deactivate_and_activate_restart_the_reference_and_are_bumpless():
     assert actions[0].kind is ActionKind.NONE
     assert actions[1].kind is ActionKind.STEP and actions[1].t == 0.001
     # bumpless: u(t - L) of the first step is the safe torque that was applied
-    assert np.all(loop.controller.snapshot().tde.u_prev == actions[1].u)
+    assert np.all(loop.controller.snapshot()['uprev'] == actions[1].u)
 
 
 def test_reset_keeps_the_applied_torque():
@@ -547,7 +547,14 @@ def test_a_slow_planner_thread_never_delays_the_steps_and_the_last_plan_stays():
             release.wait(20.0)
         return compute_plan(request)
 
-    loop = ControlLoop(cfg, planner_thread=True, planner_solve=slow)
+    from tdectl_ros.core.planning.worker import PlannerWorker
+
+    def thread(planning):
+        worker = PlannerWorker(planning.offer, slow)
+        worker.start()
+        return worker
+
+    loop = ControlLoop(cfg, planner=thread)
     try:
         loop.activate()
         robot = FakeRobot(cfg)

@@ -13,7 +13,7 @@ from itertools import combinations
 import numpy as np
 import pytest
 
-from tdectl_ros.core import build_controller, build_model, ConfigError, LAWS
+from tdectl_ros.core import build_controller, build_model, ConfigError, law_names
 from tdectl_ros.core.laws import get_law
 from tdectl_ros.reproduce import (Case, GroupId, Law, member_config, MemberId, MissingRunError,
                                   Reading, RunKey, Settings, ShippedConfigs,
@@ -110,7 +110,7 @@ def test_a_missing_run_raises(quick_study):
 
 def test_study_laws_are_registry_laws():
     for law in Law:
-        assert law.value in LAWS
+        assert law.value in law_names()
         assert law.label == get_law(law.value).label
     # the TDE laws carry an Mbar, the model-based stand-in does not
     assert [law for law in Law if not law.uses_mbar] == [Law.MODEL]

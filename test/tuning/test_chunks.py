@@ -8,7 +8,7 @@ from tdectl_ros.core.backend import numba_module
 from tdectl_ros.tuning.chunks import (Chunk, ChunkResult, evaluate_chunk, gather_metrics,
                                       ideal_chattering, plan_chunks)
 
-BACKENDS = ['numpy'] + (['numba'] if numba_module() is not None else [])
+BACKENDS = ['python'] + (['numba'] if numba_module() is not None else [])
 
 
 def members(cfg):

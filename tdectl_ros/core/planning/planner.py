@@ -44,7 +44,7 @@ from ..reference import Reference
 
 __all__ = ['PlannerSettings', 'PlannerConstants', 'PlanRequest', 'Plan', 'compute_plan',
            'MODE_REACTIVE', 'MODE_LEARNING', 'MODE_ACTIVE', 'MODE_FALLBACK', 'MODE_NAMES',
-           'trust_distance', 'evaluate_plan']
+           'trust_distance', 'evaluate_plan', 'return_plan']
 
 #: The reference has no period: the law is the reactive tracker.
 MODE_REACTIVE = 0
@@ -156,7 +156,12 @@ class PlannerConstants:
         self.H = 0.5 * (H + H.T)
         self.steps = steps
         self.n_cells = N
-        for arr in (self.Ge, self.Gv, self.H, self.f_e, self.f_v, self.f_w, self.steps):
+        # the unconstrained minimiser is linear in (e0, e_dot0, w_prev): its three columns,
+        # for the return plan of a law that lost its planner (a few multiply-adds)
+        self.free_e, self.free_v, self.free_w = (np.linalg.solve(self.H, -f)
+                                                 for f in (self.f_e, self.f_v, self.f_w))
+        for arr in (self.Ge, self.Gv, self.H, self.f_e, self.f_v, self.f_w, self.steps,
+                    self.free_e, self.free_v, self.free_w):
             arr.flags.writeable = False
 
 
@@ -186,7 +191,7 @@ class PlanRequest:
     lower: np.ndarray            # (n,) torque limits, N m
     upper: np.ndarray
     settings: PlannerSettings
-    constants: PlannerConstants = field(compare=False, repr=False)
+    constants: Optional[PlannerConstants] = field(compare=False, repr=False)
     previous: Optional['Plan'] = field(default=None, compare=False, repr=False)
 
 
@@ -260,6 +265,7 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     """Plan member ``b`` into the arrays of ``out``; return the QP iterations used."""
     s = req.settings
     c = req.constants
+    assert c is not None, 'a plan request needs its PlannerConstants'
     N = c.n_cells
     dl = s.grid
     n = req.lower.size
@@ -403,6 +409,8 @@ def compute_plan(req: PlanRequest) -> Plan:
     """
     start = time.perf_counter()
     B, n = req.e0.shape
+    if req.constants is None:
+        raise ValueError('compute_plan: the request has no PlannerConstants')
     N = req.constants.n_cells
     nan3 = np.full((B, n, N), np.nan)
     out = {'e': np.zeros((B, n, N + 1)), 'ed': np.zeros((B, n, N + 1)),
@@ -419,3 +427,37 @@ def compute_plan(req: PlanRequest) -> Plan:
         arr.flags.writeable = False
     return Plan(req.request_id, req.t_start, req.settings.grid, active=tuple(out['active']),
                 iterations=iterations, compute_seconds=time.perf_counter() - start, **arrays)
+
+
+def return_plan(previous: Plan, t_start: float, e0: np.ndarray, ed0: np.ndarray,
+                w0: np.ndarray, constants: PlannerConstants) -> Plan:
+    """
+    Return the plan back to the reference from the state of ``previous`` at ``t_start``.
+
+    The minimiser of the plan cost without any bound (what a joint without a
+    credible model gets), from the deviation ``e0``, its velocity ``ed0`` and
+    acceleration ``w0`` (``(B, n)`` each): it joins the plan in force
+    continuously and returns to ``yd``.  Mode ``fallback`` for every joint,
+    no model.  A few multiply-adds per cell (the unconstrained solutions are
+    precomputed in ``constants``), so a control loop can compute it in its
+    step when its planner is lost.
+    """
+    c = constants
+    w = (e0[..., None] * c.free_e + ed0[..., None] * c.free_v + w0[..., None] * c.free_w)
+    B, n = e0.shape
+    N = c.n_cells
+    e = np.empty((B, n, N + 1))
+    ed = np.empty((B, n, N + 1))
+    e[..., 0] = e0
+    e[..., 1:] = e0[..., None] + ed0[..., None] * c.steps + w @ c.Ge.T
+    ed[..., 0] = ed0
+    ed[..., 1:] = ed0[..., None] + w @ c.Gv.T
+    nan3 = np.full((B, n, N), np.nan)
+    arrays = {'e': e, 'ed': ed, 'w': w, 'tau': nan3, 'demand': nan3.copy(),
+              'mode': np.full((B, n), MODE_FALLBACK), 'model_error': np.full((B, n), np.nan),
+              'inertia': np.full((B, n), np.nan), 'rejected': np.zeros((B, n), dtype=bool),
+              'prior': np.array(previous.prior), 'ever_active': np.array(previous.ever_active)}
+    for arr in arrays.values():
+        arr.flags.writeable = False
+    return Plan(-1, float(t_start), previous.grid, active=tuple((None,) * n for _ in range(B)),
+                iterations=0, compute_seconds=0.0, **arrays)

@@ -1,21 +1,20 @@
 """
-A planning thread for a real-time loop (no ROS).
+A planning thread (no ROS): the planner of tests and benchmarks, in this process.
 
-The control loop never plans: after each step it asks the law for a pending
-request (:meth:`AnticipatingTDE.take_plan_request`) and hands it to a
-:class:`PlannerWorker`, which computes the plan in its own thread and offers
-it back (:meth:`AnticipatingTDE.offer_plan`, one reference assignment).  The
-law installs the plan at the request's install step if it has arrived, and
-otherwise keeps the plan in force and counts the request as late, so the
-loop's timing never depends on the planner's.
+The law's planning capability (:class:`~tdectl_ros.core.controller.Planning`)
+hands out its requests; a :class:`PlannerWorker` computes each plan in its own
+thread and offers it back (one reference assignment).  The law installs the
+plan at the request's install step if it has arrived, and otherwise keeps the
+plan in force and counts the request as late, so the loop's timing never
+depends on the planner's.  A real-time node uses
+:class:`~tdectl_ros.core.planning.process.PlannerProcess` instead (same
+interface), because a thread of the control process shares its lock::
 
-Usage in a node::
-
-    law.inline_planning = False
-    worker = PlannerWorker(law.offer_plan)
+    planning.inline = False
+    worker = PlannerWorker(planning.offer)
     worker.start()
-    ...                                   # in the control callback, after law.step():
-    request = law.take_plan_request()
+    ...                                   # after each step:
+    request = planning.take_request()
     if request is not None:
         worker.submit(request)
     ...
@@ -50,7 +49,7 @@ class PlannerWorker:
     ----------
     deliver:
         Called from the worker thread with each finished plan (the law's
-        :meth:`offer_plan`).
+        ``offer``).
     solve:
         The planning function (default :func:`compute_plan`); injectable for
         tests.
@@ -103,6 +102,11 @@ class PlannerWorker:
         """Return True while a plan is being computed."""
         with self._cond:
             return self._busy
+
+    def status(self) -> dict:
+        """Return the worker's counters for diagnostics."""
+        return {'planner': 'thread', 'planner_plans': self.completed,
+                'planner_failed_plans': self.failed}
 
     def stop(self, timeout: Optional[float] = None) -> None:
         """Ask the thread to finish after the plan in progress, and join it."""

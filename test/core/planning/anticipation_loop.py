@@ -25,7 +25,7 @@ class Loop:
                            cfg.simulation.substeps)
         self.ref = build_reference(cfg)
         self.law = build_controller(cfg)
-        self.law.inline_planning = inline
+        self.law.planning.inline = inline
         self.q = np.array(cfg.simulation.q0, dtype=float)
         self.qd = np.array(cfg.simulation.qd0, dtype=float)
         self.law.reset(0.0, self.q)
@@ -42,7 +42,7 @@ class Loop:
         self.q, self.qd = self.plant.step(t, self.q, self.qd, res.u)
         self.applied = self.plant.limits.clip(res.u)
         self.k += 1
-        return self.law.take_plan_request()
+        return self.law.planning.take_request()
 
     @property
     def torques(self):

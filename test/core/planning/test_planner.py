@@ -24,7 +24,7 @@ def requests_and_plans():
         req = loop.step()
         if req is not None:
             plan = compute_plan(req)
-            loop.law.offer_plan(plan)
+            loop.law.planning.offer(plan)
             out.append((req, plan))
     return out
 

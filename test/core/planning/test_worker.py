@@ -29,7 +29,7 @@ def test_the_step_by_step_loop_is_the_simulator(paper_cfg, make_loop):
 def test_worker_planning_on_time_equals_inline_planning(paper_cfg, make_loop):
     inline = make_loop(paper_cfg)
     threaded = make_loop(paper_cfg, inline=False)
-    with PlannerWorker(threaded.law.offer_plan) as worker:
+    with PlannerWorker(threaded.law.planning.offer) as worker:
         for _ in range(2500):
             inline.step()
             req = threaded.step()
@@ -55,7 +55,7 @@ def test_a_slow_plan_is_counted_late_and_the_last_plan_stays(paper_cfg, make_loo
 
     loop = make_loop(paper_cfg, inline=False)
     law = loop.law
-    with PlannerWorker(law.offer_plan, solve) as worker:
+    with PlannerWorker(law.planning.offer, solve) as worker:
         # Plan on time until t = 2.5 s (the anticipation is active by then) ...
         while loop.k < 2500:
             req = loop.step()
@@ -107,7 +107,7 @@ def test_a_failing_planner_is_counted_and_the_thread_goes_on(paper_cfg, make_loo
         raise ArithmeticError('planner failed')
 
     loop = make_loop(paper_cfg, inline=False)
-    with PlannerWorker(loop.law.offer_plan, solve) as worker:
+    with PlannerWorker(loop.law.planning.offer, solve) as worker:
         while loop.law.stats.requests < 2:
             req = loop.step()
             if req is not None:
@@ -127,12 +127,12 @@ def test_a_reset_ignores_a_plan_for_a_request_before_it(paper_cfg, make_loop):
             break
     stale = compute_plan(req)
     loop.law.reset(loop.k * loop.L, loop.q)
-    loop.law.offer_plan(stale)
+    loop.law.planning.offer(stale)
     for _ in range(1000):
         new = loop.step()
         if new is not None:
             assert new.request_id > req.request_id       # ids are unique over resets
-            loop.law.offer_plan(compute_plan(new))
+            loop.law.planning.offer(compute_plan(new))
     assert loop.law.state.plan is not None and loop.law.state.plan is not stale
 
 

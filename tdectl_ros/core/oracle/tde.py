@@ -1,5 +1,5 @@
 """
-Time-delay estimation shared by the TDE-based laws.
+Time-delay estimation of the numpy reference laws (the oracle of :mod:`..laws._tde`).
 
 With ``L`` the control period and ``q_k`` the position at ``t = kL``:
 
@@ -21,42 +21,13 @@ robot late.
 
 from dataclasses import dataclass
 import math
-from typing import Any, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
-from ..errors import ConfigError, TimingError
+from ..errors import TimingError
 
-__all__ = ['TDEState', 'check_choice', 'check_gains', 'VELOCITY_SOURCES', 'U_PREV_SOURCES']
-
-VELOCITY_SOURCES = ('difference', 'measured')
-U_PREV_SOURCES = ('applied', 'commanded', 'measured')
-
-
-def check_choice(name: str, value: str, choices: Tuple[str, ...]) -> None:
-    """Raise :class:`ConfigError` unless ``value`` is one of ``choices``."""
-    if value not in choices:
-        raise ConfigError(f'{name}: expected one of {choices}, got {value!r}')
-
-
-def check_gains(params: Any, names, *, strict: Optional[bool] = True) -> None:
-    """
-    Convert gain fields of a frozen params dataclass to float arrays, validated.
-
-    ``strict=True``: finite and > 0; ``False``: finite and >= 0; ``None``:
-    finite only.  Raises :class:`ConfigError` naming the field.
-    """
-    for name in names:
-        arr = np.asarray(getattr(params, name), dtype=float)
-        if strict is None:
-            bad, rel = np.zeros(arr.shape, bool), ''
-        else:
-            bad, rel = ((arr <= 0), ' > 0') if strict else ((arr < 0), ' >= 0')
-        if not np.all(np.isfinite(arr)) or np.any(bad):
-            section = 'options' if name == 'accel_filter_hz' else 'gains'
-            raise ConfigError(f'{section}.{name}: expected finite values{rel}, '
-                              f'got {arr.tolist()}')
-        object.__setattr__(params, name, arr)
+__all__ = ['TDEState', 'filter_coefficient', 'sample_interval', 'check_interval']
 
 
 def filter_coefficient(cutoff_hz, period: float):

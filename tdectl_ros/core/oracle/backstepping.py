@@ -1,5 +1,5 @@
 """
-The proposed law of Liu, Wang and Yang and the backstepping baselines built from it.
+The numpy reference of the TDE backstepping family (the oracle of :mod:`..laws.backstepping`).
 
 One discrete step at ``t = kL`` (corrected equations; see PAPER-NOTES and
 ``docs/reproduction.md``)::
@@ -48,63 +48,11 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .base import Controller, StepResult, tansig
-from .tde import (check_choice, check_gains, filter_coefficient, TDEState,
-                  U_PREV_SOURCES, VELOCITY_SOURCES)
-from ..errors import ConfigError
+from .base import OracleController, StepResult, tansig
+from .tde import filter_coefficient, TDEState
+from ..laws.backstepping import BacksteppingParams
 
-__all__ = ['BacksteppingParams', 'BacksteppingState', 'BacksteppingTDE',
-           'COMPENSATIONS', 'AUX_SYSTEMS', 'INTEGRATIONS']
-
-COMPENSATIONS = ('derived', 'paper', 'none')
-AUX_SYSTEMS = ('full', 'no_norm_term', 'off')
-INTEGRATIONS = ('exact', 'euler')
-
-
-@dataclass(frozen=True)
-class BacksteppingParams:
-    """
-    Parameters of the TDE backstepping family (diagonal gains as vectors).
-
-    Units: ``mbar`` kg m^2; ``k1``, ``k2``, ``p1`` 1/s; ``p2`` N m s/rad;
-    ``j`` 1/s; ``beta``, ``mu`` dimensionless; ``sigma`` s/rad.
-    """
-
-    mbar: Any
-    k1: Any
-    k2: Any
-    p1: Any
-    p2: Any
-    j: Any
-    beta: Any = 0.01
-    mu: Any = 0.8
-    sigma: Any = 20.0
-    theta0: Any = 0.01
-    compensation: str = 'derived'
-    observer: bool = True
-    aux_system: str = 'full'
-    adaptive: bool = True
-    velocity_source: str = 'difference'
-    accel_filter_hz: Any = 0.0
-    integration: str = 'exact'
-    u_prev_source: str = 'applied'
-
-    def __post_init__(self):
-        check_gains(self, ('mbar', 'k1', 'k2', 'p1', 'p2', 'sigma'))
-        check_gains(self, ('j', 'beta', 'accel_filter_hz'), strict=False)
-        check_gains(self, ('mu', 'theta0'), strict=None)
-        if np.any(self.mu <= 0) or np.any(self.mu >= 1):
-            raise ConfigError(f'gains.mu: expected 0 < mu < 1 (Eq. 29), got {self.mu.tolist()}')
-        check_choice('options.compensation', self.compensation, COMPENSATIONS)
-        check_choice('options.aux_system', self.aux_system, AUX_SYSTEMS)
-        check_choice('options.integration', self.integration, INTEGRATIONS)
-        check_choice('options.velocity_source', self.velocity_source, VELOCITY_SOURCES)
-        check_choice('options.u_prev_source', self.u_prev_source, U_PREV_SOURCES)
-
-    @property
-    def minv_norm2(self) -> np.ndarray:
-        """``|Mbar^-1|^2`` (spectral norm squared), per batch member, keepdims."""
-        return (1.0 / np.min(self.mbar, axis=-1, keepdims=True)) ** 2
+__all__ = ['BacksteppingParams', 'BacksteppingState', 'BacksteppingTDE']
 
 
 @dataclass
@@ -134,10 +82,8 @@ class _Derived:
         self.comp_gain = p.mu * self.minv2 * (p.mbar if p.compensation == 'derived' else 1.0)
 
 
-class BacksteppingTDE(Controller):
+class BacksteppingTDE(OracleController):
     """The proposed controller (and, with parts switched off, its baselines)."""
-
-    name = 'proposed'
 
     def _check_params(self, params: Any) -> None:
         super()._check_params(params)
@@ -178,8 +124,6 @@ class BacksteppingTDE(Controller):
                     yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
                     u_meas: Optional[np.ndarray] = None) -> StepResult:
         """One control period (see the module docstring for the equations)."""
-        if self._engine is not None:
-            return self._engine.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
         p = self.params
         c = self._d
         s = self.state

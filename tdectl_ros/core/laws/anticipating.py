@@ -10,7 +10,7 @@ during the saturation and is recovered afterwards.  When the reference is
 known in advance and repeats, the shortfall can be seen coming: this law
 plans a reference ``r`` that the actuators can follow, spreading the
 unavoidable error over the time around the saturation, and lets the TDE
-backstepping law (:class:`~.proposed.BacksteppingTDE`, unchanged) track
+backstepping law (law ``proposed``, :mod:`.backstepping`, unchanged) track
 ``r`` instead of ``yd``.
 
 What it uses.  Only what a model-free user has: the TDE inertia ``Mbar``,
@@ -91,12 +91,20 @@ after a reset with an immutable snapshot (:class:`PlanRequest`: the logged
 cells, the state of the plan in force at the install time, the previous
 plan), computed by the pure function :func:`compute_plan`, and installed
 exactly ``install_delay`` later, at a defined step.  Offline the plan is
-computed inline (``inline_planning``); in a node a
-:class:`~tdectl_ros.core.planning.worker.PlannerWorker` computes it in a
-thread and offers it back (:meth:`AnticipatingTDE.offer_plan`, one reference
-assignment); a plan that has not arrived at its install step is counted as
-late and dropped, and the plan in force stays.  When the worker is on time
-the numbers are identical to the inline ones.
+computed inline (the ``inline`` flag of its planning capability,
+:class:`~tdectl_ros.core.controller.Planning`); in a node a planner in
+another process computes it
+(:mod:`tdectl_ros.core.planning.process`) and offers it back
+(:meth:`AnticipatingController.offer`, one reference assignment); a plan that
+has not arrived at its install step is counted as late and dropped, and the
+plan in force stays.  When the planner is on time the numbers are identical
+to the inline ones.  When the planner is lost (it died or hangs:
+:meth:`AnticipatingController.planner_lost`), the law plans no more and
+returns to ``yd`` along a plan that starts from the plan in force and
+minimises the same cost without limits (continuous in ``r``, ``r_dot``,
+``r_ddot``: bumpless), then tracks ``yd`` as the reactive tracker; a planner
+that is back (:meth:`AnticipatingController.planner_restored`) resumes at
+the next request.
 
 Assumptions, and when the law falls back to the reactive tracker:
 
@@ -127,38 +135,49 @@ the plan expects), ``demand_hat`` (learned demand along ``yd``),
 ``yd``, ``yd_dot`` and ``error`` refer to the desired trajectory, the other
 signals are the tracker's (relative to ``r``).
 """
-
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 import math
-from typing import Any, Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .base import Controller, StepResult
-from .proposed import BacksteppingParams, BacksteppingTDE
+from . import backstepping
+from .backstepping import BacksteppingParams
+from .spec import ChangeKind, LawSpec, stack_flat
+from ..controller import Controller, KernelController, PlannerStats, StepResult
 from ..errors import ConfigError
-from ..planning.planner import (compute_plan, MODE_LEARNING, MODE_REACTIVE, Plan,
-                                PlannerConstants, PlannerSettings, PlanRequest)
+from ..modes import UPrevSource
+from ..planning.planner import (compute_plan, MODE_FALLBACK, MODE_LEARNING, MODE_REACTIVE, Plan,
+                                PlannerConstants, PlannerSettings, PlanRequest, return_plan)
 from ..reference import Reference
 from ..saturation import TorqueLimits
 
-__all__ = ['AnticipatingParams', 'AnticipatingState', 'AnticipatingTDE', 'PlannerStats']
+__all__ = ['AnticipatingParams', 'AnticipatingState', 'AnticipatingController', 'LAWS']
+
+#: The tracker: law ``proposed`` of :mod:`.backstepping`.
+TRACKER = backstepping.LAWS[0]
 
 
 @dataclass(frozen=True)
 class AnticipatingParams:
-    """Parameters: the tracker's (the proposed law's) and the planner's."""
+    """
+    Parameters: the tracker's (the proposed law's) and the planner's.
+
+    At run time the tracker's gains ramp and its discrete options switch as
+    the proposed law's do; new planner settings apply at the next request
+    (the plan in force stays, the logged data are dropped).
+    """
 
     tracker: BacksteppingParams
     planner: PlannerSettings = field(default_factory=PlannerSettings)
 
     @property
-    def velocity_source(self) -> str:
+    def velocity_source(self) -> Any:
         """Return the tracker's velocity source (read by the simulator)."""
         return self.tracker.velocity_source
 
     @property
-    def u_prev_source(self) -> str:
+    def u_prev_source(self) -> Any:
         """Return the tracker's ``u(t - L)`` source."""
         return self.tracker.u_prev_source
 
@@ -167,23 +186,37 @@ class AnticipatingParams:
         """Return the tracker's TDE inertia."""
         return self.tracker.mbar
 
+    def change_to(self, other: 'AnticipatingParams') -> ChangeKind:
+        """Return how to go to ``other``: the tracker's change; a new planner alone ramps."""
+        kind = self.tracker.change_to(other.tracker)
+        if kind is ChangeKind.SAME and self.planner != other.planner:
+            return ChangeKind.RAMP       # planner settings: taken at the ramp's first step
+        return kind
 
-@dataclass
-class PlannerStats:
-    """Counters of the plan hand-over since the last reset."""
+    def interpolate(self, other: 'AnticipatingParams', w: float) -> 'AnticipatingParams':
+        """Return the tracker interpolated and ``other``'s planner."""
+        return AnticipatingParams(self.tracker.interpolate(other.tracker, w), other.planner)
 
-    requests: int = 0
-    installed: int = 0
-    late: int = 0
-    seconds_total: float = 0.0
-    seconds_max: float = 0.0
+
+def params_from_config(cfg: Any) -> AnticipatingParams:
+    """Return the proposed law as tracker, plus the planner of a feasible reference."""
+    a = cfg.anticipation
+    planner = PlannerSettings(**{f.name: getattr(a, f.name) for f in fields(a)})
+    return AnticipatingParams(backstepping.params_from_config(cfg), planner)
+
+
+def stack(params: Sequence[AnticipatingParams]) -> AnticipatingParams:
+    """Stack the trackers of a batch; the planner settings must be shared."""
+    planners = {p.planner for p in params}
+    if len(planners) != 1:
+        raise ConfigError('anticipation: a batch must share the planner settings')
+    return AnticipatingParams(stack_flat([p.tracker for p in params]), params[0].planner)
 
 
 @dataclass
 class AnticipatingState:
-    """Mutable state of :class:`AnticipatingTDE` (the tracker keeps its own)."""
+    """Mutable state of :class:`AnticipatingController` (the tracker keeps its own)."""
 
-    tracker: Any
     k: int
     t_reset: float
     t_1: float
@@ -204,20 +237,25 @@ class AnticipatingState:
     log_head: int
     plan: Optional[Plan] = None
     pending: Optional[Tuple[int, int]] = None        # (request id, install step)
-    queued: Optional[PlanRequest] = None             # for take_plan_request()
+    queued: Optional[PlanRequest] = None             # for take_request()
     forget: bool = False
+    lost: bool = False                               # no planner: reactive from now on
+    returned: bool = False                           # the return plan has replaced the plan
     stats: PlannerStats = field(default_factory=PlannerStats)
 
 
-class AnticipatingTDE(Controller):
+class AnticipatingController(Controller):
     """The anticipating law: a planned feasible reference tracked by the proposed law."""
 
     name = 'anticipating'
 
-    def __init__(self, params: AnticipatingParams, reference: Optional[Reference],
-                 limits: TorqueLimits, period: float, *, batch: Optional[int] = None,
+    def __init__(self, spec: LawSpec, params: AnticipatingParams,
+                 reference: Optional[Reference], limits: TorqueLimits, period: float, *,
+                 batch: Optional[int] = None,
                  member_references: Optional[Sequence[Reference]] = None,
-                 inline_planning: bool = True, backend: str = 'auto'):
+                 backend: str = 'auto', model: Any = None):
+        if not isinstance(params, AnticipatingParams):
+            raise ConfigError(f'expected AnticipatingParams, got {type(params).__name__}')
         self._references: Tuple[Reference, ...] = ()
         self._periods: Tuple[Optional[float], ...] = ()
         self._init_done = False
@@ -227,33 +265,37 @@ class AnticipatingTDE(Controller):
                 raise ConfigError(f'anticipating: expected one reference per batch member '
                                   f'({batch}), got {got}')
             self._references = tuple(member_references)
+        self.spec = spec
         self._offered: Optional[Plan] = None
         self._next_request_id = 1        # unique over resets: a stale plan never matches
-        self.inline_planning = bool(inline_planning)
-        self.tracker = BacksteppingTDE(params.tracker, reference, limits, period, batch=batch,
-                                       backend=backend)
+        self._inline = True
+        self._state: Optional[AnticipatingState] = None
+        self.tracker = KernelController(TRACKER, params.tracker, reference, limits, period,
+                                        batch=batch, backend=backend)
         super().__init__(params, reference, limits, period, batch=batch)
+        self._derive(params)
         # the law's steps are the tracker's (the planner is numpy): report its backend
         self.backend = self.tracker.backend
         if batch is None and reference is not None:
             self._references = (reference,)
         self._set_periods()
+        self.planning = self
         self._init_done = True
 
     # ----------------------------------------------------------- parameters
-    def _check_params(self, params: Any) -> None:
-        if not isinstance(params, AnticipatingParams):
-            raise ConfigError(f'expected AnticipatingParams, got {type(params).__name__}')
+    def _derive(self, params: AnticipatingParams) -> None:
         s = params.planner
         L = self.period
-        self._install_steps = max(1, int(round(s.install_delay / L)))
-        self._replan_steps = max(1, int(round(s.replan_period / L)))
-        if self._replan_steps <= self._install_steps:
+        install = max(1, int(round(s.install_delay / L)))
+        replan = max(1, int(round(s.replan_period / L)))
+        if replan <= install:
             raise ConfigError(f'anticipation.replan_period: expected more than '
                               f'install_delay ({s.install_delay} s), got {s.replan_period} s')
         if s.grid < L:
             raise ConfigError(f'anticipation.grid: expected at least one control period '
                               f'({L} s), got {s.grid} s')
+        self._install_steps = install
+        self._replan_steps = replan
         self._first_step = int(math.ceil(s.first_plan / L - 1e-9))
         self._constants = PlannerConstants(s)
         B = 1 if self.batch is None else self.batch
@@ -273,13 +315,37 @@ class AnticipatingTDE(Controller):
         """
         if not isinstance(params, AnticipatingParams):
             raise ConfigError(f'expected AnticipatingParams, got {type(params).__name__}')
-        self.tracker.set_params(params.tracker)
         changed = params.planner != self.params.planner
-        self._check_params(params)
+        self._derive(params)
+        self.tracker.set_params(params.tracker)
         self.params = params
         self._set_periods()
         if changed:
             self._forget()
+
+    def change(self, old: Any, new: Any) -> ChangeKind:
+        """Return how this law goes from ``old`` to ``new`` (the tracker's change rules)."""
+        if not (isinstance(old, AnticipatingParams) and isinstance(new, AnticipatingParams)):
+            return ChangeKind.SWITCH
+        return old.change_to(new)
+
+    def interpolate(self, a: Any, b: Any, w: float) -> Any:
+        """Return the tracker's ramp with the new planner settings."""
+        return a.interpolate(b, w)
+
+    @property
+    def measured_velocity(self) -> bool:
+        """Whether the tracker takes the measured velocity."""
+        return self.tracker.measured_velocity
+
+    def warm_up(self) -> float:
+        """Compile or load the tracker's kernels now; return the seconds it took."""
+        return self.tracker.warm_up()
+
+    def switch_backend(self, backend: str) -> None:
+        """Run the tracker's following steps on ``backend`` (same numbers)."""
+        self.tracker.switch_backend(backend)
+        self.backend = self.tracker.backend
 
     # ----------------------------------------------------------- reference
     @property  # type: ignore[override]
@@ -289,6 +355,7 @@ class AnticipatingTDE(Controller):
 
     @reference.setter
     def reference(self, value: Optional[Reference]) -> None:
+        self._check_reference(value)
         self._reference = value
         if getattr(self, 'tracker', None) is not None:
             self.tracker.reference = value
@@ -310,7 +377,7 @@ class AnticipatingTDE(Controller):
 
     def _forget(self) -> None:
         """Drop the logged data and the models (not the plan in force)."""
-        st = self.state
+        st = self._state
         if st is None:
             return
         B = 1 if self.batch is None else self.batch
@@ -331,42 +398,66 @@ class AnticipatingTDE(Controller):
         return self._periods
 
     # ----------------------------------------------------------- state
-    def _initial_state(self, t, q, qd, u_prev):
+    def reset(self, t: float, q: Any, qd: Any = None, u_prev: Any = None) -> None:
+        """Reset the tracker and the law's own state (logs, plans) from a measurement."""
+        q, qd, u_prev = self._vectors(q, qd, u_prev)
         self.tracker.reset(t, q, qd, u_prev)
         shape = q.shape
         B = 1 if self.batch is None else self.batch
         n = self.n_joints
         cap = self._capacity
         self._offered = None
-        return AnticipatingState(
-            tracker=self.tracker.state, k=0, t_reset=float(t), t_1=float(t), t_2=float(t),
-            q_1=q.copy(), q_2=q.copy(), u_last=u_prev.copy(), u_applied=u_prev.copy(),
-            cell=0, acc_t=0.0, acc_u=np.zeros(shape), acc_a=np.zeros(shape), acc_n=0,
-            log_t=np.zeros(cap), log_u=np.zeros((cap, B, n)), log_a=np.zeros((cap, B, n)),
-            log_len=0, log_head=0)
+        lost = self._state.lost if self._state is not None else False
+        self._state = AnticipatingState(
+            k=0, t_reset=float(t), t_1=float(t), t_2=float(t), q_1=q.copy(), q_2=q.copy(),
+            u_last=u_prev.copy(), u_applied=u_prev.copy(), cell=0, acc_t=0.0,
+            acc_u=np.zeros(shape), acc_a=np.zeros(shape), acc_n=0, log_t=np.zeros(cap),
+            log_u=np.zeros((cap, B, n)), log_a=np.zeros((cap, B, n)), log_len=0, log_head=0,
+            lost=lost)
+
+    def snapshot(self) -> Optional[Dict[str, Any]]:
+        """Return copies of the tracker's state and of the law's own (``None`` before a reset)."""
+        if self._state is None:
+            return None
+        import copy
+        return {'tracker': self.tracker.snapshot(), 'law': copy.deepcopy(self._state)}
+
+    @property
+    def state(self) -> Optional[AnticipatingState]:
+        """Return the law's own state: the live object, to inspect (changing it is undefined)."""
+        return self._state
 
     @property
     def stats(self) -> PlannerStats:
         """Return the hand-over counters (requests, installed, late, planner time)."""
-        if self.state is None:
+        if self._state is None:
             return PlannerStats()
-        return self.state.stats
+        return self._state.stats
 
-    # ----------------------------------------------------------- plan hand-over
-    def take_plan_request(self) -> Optional[PlanRequest]:
+    # ----------------------------------------------------------- the Planning capability
+    @property
+    def inline(self) -> bool:
+        """Whether the law computes its plans inside its step (offline, lock-step)."""
+        return self._inline
+
+    @inline.setter
+    def inline(self, value: bool) -> None:
+        self._inline = bool(value)
+
+    def take_request(self) -> Optional[PlanRequest]:
         """
-        Return the plan request made at the last step, once (worker mode).
+        Return the plan request made at the last step, once.
 
         ``None`` when there is none, or in inline mode (the law computes its
-        plans itself).  Pass it to :class:`PlannerWorker`; the plan must be
-        offered back before the request's ``install_step``.
+        plans itself).  The plan must be offered back before the request's
+        ``install_step``.
         """
-        if self.state is None:
+        if self._state is None:
             return None
-        req, self.state.queued = self.state.queued, None
+        req, self._state.queued = self._state.queued, None
         return req
 
-    def offer_plan(self, plan: Plan) -> None:
+    def offer(self, plan: Plan) -> None:
         """
         Offer a finished plan (callable from another thread).
 
@@ -376,10 +467,29 @@ class AnticipatingTDE(Controller):
         """
         self._offered = plan
 
+    def planner_lost(self) -> None:
+        """
+        No plan will come: return to ``yd`` bumplessly and plan no more.
+
+        The plan in force is replaced, at the next step, by the return plan
+        from its current deviation, velocity and acceleration; the pending
+        request is dropped (counted as late).
+        """
+        if self._state is not None:
+            self._state.lost = True
+
+    def planner_restored(self) -> None:
+        """Resume the plan requests at the next replan step: a planner is back."""
+        if self._state is not None:
+            self._state.lost = False
+            self._state.returned = False
+
     # ----------------------------------------------------------- one step
     def _log(self, t: float, q: np.ndarray, u_meas: Optional[np.ndarray]) -> None:
-        st = self.state
-        reported = u_meas is not None and self.params.tracker.u_prev_source == 'measured'
+        st = self._state
+        assert st is not None
+        reported = u_meas is not None and \
+            self.params.tracker.u_prev_source is UPrevSource.MEASURED
         u_now = u_meas if reported else st.u_applied
         if self._capacity and st.k >= 2:
             h1 = t - st.t_1
@@ -395,10 +505,11 @@ class AnticipatingTDE(Controller):
                 st.acc_u = st.acc_u + u_avg
                 st.acc_a = st.acc_a + acc
                 st.acc_n += 1
-        st.u_last = u_now
+        st.u_last = u_now  # type: ignore[assignment]
 
     def _flush(self) -> None:
-        st = self.state
+        st = self._state
+        assert st is not None
         if st.acc_n == 0:
             return
         cap = self._capacity
@@ -415,8 +526,8 @@ class AnticipatingTDE(Controller):
         st.acc_n = 0
 
     def _install(self) -> None:
-        st = self.state
-        assert st.pending is not None
+        st = self._state
+        assert st is not None and st.pending is not None
         rid = st.pending[0]
         st.pending = None
         plan = self._offered
@@ -429,9 +540,10 @@ class AnticipatingTDE(Controller):
         else:
             st.stats.late += 1
 
-    def _plan_at(self, t: float):
+    def _plan_at(self, t: float) -> Optional[Tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
         """Return ``(e, ed, w, cell)`` of the plan in force at ``t``, or None outside it."""
-        plan = self.state.plan
+        assert self._state is not None
+        plan = self._state.plan
         if plan is None:
             return None
         j = int(math.floor((t - plan.t_start) / plan.grid + 1e-9))
@@ -447,7 +559,8 @@ class AnticipatingTDE(Controller):
 
     def _log_copy(self, arr: np.ndarray) -> np.ndarray:
         """Return the logged cells of ``arr`` in time order (a read-only copy)."""
-        st = self.state
+        st = self._state
+        assert st is not None
         start = st.log_head - st.log_len
         if start >= 0:
             out = arr[start:st.log_head].copy()
@@ -456,18 +569,24 @@ class AnticipatingTDE(Controller):
         out.flags.writeable = False
         return out
 
+    def _current(self, t_start: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the plan in force's ``(e, ed, w)`` at ``t_start``, ``(B, n)``, read-only."""
+        assert self._state is not None
+        at = self._plan_at(t_start) if self._state.plan is not None else None
+        if at is None:
+            return self._zeros_bn, self._zeros_bn, self._zeros_bn
+        out = tuple(a.reshape(self._zeros_bn.shape).copy() for a in at[:3])
+        for arr in out:
+            arr.flags.writeable = False
+        return out  # type: ignore[return-value]
+
     def _request(self, t: float) -> None:
-        st = self.state
+        st = self._state
+        assert st is not None
         install = st.k + self._install_steps
         t_start = t + self._install_steps * self.period
         plan = st.plan
-        at = self._plan_at(t_start) if plan is not None else None
-        if at is None:
-            e0 = ed0 = w0 = self._zeros_bn
-        else:
-            e0, ed0, w0 = (a.reshape(self._zeros_bn.shape).copy() for a in at[:3])
-            for arr in (e0, ed0, w0):
-                arr.flags.writeable = False
+        e0, ed0, w0 = self._current(t_start)
         req = PlanRequest(
             request_id=self._next_request_id, step=st.k, install_step=install, t_start=t_start,
             e0=e0, ed0=ed0, w0=w0, cell_t=self._log_copy(st.log_t),
@@ -479,16 +598,45 @@ class AnticipatingTDE(Controller):
         self._next_request_id += 1
         st.pending = (req.request_id, install)
         st.stats.requests += 1
-        if self.inline_planning:
+        if self._inline:
             self._offered = compute_plan(req)
         else:
             st.queued = req
+
+    def _go_reactive(self, t: float) -> None:
+        """Replace the plan in force by the return plan from its state at ``t`` (bumpless)."""
+        st = self._state
+        assert st is not None
+        if st.pending is not None:
+            st.pending = None
+            st.stats.late += 1
+        st.queued = None
+        if st.plan is None or st.plan.is_zero():
+            st.plan = None
+            return
+        e0, ed0, w0 = self._current(t)
+        st.plan = return_plan(st.plan, t, e0, ed0, w0, self._constants)
+
+    def step(self, t: float, q: Any, qd: Any = None, u_meas: Any = None) -> StepResult:
+        """Check the inputs, evaluate the reference at ``t``, then one period (as below)."""
+        if self._state is None:
+            raise RuntimeError('controller.step() called before reset()')
+        if self.reference is None:
+            raise RuntimeError('controller has no reference; use step_arrays()')
+        q, qd, u_meas = self.validate_inputs(q, qd, u_meas)
+        yd, yd_dot, yd_ddot = self.reference.evaluate(float(t))
+        return self.step_arrays(float(t), q, qd, yd, yd_dot, yd_ddot, u_meas)
 
     def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
                     yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
                     u_meas: Optional[np.ndarray] = None) -> StepResult:
         """One control period: log, install a due plan, track ``yd + e``, maybe request."""
-        st = self.state
+        st = self._state
+        if st is None:
+            raise RuntimeError('controller.step() called before reset()')
+        if st.lost and not st.returned:
+            self._go_reactive(t)
+            st.returned = True
         self._log(t, q, u_meas)
         if st.pending is not None and st.k >= st.pending[1]:
             self._install()
@@ -509,21 +657,27 @@ class AnticipatingTDE(Controller):
         st.u_applied = res.u
         st.t_2, st.t_1 = st.t_1, float(t)
         st.q_2, st.q_1 = st.q_1, q
-        if self._capacity and st.pending is None and st.k >= self._first_step \
+        if self._capacity and not st.lost and st.pending is None \
+                and st.k >= self._first_step \
                 and (st.k - self._first_step) % self._replan_steps == 0:
             self._request(float(t))
         st.k += 1
         return StepResult(res.tau_cmd, res.u, res.saturated, diag)
 
-    def _plan_diagnostics(self, diag: dict, cell: Optional[int], shape) -> None:
-        plan = self.state.plan
+    def _plan_diagnostics(self, diag: Dict[str, Any], cell: Optional[int],
+                          shape: Tuple[int, ...]) -> None:
+        assert self._state is not None
+        plan = self._state.plan
         if plan is None:
-            mode = np.array([MODE_REACTIVE if p is None else MODE_LEARNING for p in self._periods],
-                            dtype=float)
+            if self._state.lost:
+                codes = [MODE_REACTIVE if p is None else MODE_FALLBACK for p in self._periods]
+            else:
+                codes = [MODE_REACTIVE if p is None else MODE_LEARNING for p in self._periods]
+            mode = np.array(codes, dtype=float)
             diag['anticipation_mode'] = np.broadcast_to(
                 mode[:, None] if self.batch is not None else mode, shape)
             return
-        sl = 0 if self.batch is None else slice(None)
+        sl: Any = 0 if self.batch is None else slice(None)
         diag['anticipation_mode'] = plan.mode[sl].astype(float)
         diag['inertia_hat'] = plan.inertia[sl]
         diag['model_error'] = plan.model_error[sl]
@@ -532,3 +686,18 @@ class AnticipatingTDE(Controller):
                 else plan.tau[0, :, cell]
             diag['demand_hat'] = plan.demand[sl, :, cell] if self.batch is not None \
                 else plan.demand[0, :, cell]
+
+
+def _controller(spec: LawSpec, params: Any, reference: Optional[Reference],
+                limits: TorqueLimits, period: float, **kwargs: Any) -> AnticipatingController:
+    return AnticipatingController(spec, params, reference, limits, period, **kwargs)
+
+
+LAWS: Tuple[LawSpec, ...] = (
+    LawSpec('anticipating', 'the proposed law tracking a feasible reference planned ahead of '
+            'the torque limits from its own data (model-free)', 'anticipating',
+            params_from_config, backstepping.KERNEL, rate_gains=TRACKER.rate_gains,
+            tunable=TRACKER.tunable, uses_mbar=True, options=TRACKER.options,
+            measured_velocity=TRACKER.measured_velocity,
+            controller=_controller, plans=True, member_references=True, stack=stack),
+)

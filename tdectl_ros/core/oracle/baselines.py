@@ -1,5 +1,5 @@
 """
-Comparison laws that share the :class:`~.base.Controller` interface.
+The numpy references of the comparison laws (the oracles of :mod:`..laws`).
 
 * :class:`ClassicTDC`: time-delay control of Hsia and Gao (1990) and
   Youcef-Toumi and Ito (1990):
@@ -23,32 +23,12 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .base import Controller, StepResult
-from .tde import (check_choice, check_gains, check_interval, filter_coefficient,
-                  sample_interval, TDEState, U_PREV_SOURCES, VELOCITY_SOURCES)
+from .base import OracleController, StepResult
+from .tde import check_interval, filter_coefficient, sample_interval, TDEState
 from ..errors import ConfigError
 from ..model import RobotModel
 
-__all__ = ['TDCParams', 'ClassicTDC', 'PDParams', 'PDController',
-           'ModelBacksteppingParams', 'ModelBackstepping']
-
-
-@dataclass(frozen=True)
-class TDCParams:
-    """Classic TDC: ``mbar`` kg m^2, ``kp`` 1/s^2, ``kd`` 1/s."""
-
-    mbar: Any
-    kp: Any
-    kd: Any
-    velocity_source: str = 'difference'
-    accel_filter_hz: Any = 0.0
-    u_prev_source: str = 'applied'
-
-    def __post_init__(self):
-        check_gains(self, ('mbar',))
-        check_gains(self, ('kp', 'kd', 'accel_filter_hz'), strict=False)
-        check_choice('options.velocity_source', self.velocity_source, VELOCITY_SOURCES)
-        check_choice('options.u_prev_source', self.u_prev_source, U_PREV_SOURCES)
+__all__ = ['ClassicTDC', 'PDController', 'ModelBackstepping']
 
 
 @dataclass
@@ -58,10 +38,8 @@ class TDCState:
     tde: TDEState
 
 
-class ClassicTDC(Controller):
+class ClassicTDC(OracleController):
     """Classic time-delay control with a PD error dynamics."""
-
-    name = 'tdc'
 
     def _check_params(self, params: Any) -> None:
         super()._check_params(params)
@@ -72,8 +50,6 @@ class ClassicTDC(Controller):
 
     def step_arrays(self, t, q, qd, yd, yd_dot, yd_ddot, u_meas=None) -> StepResult:
         """``tau = u_{k-1} - Mbar acc + Mbar (yd_ddot + Kd edot + Kp e)``."""
-        if self._engine is not None:
-            return self._engine.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
         p = self.params
         s = self.state
         x2, acc, u_tde = s.tde.estimates(
@@ -88,20 +64,6 @@ class ClassicTDC(Controller):
                                      'acc_est': acc})
 
 
-@dataclass(frozen=True)
-class PDParams:
-    """PD gains ``kp`` N m/rad, ``kd`` N m s/rad; optional model gravity compensation."""
-
-    kp: Any
-    kd: Any
-    gravity_compensation: bool = False
-    velocity_source: str = 'difference'
-
-    def __post_init__(self):
-        check_gains(self, ('kp', 'kd'), strict=False)
-        check_choice('options.velocity_source', self.velocity_source, VELOCITY_SOURCES)
-
-
 @dataclass
 class PDState:
     """State of :class:`PDController`: the previous position (for Eq. 8)."""
@@ -110,25 +72,21 @@ class PDState:
     q_1: np.ndarray
 
 
-class PDController(Controller):
+class PDController(OracleController):
     """Joint PD control, optionally with the model's gravity torque added."""
 
-    name = 'pd'
-
     def __init__(self, params, reference, limits, period, *, model: Optional[RobotModel] = None,
-                 batch=None, backend: str = 'auto'):
+                 batch=None):
         if params.gravity_compensation and model is None:
             raise ConfigError('options.gravity_compensation: needs a robot model (plant.*)')
         self.model = model
-        super().__init__(params, reference, limits, period, batch=batch, backend=backend)
+        super().__init__(params, reference, limits, period, batch=batch)
 
     def _initial_state(self, t, q, qd, u_prev):
         return PDState(t - self.period, q - self.period * qd)
 
     def step_arrays(self, t, q, qd, yd, yd_dot, yd_ddot, u_meas=None) -> StepResult:
         """``tau = Kp (yd - q) + Kd (yd_dot - x2) [+ G(q)]``."""
-        if self._engine is not None:
-            return self._engine.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
         p = self.params
         s = self.state
         h = sample_interval(t - s.t, self.period)
@@ -143,26 +101,6 @@ class PDController(Controller):
         return self._result(tau, u, {'yd': yd, 'yd_dot': yd_dot, 'error': e, 'qd_est': x2})
 
 
-@dataclass(frozen=True)
-class ModelBacksteppingParams:
-    """Gains of :class:`ModelBackstepping` (units as the proposed law; ``gamma`` 1/s)."""
-
-    k1: Any
-    k2: Any
-    p1: Any
-    p2: Any
-    sigma: Any = 20.0
-    gamma: Any = 1.0
-    beta: Any = 0.01
-    rho0: Any = 0.0
-    velocity_source: str = 'difference'
-
-    def __post_init__(self):
-        check_gains(self, ('k1', 'k2', 'p1', 'p2', 'sigma'))
-        check_gains(self, ('gamma', 'beta', 'rho0'), strict=False)
-        check_choice('options.velocity_source', self.velocity_source, VELOCITY_SOURCES)
-
-
 @dataclass
 class ModelBacksteppingState:
     """State of :class:`ModelBackstepping`."""
@@ -174,17 +112,14 @@ class ModelBacksteppingState:
     rho: np.ndarray
 
 
-class ModelBackstepping(Controller):
+class ModelBackstepping(OracleController):
     """Model-based backstepping with an auxiliary system (ref. [37] stand-in B2)."""
 
-    name = 'model_backstepping'
-
-    def __init__(self, params, reference, limits, period, *, model: RobotModel, batch=None,
-                 backend: str = 'auto'):
+    def __init__(self, params, reference, limits, period, *, model: RobotModel, batch=None):
         if model is None:
             raise ConfigError('law model_backstepping: needs a robot model (plant.*)')
         self.model = model
-        super().__init__(params, reference, limits, period, batch=batch, backend=backend)
+        super().__init__(params, reference, limits, period, batch=batch)
 
     def _initial_state(self, t, q, qd, u_prev):
         rho = np.broadcast_to(self.params.rho0, q.shape).astype(float).copy()
@@ -193,8 +128,6 @@ class ModelBackstepping(Controller):
 
     def step_arrays(self, t, q, qd, yd, yd_dot, yd_ddot, u_meas=None) -> StepResult:
         """One period of the model-based law (see the module docstring)."""
-        if self._engine is not None:
-            return self._engine.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
         p = self.params
         s = self.state
         L = self.period

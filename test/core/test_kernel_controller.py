@@ -1,12 +1,14 @@
-"""The public controller API on the kernel backends: results, state, parameters, errors."""
+"""The controller that runs a law's kernel: results, state, parameters, errors, backend switch."""
 
 import numpy as np
+from oracles import build_oracle
 import pytest
 
 from tdectl_ros.core import build_controller, DIAGNOSTIC_SIGNALS
 from tdectl_ros.core.backend import numba_module
 from tdectl_ros.core.errors import ShapeError, TimingError
 from tdectl_ros.core.laws import law_params
+
 
 BACKENDS = ('python', 'numba') if numba_module() is not None else ('python',)
 
@@ -47,26 +49,29 @@ def test_diagnostics_behave_as_a_mapping(recommended, fast_backend):
 
 def test_state_is_an_inspectable_copy_and_can_be_loaded(recommended, fast_backend):
     fast = build_controller(recommended, backend=fast_backend)
-    ref = build_controller(recommended, backend='numpy')
+    ref = build_oracle(recommended)
     for c in (fast, ref):
         c.reset(0.0, [0.55, 0.55])
         for k in range(20):
             c.step(k * 1e-3, [0.55 + 1e-3 * k, 0.55])
     snap = fast.snapshot()
-    snap.lambda2[:] = 99.0                     # changing a copy changes nothing
-    fast.state.theta[:] = 99.0
-    np.testing.assert_array_equal(fast.state.lambda2, ref.state.lambda2)
-    np.testing.assert_array_equal(fast.state.theta, ref.state.theta)
-    # loading a state: both continue from the numpy controller's state
-    fast.state = ref.snapshot()
-    a = ref.step(0.02, [0.58, 0.55])
-    b = fast.step(0.02, [0.58, 0.55])
-    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-12)
+    snap['lam2'][:] = 99.0                     # changing a copy changes nothing
+    snap.vector[:] = 99.0
+    np.testing.assert_array_equal(fast.snapshot()['lam2'], ref.state.lambda2)
+    np.testing.assert_array_equal(fast.snapshot()['theta'], ref.state.theta)
+    # loading a state: the controller continues from it, step for step as the first time
+    kept = fast.snapshot()
+    first = [fast.step(0.02 + k * 1e-3, [0.58, 0.55 - 1e-3 * k]).u for k in range(5)]
+    fast.load_state(kept)
+    again = [fast.step(0.02 + k * 1e-3, [0.58, 0.55 - 1e-3 * k]).u for k in range(5)]
+    np.testing.assert_array_equal(np.array(again), np.array(first))
+    # and agrees with the numpy reference on the way
+    np.testing.assert_allclose(ref.step(0.02, [0.58, 0.55]).u, first[0], rtol=0, atol=1e-12)
 
 
 def test_set_params_repacks_and_keeps_the_state(recommended, fast_backend):
     fast = build_controller(recommended, backend=fast_backend)
-    ref = build_controller(recommended, backend='numpy')
+    ref = build_oracle(recommended)
     new = law_params(recommended.with_params({'gains.k2': [35.0, 30.0]}))
     for c in (fast, ref):
         c.reset(0.0, [0.5, 0.5])
@@ -90,7 +95,8 @@ def test_a_new_observer_gain_keeps_the_disturbance_estimate(recommended, fast_ba
     out = {}
     for label, backend, gains in (('same', 'numpy', j_old), ('ref', 'numpy', j_new),
                                   ('fast', fast_backend, j_new)):
-        c = build_controller(recommended, backend=backend)
+        c = build_oracle(recommended) if backend == 'numpy' else \
+            build_controller(recommended, backend=backend)
         c.reset(0.0, q[0])
         for k in range(30):
             c.step(t[k], q[k])
@@ -109,7 +115,8 @@ def _error(fn):
 
 
 def test_validation_errors_are_the_reference_ones(recommended, fast_backend):
-    ctrls = {b: build_controller(recommended, backend=b) for b in ('numpy', fast_backend)}
+    ctrls = {'numpy': build_oracle(recommended),
+             fast_backend: build_controller(recommended, backend=fast_backend)}
     calls = [
         lambda c: c.step(0.0, [0.0, 0.0]),                       # before reset
         lambda c: c.reset(0.0, [0.5, 0.5]),
@@ -134,14 +141,15 @@ def test_validation_errors_are_the_reference_ones(recommended, fast_backend):
                 outcome[b] = (type(err), str(err))
         assert outcome['numpy'] == outcome[fast_backend], (i, outcome)
     assert outcome['numpy'][0] is TimingError
-    np.testing.assert_array_equal(ctrls['numpy'].state.tde.q_1, ctrls[fast_backend].state.tde.q_1)
+    np.testing.assert_array_equal(ctrls['numpy'].state.tde.q_1,
+                                  ctrls[fast_backend].snapshot()['q1'])
     assert _error(lambda: ctrls[fast_backend].step(0.0, [np.nan, 0.0]))[0] is ShapeError
 
 
 def test_composed_tracker_step_arrays_keeps_its_signature(recommended, fast_backend):
     # A law built around a BacksteppingTDE steps it with a planned reference.
     tracker = build_controller(recommended, backend=fast_backend)
-    ref = build_controller(recommended, backend='numpy')
+    ref = build_oracle(recommended)
     for c in (tracker, ref):
         c.reset(0.0, [0.55, 0.55])
     for k in range(10):
@@ -158,7 +166,8 @@ def test_a_new_reference_is_used_from_the_next_step(recommended, fast_backend):
     # The control loop swaps the reference when its parameters change at run time.
     from tdectl_ros.core import build_reference
     from tdectl_ros.core.reference import ConstantReference
-    ctrls = {b: build_controller(recommended, backend=b) for b in ('numpy', fast_backend)}
+    ctrls = {'numpy': build_oracle(recommended),
+             fast_backend: build_controller(recommended, backend=fast_backend)}
     new = build_reference(recommended.with_params({'reference.type': 'constant',
                                                    'reference.offset': [0.3, -0.2]}))
     for c in ctrls.values():
@@ -170,3 +179,28 @@ def test_a_new_reference_is_used_from_the_next_step(recommended, fast_backend):
     np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match='reference: expected 2 joints'):
         ctrls[fast_backend].reference = ConstantReference((0.0, 0.0, 0.0))
+
+
+@pytest.mark.skipif(numba_module() is None, reason='numba is not installed')
+@pytest.mark.parametrize('law', ['proposed', 'tdc', 'pd', 'model_backstepping', 'anticipating'])
+def test_switching_backend_between_two_steps_changes_no_number(recommended, law):
+    # The node starts on the CPython kernels and switches to the compiled ones at a period
+    # boundary once they are loaded: the trajectory must be the same, bit for bit.
+    cfg = recommended.with_params({'law': law})
+    runs = {}
+    for label, first in (('python', 'python'), ('numba', 'numba'), ('switched', 'python')):
+        c = build_controller(cfg, backend=first)
+        c.reset(0.0, [0.55, 0.55])
+        out = []
+        for k in range(60):
+            if label == 'switched' and k == 25:
+                c.switch_backend('numba')
+                assert c.backend == 'numba'
+            q = [0.55 + 0.2 * np.sin(0.05 * k), 0.55 - 0.1 * np.cos(0.07 * k)]
+            res = c.step(k * 1e-3, q, None, [1.0, -0.5])
+            out.append(np.concatenate([res.tau_cmd, res.u] +
+                                      [np.nan_to_num(res.diagnostics[s], nan=-7.0)
+                                       for s in DIAGNOSTIC_SIGNALS]))
+        runs[label] = np.array(out)
+    np.testing.assert_array_equal(runs['switched'], runs['python'])
+    np.testing.assert_array_equal(runs['numba'], runs['python'])

@@ -1,1 +1,0 @@
-"""Control laws behind the :class:`~tdectl_ros.core.controllers.base.Controller` interface."""

@@ -1,0 +1,189 @@
+"""
+What the laws share: the limit slots every law packs, and time-delay estimation.
+
+The slots (:class:`~.spec.Layout`): every law's parameter vector starts with
+the header slot ``L`` (the control period) and, per joint, ``lo``, ``hi``
+(the effort limits) and ``safe`` (the torque closest to zero inside them);
+its state header starts with ``t`` (the time of the last sample).  The TDE
+laws extend that with the slots of the delay line.
+
+Time-delay estimation (Eq. 5, 8, 9 corrected; PAPER-NOTES): with ``L`` the
+control period, ``h1 = t_k - t_{k-1}`` and ``h2 = t_{k-1} - t_{k-2}``:
+
+* velocity ``x2 = (q_k - q_{k-1}) / h1`` (Eq. 8; or the measured velocity);
+* delayed acceleration ``acc = 2 ((q_k - q_{k-1}) / h1 - (q_{k-1} - q_{k-2}) / h2)
+  / (h1 + h2)``, which is ``(q_k - 2 q_{k-1} + q_{k-2}) / L^2`` for uniform
+  samples (the paper divides by ``L``, a typo); a skipped sample then gives the
+  right slope instead of twice it;
+* TDE ``S_hat = u_{k-1} - Mbar acc``, ``u_{k-1}`` the applied torque (or the
+  commanded one, which winds up: kept for demonstration; or the one the robot
+  reports, time-aligned with the positions even when commands arrive late).
+
+An optional first-order low-pass (cutoff ``fc`` Hz, ``y <- y + a (x - y)``,
+``a = 1 - exp(-2 pi fc L)``) acts on ``acc`` and identically on ``u_{k-1}``,
+so the two stay time-aligned in Eq. (5); ``fc = 0`` for a member or a joint
+means no filter there.  Intervals within 1 ns of ``L`` count as ``L`` (stamps
+are integer nanoseconds on the wire).
+"""
+
+import math
+from typing import Any, Optional
+
+import numpy as np
+
+from .spec import KernelContext, Layout
+from ..kernels import R_ACC_EST, R_QD_EST, R_TAU, R_U, snap
+from ..modes import UPrevSource, VelocitySource
+
+__all__ = ['BASE_PARAMS', 'BASE_STATE', 'TDE_PARAMS', 'TDE_STATE', 'tde_front', 'tde_advance',
+           'pack_base', 'pack_tde', 'tde_initial_state', 'filter_coefficient']
+
+#: The backend may compile the functions of this module.
+KERNEL_MODULE = True
+
+#: Slots of every law: the period; per joint the limits and the safe torque.
+BASE_PARAMS = Layout(header=('L',), joint=('lo', 'hi', 'safe'))
+#: Every law's state starts with the time of the last sample.
+BASE_STATE = Layout(header=('t',), joint=())
+#: The TDE laws' slots: the velocity and u(t - L) sources, the filter.
+TDE_PARAMS = BASE_PARAMS.extend(header=('vel', 'uprev', 'filter_on'), joint=('filt',))
+#: The TDE delay line: times and positions of the two previous samples, the torque
+#: applied over the last period, the filtered acceleration and torque.
+TDE_STATE = Layout(header=('t', 't2'), joint=('q1', 'q2', 'uprev', 'accf', 'uf'))
+
+H_L = BASE_PARAMS.h('L')
+H_VEL = TDE_PARAMS.h('vel')
+H_UPREV = TDE_PARAMS.h('uprev')
+H_FILT = TDE_PARAMS.h('filter_on')
+J_LO = BASE_PARAMS.j('lo')
+J_HI = BASE_PARAMS.j('hi')
+J_SAFE = BASE_PARAMS.j('safe')
+J_FILT = TDE_PARAMS.j('filt')
+S_T = TDE_STATE.h('t')
+S_T2 = TDE_STATE.h('t2')
+S_Q1 = TDE_STATE.j('q1')
+S_Q2 = TDE_STATE.j('q2')
+S_UPREV = TDE_STATE.j('uprev')
+S_ACCF = TDE_STATE.j('accf')
+S_UF = TDE_STATE.j('uf')
+
+#: Codes of ``options.u_prev`` in slot ``uprev``.
+UPREV_CODE = {UPrevSource.APPLIED: 0.0, UPrevSource.COMMANDED: 1.0, UPrevSource.MEASURED: 2.0}
+
+
+# ------------------------------------------------------------------------------- kernels
+def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W, hdr, pw, shdr, sw):
+    """
+    TDE estimates: ``x2`` and ``acc`` to the output rows, ``u_{k-1}`` to ``W[0:n]``.
+
+    ``hdr``, ``pw`` are the law's parameter header and block lengths, ``shdr``,
+    ``sw`` its state's.  Returns the sample interval ``h1``; nothing is
+    changed when it is not > 0.
+    """
+    period = P[H_L]
+    h1 = snap(t - S[S_T], period)
+    if not h1 > 0.0:
+        return h1
+    h2 = snap(S[S_T] - S[S_T2], period)
+    meas_v = P[H_VEL] != 0.0 and has_qd != 0
+    meas_u = P[H_UPREV] == 2.0 and has_um != 0
+    filt_on = P[H_FILT] != 0.0
+    uniform = h1 == period and h2 == period
+    for i in range(n):
+        s = shdr + sw * i
+        qi = q[i]
+        q1 = S[s + S_Q1]
+        q2 = S[s + S_Q2]
+        if meas_v:
+            x2 = qd[i]
+        else:
+            x2 = (qi - q1) / h1
+        if uniform:
+            acc = (qi - 2.0 * q1 + q2) / (period * period)
+        else:
+            acc = 2.0 * ((qi - q1) / h1 - (q1 - q2) / h2) / (h1 + h2)
+        up = um[i] if meas_u else S[s + S_UPREV]
+        if filt_on:
+            a = P[hdr + pw * i + J_FILT]
+            if a != 0.0:            # fc = 0 for this member or joint: no filter
+                acc = S[s + S_ACCF] + a * (acc - S[s + S_ACCF])
+                up = S[s + S_UF] + a * (up - S[s + S_UF])
+            S[s + S_ACCF] = acc
+            S[s + S_UF] = up
+        OUT[o0 + R_QD_EST * n + i] = x2
+        OUT[o0 + R_ACC_EST * n + i] = acc
+        W[i] = up
+    return h1
+
+
+def tde_advance(P, S, t, q, n, OUT, o0, shdr, sw):
+    """Shift the TDE delay line after a step (``u_{k-1}``: the applied or commanded torque)."""
+    commanded = P[H_UPREV] == 1.0
+    for i in range(n):
+        s = shdr + sw * i
+        S[s + S_Q2] = S[s + S_Q1]
+        S[s + S_Q1] = q[i]
+        S[s + S_UPREV] = OUT[o0 + R_TAU * n + i] if commanded else OUT[o0 + R_U * n + i]
+    S[S_T2] = S[S_T]
+    S[S_T] = t
+
+
+def reads_measured_velocity(params: Any) -> bool:
+    """Return True when the law's ``velocity_source`` is ``measured`` (a law's declaration)."""
+    return params.velocity_source is VelocitySource.MEASURED
+
+
+# ------------------------------------------------------------------------------- packing
+def filter_coefficient(cutoff_hz: Any, period: float) -> Optional[np.ndarray]:
+    """
+    Return the exact coefficient ``1 - exp(-2 pi fc L)``, or ``None`` for no filter.
+
+    ``fc = 0`` for every member and joint means no filter; where only some
+    have ``fc = 0``, their coefficient is 0 (unfiltered there).
+    """
+    fc = np.asarray(cutoff_hz, dtype=float)
+    if not np.any(fc):
+        return None
+    return 1.0 - np.exp(-2.0 * math.pi * fc * period)
+
+
+def pack_base(layout: Layout, ctx: KernelContext) -> np.ndarray:
+    """Return a parameter vector of ``layout`` with the period and the limits written."""
+    P = layout.blank(ctx.pre, ctx.n)
+    layout.put(P, ctx.n, 'L', ctx.period)
+    layout.put(P, ctx.n, 'lo', ctx.limits.lower_array)
+    layout.put(P, ctx.n, 'hi', ctx.limits.upper_array)
+    layout.put(P, ctx.n, 'safe', ctx.limits.safe_torque())
+    return P
+
+
+def pack_tde(layout: Layout, ctx: KernelContext, velocity_source: VelocitySource,
+             u_prev_source: UPrevSource, cutoff_hz: Any) -> np.ndarray:
+    """Return a parameter vector with the base and the TDE slots written."""
+    P = pack_base(layout, ctx)
+    filt = filter_coefficient(cutoff_hz, ctx.period)
+    layout.put(P, ctx.n, 'vel', float(velocity_source is VelocitySource.MEASURED))
+    layout.put(P, ctx.n, 'uprev', UPREV_CODE[u_prev_source])
+    layout.put(P, ctx.n, 'filter_on', float(filt is not None))
+    layout.put(P, ctx.n, 'filt', 0.0 if filt is None else filt)
+    return P
+
+
+def tde_initial_state(layout: Layout, ctx: KernelContext, t: float, q: np.ndarray,
+                      qd: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+    """
+    Return a state vector of ``layout`` with the delay line at ``t - L``, ``t - 2L``.
+
+    The delay line is consistent with ``qd`` and zero acceleration, so the
+    first velocity estimate is ``qd`` and the first acceleration estimate 0;
+    ``u_prev`` is the torque applied before (a reset with the last command is
+    bumpless).
+    """
+    L = ctx.period
+    S = layout.blank(ctx.pre, ctx.n)
+    S[..., layout.h('t')] = t - L
+    S[..., layout.h('t2')] = t - 2.0 * L
+    for name, value in (('q1', q - L * qd), ('q2', q - 2.0 * L * qd), ('uprev', u_prev),
+                        ('accf', np.zeros_like(q)), ('uf', u_prev)):
+        layout.put(S, ctx.n, name, value)
+    return S

@@ -1,0 +1,148 @@
+"""
+Joint PD control, optionally with the model's gravity torque (law ``pd``).
+
+::
+
+    tau = Kp (yd - q) + Kd (yd_dot - x2) [+ G(q)]
+    u   = clip(tau)
+
+``x2`` by Eq. (8) from the last sample (or the measured velocity).  Units:
+``kp`` N m/rad, ``kd`` N m s/rad.  ``options.gravity_compensation`` needs the
+robot model (``plant.*``).  The gains ramp at run time; a change of the
+velocity source or of the gravity compensation switches at once.
+"""
+
+from dataclasses import dataclass
+from typing import Any, Optional, Tuple
+
+import numpy as np
+
+from . import _tde
+from ._tde import BASE_PARAMS, BASE_STATE, H_L, J_HI, J_LO, J_SAFE
+from .spec import choice, gain_arrays, Kernel, KernelContext, LawSpec, RampFields, RateGain
+from ..errors import ConfigError
+from ..kernels import (clip1, ERR_INTERVAL, model_gravity, nan_row, OK, R_ACC_EST, R_D_HAT, R_E1,
+                       R_E2, R_ERROR, R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U,
+                       R_YD, R_YD_DOT, snap)
+from ..modes import VelocitySource
+
+__all__ = ['PDParams', 'KERNEL', 'LAWS']
+
+#: The backend may compile the functions of this module.
+KERNEL_MODULE = True
+
+PARAMS = BASE_PARAMS.extend(header=('vel', 'grav'), joint=('kp', 'kd'))
+STATE = BASE_STATE.extend(joint=('q1',))
+HDR = PARAMS.hdr
+PW = PARAMS.pw
+SHDR = STATE.hdr
+SW = STATE.pw
+H_VEL = PARAMS.h('vel')
+H_GRAV = PARAMS.h('grav')
+J_KP = PARAMS.j('kp')
+J_KD = PARAMS.j('kd')
+S_T = STATE.h('t')
+S_Q1 = STATE.j('q1')
+
+
+@dataclass(frozen=True)
+class PDParams(RampFields['PDParams']):
+    """PD gains ``kp`` N m/rad, ``kd`` N m s/rad; optional model gravity compensation."""
+
+    kp: np.ndarray
+    kd: np.ndarray
+    gravity_compensation: bool = False
+    velocity_source: VelocitySource = VelocitySource.DIFFERENCE
+
+    RAMPED = ('kp', 'kd')
+    DISCRETE = ('gravity_compensation', 'velocity_source')
+
+    def __post_init__(self) -> None:
+        gain_arrays(self, ('kp', 'kd'), strict=False)
+        choice(self, 'velocity_source', VelocitySource)
+        object.__setattr__(self, 'gravity_compensation', bool(self.gravity_compensation))
+
+
+def params_from_config(cfg: Any) -> PDParams:
+    """Return the law's parameters from a configuration."""
+    g, o = cfg.gains, cfg.options
+    return PDParams(kp=np.asarray(g.kp), kd=np.asarray(g.kd),
+                    gravity_compensation=o.gravity_compensation,
+                    velocity_source=o.velocity_source)
+
+
+def pack(p: PDParams, ctx: KernelContext) -> Optional[Tuple[np.ndarray, Optional[np.ndarray]]]:
+    """Return the parameter vector and, with gravity compensation, the model's."""
+    MP = None
+    if p.gravity_compensation:
+        if ctx.model is None:
+            raise ConfigError('options.gravity_compensation: needs a robot model (plant.*)')
+        MP = ctx.model.kernel_vector(ctx.pre[0] if ctx.pre else None)
+        if MP is None:
+            return None
+    P = _tde.pack_base(PARAMS, ctx)
+    PARAMS.put(P, ctx.n, 'vel', float(p.velocity_source is VelocitySource.MEASURED))
+    PARAMS.put(P, ctx.n, 'grav', float(p.gravity_compensation))
+    PARAMS.put(P, ctx.n, 'kp', p.kp)
+    PARAMS.put(P, ctx.n, 'kd', p.kd)
+    return P, MP
+
+
+def initial_state(p: PDParams, ctx: KernelContext, t: float, q: np.ndarray, qd: np.ndarray,
+                  u_prev: np.ndarray) -> np.ndarray:
+    """Return the state of a reset: the previous sample at ``t - L``, consistent with ``qd``."""
+    S = STATE.blank(ctx.pre, ctx.n)
+    S[..., S_T] = t - ctx.period
+    STATE.put(S, ctx.n, 'q1', q - ctx.period * qd)
+    return S
+
+
+def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, SAT, s0, W):
+    """``tau = Kp (yd - q) + Kd (yd_dot - x2) [+ G(q)]``."""
+    h = snap(t - S[S_T], P[H_L])
+    if not h > 0.0:
+        return ERR_INTERVAL
+    meas_v = P[H_VEL] != 0.0 and has_qd != 0
+    grav = P[H_GRAV] != 0.0
+    if grav:
+        model_gravity(MP, q, n, W, 0, W, n)
+    for i in range(n):
+        b = HDR + PW * i
+        s = SHDR + SW * i
+        x2 = qd[i] if meas_v else (q[i] - S[s + S_Q1]) / h
+        y_dot = ydd[r0 + i]
+        e = q[i] - yd[r0 + i]
+        tau = -P[b + J_KP] * e - P[b + J_KD] * (x2 - y_dot)
+        if grav:
+            tau = tau + W[i]
+        lo = P[b + J_LO]
+        hi = P[b + J_HI]
+        OUT[o0 + R_TAU * n + i] = tau
+        OUT[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
+        OUT[o0 + R_YD * n + i] = yd[r0 + i]
+        OUT[o0 + R_YD_DOT * n + i] = y_dot
+        OUT[o0 + R_ERROR * n + i] = e
+        OUT[o0 + R_QD_EST * n + i] = x2
+        SAT[s0 + i] = tau > hi or tau < lo
+        S[s + S_Q1] = q[i]
+    for row in (R_ACC_EST, R_E1, R_E2, R_D_HAT, R_LAMBDA1, R_LAMBDA2, R_THETA_HAT):
+        nan_row(OUT, o0, n, row)
+    S[S_T] = t
+    return OK
+
+
+def _needs_model(cfg: Any) -> bool:
+    return bool(cfg.options.gravity_compensation)
+
+
+KERNEL = Kernel(step=step, params=PARAMS, state=STATE, pack=pack, initial_state=initial_state,
+                signals=('qd_est', 'yd', 'yd_dot', 'error'))
+
+LAWS: Tuple[LawSpec, ...] = (
+    LawSpec('pd', 'joint PD (+ model gravity compensation)', 'PD', params_from_config, KERNEL,
+            needs_model=_needs_model,
+            rate_gains=(RateGain('kd', per_mbar=True), RateGain('kp', order=2, per_mbar=True)),
+            tunable=('kp', 'kd'),
+            options=frozenset(('velocity_source', 'gravity_compensation')),
+            measured_velocity=_tde.reads_measured_velocity),
+)

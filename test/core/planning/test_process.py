@@ -1,0 +1,112 @@
+"""
+The planner in a process of its own: the same plans as inline, and a lost planner survived.
+
+The timing is made deterministic where the numbers are compared: the test waits for each
+plan where a real loop would go on (``wait_idle``).  Where the planner is killed, only
+what must hold whenever the loss happens is asserted.
+"""
+
+import os
+import signal
+import time
+
+import numpy as np
+
+from tdectl_ros.core.planning.planner import MODE_FALLBACK
+from tdectl_ros.core.planning.process import PlannerProcess
+
+WAIT = 120.0       # s: a child importing numpy on a loaded machine; returns when done
+
+
+def _process(law, **kwargs):
+    return PlannerProcess(law.planning.offer, on_lost=law.planning.planner_lost,
+                          on_restored=law.planning.planner_restored, **kwargs)
+
+
+def test_plans_from_the_process_are_the_inline_plans(paper_cfg, make_loop):
+    inline = make_loop(paper_cfg)
+    remote = make_loop(paper_cfg, inline=False)
+    with _process(remote.law) as planner:
+        assert planner.wait_ready(WAIT)
+        for _ in range(2500):
+            inline.step()
+            req = remote.step()
+            if req is not None:
+                planner.submit(req)
+                assert planner.wait_idle(WAIT)       # on time: done before install
+        assert planner.completed == remote.law.stats.requests
+    assert remote.law.stats.installed == inline.law.stats.installed >= 30
+    assert remote.law.stats.late == 0
+    np.testing.assert_array_equal(remote.torques, inline.torques)
+    assert np.any(remote.law.state.plan.w)              # plans did shape the reference
+
+
+def _run_until(loop, planner, predicate, steps, offsets):
+    for _ in range(steps):
+        req = loop.step()
+        offsets.append(loop.results[-1].diagnostics['plan_offset'].copy())
+        if req is not None:
+            planner.submit(req)
+            planner.wait_idle(5.0)       # bounded: a dead or stopped child never answers
+        if predicate():
+            return True
+    return predicate()
+
+
+def test_a_killed_planner_is_survived_bumplessly_and_restarted(paper_cfg, make_loop):
+    loop = make_loop(paper_cfg, inline=False)
+    law = loop.law
+    offsets = []
+    with _process(law, restart_delay=0.2) as planner:
+        assert planner.wait_ready(WAIT)
+        # until the plans shape the reference (anticipation active, t > 2.5 s)
+        assert _run_until(loop, planner, lambda: loop.k >= 2500, 2500, offsets)
+        assert law.stats.installed > 10 and np.any(law.state.plan.w)
+        before = np.abs(np.diff(np.array(offsets), axis=0)).max()
+        du_before = np.abs(np.diff(loop.torques, axis=0))[-1000:].max()
+        pid = planner.pid
+        os.kill(pid, signal.SIGKILL)
+        deadline = time.monotonic() + WAIT
+        while planner.losses == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)      # the receiver thread sees the child's death (EOF)
+        assert planner.losses == 1 and law.state.lost
+        assert 'killed by signal 9' in planner.last_error
+        k_lost = len(offsets)
+        # the next steps follow the return plan: continuous, back to yd
+        for _ in range(1200):
+            loop.step()
+            offsets.append(loop.results[-1].diagnostics['plan_offset'].copy())
+            if planner.restarts:
+                break
+        after = np.array(offsets[k_lost - 1:])
+        assert np.abs(np.diff(after, axis=0)).max() <= before * 1.5 + 1e-9
+        du_after = np.abs(np.diff(loop.torques, axis=0))[k_lost - 1:].max()
+        assert du_after <= 1.5 * du_before, (du_after, du_before)
+        modes = loop.results[-1].diagnostics['anticipation_mode']
+        assert np.all(modes == MODE_FALLBACK) or planner.restarts
+        # the planner comes back and the law plans again
+        assert planner.wait_ready(WAIT) and planner.restarts == 1
+        installed = law.stats.installed
+        assert _run_until(loop, planner, lambda: law.stats.installed > installed + 2, 3000,
+                          offsets)
+        assert not law.state.lost
+
+
+def test_a_hung_planner_is_killed_and_counted(paper_cfg, make_loop):
+    loop = make_loop(paper_cfg, inline=False)
+    law = loop.law
+    with _process(law, hang_timeout=0.5, max_restarts=0) as planner:
+        assert planner.wait_ready(WAIT)
+        os.kill(planner.pid, signal.SIGSTOP)          # alive, but it answers nothing
+        offsets = []
+        deadline = time.monotonic() + WAIT
+        while planner.losses == 0 and time.monotonic() < deadline:
+            _run_until(loop, planner, lambda: planner.losses > 0, 50, offsets)
+        assert planner.losses == 1 and law.state.lost
+        assert 'answered no request for 0.5 s' in planner.last_error
+        assert planner.pid is None and planner.restarts == 0
+        steps = loop.k
+        for _ in range(100):                           # the law goes on without plans
+            assert loop.step() is None
+        assert loop.k == steps + 100
+        assert law.stats.requests == law.stats.installed + law.stats.late
