@@ -47,8 +47,9 @@ from typing import Any, Callable, Dict, Iterable, Optional, Sequence, Tuple
 from . import kernels as _k
 from .errors import ConfigError
 
-__all__ = ['BACKENDS', 'GROUPS', 'INSTALL_HINT', 'cache_dir', 'compile_kernel', 'numba_law',
-           'numba_module', 'numba_kernels', 'python_kernels', 'resolve_backend', 'warm_up']
+__all__ = ['BACKENDS', 'BackgroundCompile', 'GROUPS', 'INSTALL_HINT', 'cache_dir',
+           'compile_kernel', 'numba_available', 'numba_law', 'numba_module', 'numba_kernels',
+           'python_kernels', 'resolve_backend', 'warm_up']
 
 BACKENDS = ('auto', 'numba', 'python')
 
@@ -66,6 +67,14 @@ GROUPS: Dict[str, Tuple[str, ...]] = {
 }
 
 _LOCK = threading.RLock()
+
+
+def numba_available() -> bool:
+    """Return whether numba can be imported (without importing it) and is not disabled."""
+    if os.environ.get('TDECTL_NUMBA', '1').strip().lower() in ('0', 'false', 'no', 'off'):
+        return False
+    import importlib.util
+    return importlib.util.find_spec('numba') is not None
 
 
 def numba_module() -> Optional[types.ModuleType]:
@@ -264,6 +273,12 @@ def numba_kernels(*groups: str) -> types.SimpleNamespace:
     return types.SimpleNamespace(**entries, helpers=helpers, compile_seconds=seconds)
 
 
+def compiled_anything() -> bool:
+    """Return True when a kernel of this process had to be compiled (not found in the cache)."""
+    with _LOCK:
+        return any(sum(d.stats.cache_misses.values()) for d in _COMPILED.values())
+
+
 def numba_law(step: Callable[..., int]) -> Any:
     """Return a law's step compiled for :data:`LAW_SIGNATURE` (once per process)."""
     return compile_kernel(step, _signatures()['law'])
@@ -285,3 +300,100 @@ def warm_up(backend: str = 'auto', groups: Sequence[str] = (),
     for step in laws:
         numba_law(step)
     return time.perf_counter() - t0
+
+
+# --------------------------------------------------------------------------- in the background
+class BackgroundCompile:
+    """
+    Fill the compiled kernels' cache in another process, then load them here, off the loop.
+
+    A node starts its loop on the ``python`` kernels (ready at once) and hands
+    this object the steps and groups it will run; :meth:`start` runs, in a
+    thread: (1) ``python -m tdectl_ros.core.warm ...``, a child
+    that compiles the kernels or finds them in the cache (so a cold compile,
+    17-30 s, never holds this process's interpreter lock); (2) the load of
+    the cached kernels into this process.  Then :attr:`ready` is set and
+    ``on_ready(seconds, compiled)`` runs: the node switches its controller (or
+    plant) to ``numba`` at its next period boundary, which changes no number
+    (both backends run the same kernels).  A failure leaves the node on the
+    ``python`` kernels and calls ``on_error(message)``.
+    """
+
+    def __init__(self, laws: Sequence[str] = (), groups: Sequence[str] = (), *,
+                 on_ready: Optional[Callable[[float, bool], None]] = None,
+                 on_error: Optional[Callable[[str], None]] = None,
+                 python: Optional[str] = None):
+        self.laws = tuple(laws)
+        self.groups = tuple(groups)
+        self._on_ready = on_ready
+        self._on_error = on_error
+        self._python = python or sys.executable
+        self.ready = threading.Event()
+        self.failed = ''
+        self.seconds = float('nan')
+        self.compiled = False
+        self._thread: Optional[threading.Thread] = None
+
+    def start(self) -> None:
+        """Start the work in a daemon thread."""
+        self._thread = threading.Thread(target=self._run, name='tdectl-kernels', daemon=True)
+        self._thread.start()
+
+    def join(self, timeout: Optional[float] = None) -> bool:
+        """Wait for the work to end; return whether the kernels are ready."""
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self.ready.is_set()
+
+    def _loaded(self) -> bool:
+        """Whether this process has the kernels already (another node compiled them)."""
+        if numba_module() is None or 'numba' not in sys.modules:
+            return False
+        from .laws import get_law
+        sig = str(_signatures()['law'])
+        with _LOCK:
+            have = {key for key in _COMPILED}
+        steps = {(get_law(name).kernel.step, sig) for name in self.laws}
+        groups = {(getattr(_k, entry), str(_signatures()[entry]))
+                  for group in self.groups for entry in GROUPS[group]}
+        return (steps | groups) <= have
+
+    def _run(self) -> None:
+        import json
+        import subprocess
+        t0 = time.perf_counter()
+        if self._loaded():
+            self.seconds = time.perf_counter() - t0
+            self.ready.set()
+            if self._on_ready is not None:
+                self._on_ready(self.seconds, False)
+            return
+        cmd = [self._python, '-m', 'tdectl_ros.core.warm']
+        cmd += [f'--law={name}' for name in self.laws]
+        cmd += [f'--group={name}' for name in self.groups]
+        try:
+            out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if out.returncode != 0:
+                lines = (out.stderr or out.stdout).strip().splitlines()
+                raise RuntimeError(lines[-1] if lines else f'exit code {out.returncode}')
+            report = json.loads(out.stdout.strip().splitlines()[-1])
+            self.compiled = bool(report.get('compiled'))
+            from .laws import get_law
+            steps = [get_law(name).kernel.step for name in self.laws]
+            # Loading the cached kernels is short Python work between foreign calls (which
+            # release the lock); a short switch interval keeps the loop's waits short.
+            interval = sys.getswitchinterval()
+            sys.setswitchinterval(min(interval, 5e-4))
+            try:
+                warm_up('numba', self.groups, steps)
+            finally:
+                sys.setswitchinterval(interval)
+        except Exception as err:  # noqa: B902 - any failure leaves the python kernels running
+            self.failed = f'{type(err).__name__}: {err}'
+            if self._on_error is not None:
+                self._on_error(self.failed)
+            return
+        self.seconds = time.perf_counter() - t0
+        self.ready.set()
+        if self._on_ready is not None:
+            self._on_ready(self.seconds, self.compiled)

@@ -208,48 +208,50 @@ class ReferenceConfig:
 
 @dataclass(frozen=True)
 class DisturbanceConfig:
-    """External disturbance applied by the simulated plant."""
+    """External disturbance applied by the simulated plant (fixed while a node runs)."""
 
     type: DisturbanceType = _p(  # noqa: A003 (the ROS parameter name)
         DisturbanceType.PAPER_SIMULATION, 'disturbance of Sec. 5 (4 sin(3 pi t) reading), as '
-        'printed (constant 0 term), of Sec. 6, or none', mode=DisturbanceType)
-    scale: float = _p(1.0, 'multiplier of the disturbance torque')
+        'printed (constant 0 term), of Sec. 6, or none', mode=DisturbanceType, read_only=True)
+    scale: float = _p(1.0, 'multiplier of the disturbance torque', read_only=True)
 
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """Simulated plant (and the nominal model of the model-based laws)."""
+    """Simulated plant (and the nominal model of the model-based laws; fixed while running)."""
 
-    model: PlantModel = _p(PlantModel.TWO_LINK, 'robot model', mode=PlantModel)
+    model: PlantModel = _p(PlantModel.TWO_LINK, 'robot model', mode=PlantModel, read_only=True)
     gravity: Gravity = _p(Gravity.CORRECTED, 'gravity of Eq. (45): corrected or as printed',
-                          mode=Gravity)
+                          mode=Gravity, read_only=True)
     friction: Friction = _p(Friction.POSITION, 'friction 0.02 sin(q) as printed, 0.02 sin(qd), '
-                            'or none', mode=Friction)
+                            'or none', mode=Friction, read_only=True)
     masses: Tuple[float, ...] = _p([2.0, 0.85], 'two_link: point masses m1, m2', 'kg',
-                                   lo=0.0, lo_open=True)
+                                   lo=0.0, lo_open=True, read_only=True)
     lengths: Tuple[float, ...] = _p([0.38, 0.31], 'two_link: link lengths r1, r2', 'm',
-                                    lo=0.0, lo_open=True)
-    g: float = _p(9.8, 'gravity acceleration', 'm/s^2', lo=0.0)
-    friction_coeff: float = _p(0.02, 'friction amplitude', 'N m', lo=0.0)
+                                    lo=0.0, lo_open=True, read_only=True)
+    g: float = _p(9.8, 'gravity acceleration', 'm/s^2', lo=0.0, read_only=True)
+    friction_coeff: float = _p(0.02, 'friction amplitude', 'N m', lo=0.0, read_only=True)
     omni_parameter_set: OmniParameterSet = _p(OmniParameterSet.OMNI_SCALED, 'omni: inertial '
                                               'parameter set (core/omni.py)',
-                                              mode=OmniParameterSet)
+                                              mode=OmniParameterSet, read_only=True)
     omni_inertia_scale: float = _p(1.0, 'omni: multiplier of every inertial parameter',
-                                   lo=0.0, lo_open=True)
+                                   lo=0.0, lo_open=True, read_only=True)
     omni_locked_angles: Tuple[float, ...] = _p([0.0, 0.5, 0.0], 'omni: angle at which each '
                                                'base joint (waist, shoulder, elbow) not in '
-                                               '`joints` is held', 'rad')
+                                               '`joints` is held', 'rad', read_only=True)
 
 
 @dataclass(frozen=True)
 class SimulationConfig:
-    """Offline simulation settings."""
+    """Offline simulation settings (the simulator's initial state; fixed while running)."""
 
-    duration: float = _p(10.0, 'simulated time', 's', lo=0.0, lo_open=True)
-    q0: Tuple[float, ...] = _p([0.55, 0.55], 'initial position', 'rad', per_joint=True)
-    qd0: Tuple[float, ...] = _p([0.0, 0.0], 'initial velocity', 'rad/s', per_joint=True)
+    duration: float = _p(10.0, 'simulated time', 's', lo=0.0, lo_open=True, read_only=True)
+    q0: Tuple[float, ...] = _p([0.55, 0.55], 'initial position', 'rad', per_joint=True,
+                               read_only=True)
+    qd0: Tuple[float, ...] = _p([0.0, 0.0], 'initial velocity', 'rad/s', per_joint=True,
+                                read_only=True)
     substeps: int = _p(0, 'RK4 substeps per control period (0: enough for h <= 1 ms)',
-                       lo=0)
+                       lo=0, read_only=True)
 
 
 # --------------------------------------------------------------------------- node sections
@@ -850,10 +852,15 @@ def options_the_law_reads(cfg: Config) -> Optional[str]:
 
 
 def law_rules(cfg: Config) -> Optional[str]:
-    """Check the rules the law declares itself (:attr:`LawSpec.rules`)."""
+    """Check the law's own parameters and rules (its parameter class, :attr:`LawSpec.rules`)."""
     if cfg.law not in law_names():
         return None
-    for rule in get_law(cfg.law).rules:
+    spec = get_law(cfg.law)
+    try:
+        spec.params(cfg)           # the law's own validation (e.g. 0 < mu < 1)
+    except ConfigError as err:
+        return str(err)
+    for rule in spec.rules:
         reason = rule(cfg)
         if reason is not None:
             return reason

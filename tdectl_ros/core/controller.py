@@ -164,6 +164,9 @@ class Controller(ABC):
         """Compile or load this controller's kernels now; return the seconds it took."""
         return 0.0
 
+    def switch_backend(self, backend: str) -> None:
+        """Run the following steps on ``backend`` (a law without kernels keeps its own)."""
+
     def _vectors(self, q: Any, qd: Any, u_prev: Any
                  ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         batch = self.batch is not None

@@ -78,6 +78,17 @@ class Plant:
         self.backend: str
         self.backend, self.engine = make_plant_engine(self, backend)
 
+    def switch_backend(self, backend: str) -> None:
+        """
+        Integrate the following steps on ``backend`` (``'python'`` or ``'numba'``).
+
+        Both run the same kernel (the same numbers); nothing changes for a plant
+        whose model or disturbance has no kernel (it stays on numpy).
+        """
+        if self.engine is None or backend == self.backend:
+            return
+        self.backend, self.engine = make_plant_engine(self, backend)
+
     def stage_times(self, t: float) -> np.ndarray:
         """Return the times at which the disturbance is needed over ``[t, t + L]``."""
         return t + self.period * self._frac

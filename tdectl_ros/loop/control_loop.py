@@ -226,6 +226,7 @@ class Counters:
     saturated_steps: int = 0
     resends: int = 0
     updates: int = 0
+    update_errors: int = 0
 
     def as_dict(self) -> Dict[str, int]:
         """Return the counters by name."""
@@ -314,6 +315,7 @@ class ControlLoop:
         self.state = LoopState()
         self._grid = StampGrid(self.settings.period_ns, self.settings.jitter_tolerance)
         self._pending: Optional[Config] = None
+        self._backend_request: Optional[str] = None
         self._ramp: Optional[_Ramp] = None
         self._status_prev: Optional[Tuple[int, int]] = None
         self.planning: Optional[Planning] = self.controller.planning
@@ -377,6 +379,16 @@ class ControlLoop:
         if reason is None and s.external_fault is not None:
             self._reset_from_applied()
         s.external_fault = reason
+
+    def request_backend(self, backend: str) -> None:
+        """
+        Switch the law to ``backend`` at the top of the next tick (callable from any thread).
+
+        The kernels of ``backend`` must be compiled or loaded already (a node
+        waits for :class:`~tdectl_ros.core.backend.BackgroundCompile`); both
+        backends run the same kernels, so the switch changes no number.
+        """
+        self._backend_request = backend
 
     def request_update(self, new: Config) -> None:
         """Queue a validated configuration; it is applied at the top of the next tick."""
@@ -483,6 +495,9 @@ class ControlLoop:
         on the arrival of a sample (``loop.trigger: sample``); timer ticks then
         only watch for stale input and do not re-publish held commands.
         """
+        if self._backend_request is not None:
+            backend, self._backend_request = self._backend_request, None
+            self.controller.switch_backend(backend)
         if self._pending is not None:
             self._apply_pending()
         if self._ramp is not None:
@@ -684,33 +699,51 @@ class ControlLoop:
         self._pending = None
         assert new is not None
         old = self.config
-        self.config = new
-        self.state.counters.updates += 1
-        if new.reference != old.reference:
-            self.controller.reference = build_reference(new)
+        try:
+            self._apply(old, new)
+        except CoreError as err:
+            # The configuration was validated, so the law should accept it; if it does
+            # not, the loop keeps the running parameters rather than stopping.
+            self.config = old
+            self._ramp = None
+            self.state.counters.update_errors += 1
+            self.state.last_error = f'runtime update refused by the law: {err}'
+
+    def _apply(self, old: Config, new: Config) -> None:
+        # everything that can refuse comes first: nothing has changed when it raises
         target = law_params(new)
+        reference = build_reference(new) if new.reference != old.reference else None
         current = self._ramp.target if self._ramp is not None else self.controller.params
         kind = self.controller.change(current, target)
-        if kind is ChangeKind.SAME:
-            return
-        if kind is ChangeKind.SWITCH or self.settings.gain_ramp_steps < 1:
-            self._ramp = None
+        if kind is ChangeKind.SWITCH or (kind is ChangeKind.RAMP
+                                         and self.settings.gain_ramp_steps < 1):
             self.controller.set_params(target)
+            self._ramp = None
             if kind is ChangeKind.SWITCH:
                 self._reset_from_applied()
-            return
-        self._ramp = _Ramp(self.controller.params, target, self.settings.gain_ramp_steps)
+        elif kind is ChangeKind.RAMP:
+            self._ramp = _Ramp(self.controller.params, target, self.settings.gain_ramp_steps)
+        self.config = new
+        self.state.counters.updates += 1
+        if reference is not None:
+            self.controller.reference = reference
 
     def _advance_ramp(self) -> None:
         ramp = self._ramp
         assert ramp is not None
         ramp.done += 1
-        if ramp.done >= ramp.steps:
-            self.controller.set_params(ramp.target)
+        try:
+            if ramp.done >= ramp.steps:
+                self._ramp = None
+                self.controller.set_params(ramp.target)
+                return
+            a = ramp.done / ramp.steps
+            self.controller.set_params(self.controller.interpolate(ramp.start, ramp.target, a))
+        except CoreError as err:      # a point of the ramp the law refuses: stop there
             self._ramp = None
-            return
-        a = ramp.done / ramp.steps
-        self.controller.set_params(self.controller.interpolate(ramp.start, ramp.target, a))
+            self.state.counters.update_errors += 1
+            self.state.last_error = f'gain ramp stopped by the law: {err}'
+
 
     @property
     def ramping(self) -> bool:

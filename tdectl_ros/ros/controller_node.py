@@ -65,6 +65,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from tdectl_ros import wire
 from tdectl_ros.core import build_controller, ConfigError, CoreError
+from tdectl_ros.core.backend import BackgroundCompile, numba_available
 from tdectl_ros.core.config import Config, CONTROLLER
 from tdectl_ros.core.controller import Planning
 from tdectl_ros.core.modes import Trigger as LoopTrigger
@@ -176,10 +177,10 @@ class ControllerNode(LifecycleNode):
                             offsets=cfg.input.offsets, position_scale=cfg.input.position_scale,
                             effort_scale=cfg.input.effort_scale)
             adapter = make_output_adapter(cfg, jmap)
-            controller = build_controller(cfg)
-            warm_up = getattr(controller, 'warm_up', None)
-            if callable(warm_up):
-                warm_up()                       # compile / warm caches before the loop runs
+            # The CPython kernels are ready at once; the compiled ones (the same numbers)
+            # are compiled or loaded in the background and switched to at a period boundary.
+            compiled = numba_available()
+            controller = build_controller(cfg, backend='python' if compiled else 'auto')
         except (ConfigError, ConversionError, CoreError) as err:
             self.last_error = str(err)
             self.get_logger().error(f'invalid configuration: {err}')
@@ -192,6 +193,13 @@ class ControllerNode(LifecycleNode):
         # defined steps, as tdectl simulate does.
         self.loop = ControlLoop(cfg, controller,
                                 planner=None if cfg.loop.lockstep else self._start_planner)
+        self._kernels = None
+        if compiled:
+            self._kernels = BackgroundCompile(
+                (cfg.law,), ('step',), on_ready=self._on_kernels_ready,
+                on_error=lambda why: self.get_logger().warning(
+                    f'numba kernels not available ({why}): staying on the CPython kernels'))
+            self._kernels.start()
         self._seq = 0
         topic = cfg.output.topic or cfg.io.command_topic
         self.command_pub = self.create_publisher(adapter.msg_type(), topic, profile('command'))
@@ -221,10 +229,12 @@ class ControllerNode(LifecycleNode):
                                                 clock=steady))
         self._entities.append(self.create_timer(0.1, self._check_publishers, clock=steady))
         self.get_logger().info(
-            f'configured: law {cfg.law} ({getattr(controller, "backend", "numpy")}) on joints '
-            f'{list(cfg.joints)} at {1.0 / cfg.control_period:g} Hz, '
+            f'configured: law {cfg.law} on joints {list(cfg.joints)} at '
+            f'{1.0 / cfg.control_period:g} Hz, '
             f"{'lock-step' if cfg.loop.lockstep else 'real time, ' + cfg.loop.trigger.value}; "
-            f'{adapter.kind.value} commands on {topic}')
+            f'{adapter.kind.value} commands on {topic}; kernels: {controller.backend}'
+            + (' (CPython) until the compiled ones are ready (numba, compiling or loading '
+               'in the background)' if compiled else ''))
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -285,6 +295,16 @@ class ControllerNode(LifecycleNode):
         if self.loop is not None:
             self.loop.close()
         self.loop = None
+
+    def _on_kernels_ready(self, seconds: float, compiled: bool) -> None:
+        """Switch to the compiled kernels at the next period boundary (background thread)."""
+        loop = self.loop
+        if loop is None:
+            return
+        loop.request_backend('numba')
+        how = 'compiled (a cold cache)' if compiled else 'loaded from the cache'
+        self.get_logger().info(f'numba kernels {how} in {seconds:.1f} s: the law steps on '
+                               'them from the next period (the same numbers)')
 
     def _start_planner(self, planning: Planning) -> PlannerProcess:
         """Start the planner process of a planning law (its losses are logged once each)."""
@@ -570,7 +590,7 @@ class ControllerNode(LifecycleNode):
                  'ERROR': DiagnosticStatus.ERROR}[st.level]
         values: Dict[str, Any] = dict(st.values)
         values.update({'lifecycle': self.lifecycle_state,
-                       'backend': getattr(loop.controller, 'backend', 'numpy'),
+                       'backend': loop.controller.backend,
                        'output_adapter': self.adapter.kind.value if self.adapter else '',
                        'rejected_messages': self.counters['rejected'],
                        'commands': self.counters['commands'],

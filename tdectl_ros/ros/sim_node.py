@@ -77,6 +77,7 @@ from std_srvs.srv import SetBool
 
 from tdectl_ros import wire
 from tdectl_ros.core import build_disturbance, build_model, ConfigError, Plant
+from tdectl_ros.core.backend import BackgroundCompile, numba_available
 from tdectl_ros.core.config import SIM_ROBOT
 from tdectl_ros.core.modes import FakeDriver, ForceMessage
 from tdectl_ros.core.omni import PhantomOmni
@@ -135,8 +136,15 @@ class SimRobotNode(Node):
         self.config = cfg
         self.lockstep = bool(cfg.loop.lockstep)
         self.period = cfg.control_period
+        # The CPython kernels integrate from the first step; the compiled ones (the same
+        # numbers) are compiled or loaded in the background and switched to between steps.
+        compiled = numba_available()
         self.plant = Plant(build_model(cfg), cfg.torque_limits, build_disturbance(cfg),
-                           cfg.control_period, cfg.simulation.substeps)
+                           cfg.control_period, cfg.simulation.substeps,
+                           backend='python' if compiled else 'auto')
+        self._plant_backend: Optional[str] = None
+        if compiled and self.plant.engine is not None:
+            BackgroundCompile((), ('plant',), on_ready=self._on_kernels_ready).start()
         duration = cfg.sim.duration
         self.max_steps = int(round(duration / self.period)) if duration > 0.0 else None
         self.k = 0
@@ -245,8 +253,16 @@ class SimRobotNode(Node):
             self.clock_pub.publish(clock)
         self._waiting_since = time.monotonic()
 
+    def _on_kernels_ready(self, seconds: float, compiled: bool) -> None:
+        self._plant_backend = 'numba'        # taken between two steps (_advance)
+        self.get_logger().info(f'numba plant kernel ready in {seconds:.1f} s: integrating on '
+                               'it from the next step (the same numbers)')
+
     def _advance(self, u: np.ndarray) -> None:
         """Integrate ``[t_k, t_k + L]`` under ``u`` and move to ``k + 1``."""
+        if self._plant_backend is not None:
+            self.plant.switch_backend(self._plant_backend)
+            self._plant_backend = None
         self.applied = self.plant.limits.clip(u)
         if self.trace is not None:
             self.trace.append((self.k, self.q.copy(), np.array(u, dtype=float),

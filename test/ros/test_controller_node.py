@@ -126,11 +126,17 @@ def test_autostart_closes_the_loop_and_reports_the_backend(harness):
     assert harness.ctrl.lifecycle_state == 'active'
     values = {kv.key: kv.value for kv in harness.ctrl.diagnostics_status().values}
     assert values['lifecycle'] == 'active'
-    # the node steps the fast path: the compiled kernels with the .[fast] extra, else
-    # the same kernels in CPython; never the numpy reference
+    # the node starts on the CPython kernels at once and, with the .[fast] extra, switches
+    # to the compiled ones (the same numbers) at a period boundary once they are loaded
     from tdectl_ros.core.backend import numba_module
-    assert values['backend'] == ('numba' if numba_module() is not None else 'python')
-    assert harness.ctrl.loop.controller.backend == values['backend']
+    want = 'numba' if numba_module() is not None else 'python'
+    assert values['backend'] in ('python', want)
+    ctrl = harness.ctrl
+    assert harness.feed_until(NAMES, [0.1, 0.2],
+                              lambda: ctrl.loop.controller.backend == want and
+                              len(harness.commands) > 3, max_iterations=20000)
+    values = {kv.key: kv.value for kv in ctrl.diagnostics_status().values}
+    assert values['backend'] == want
 
 
 def test_joints_mapped_by_name_shuffled_with_extras(harness):

@@ -22,7 +22,8 @@ control period, ``h1 = t_k - t_{k-1}`` and ``h2 = t_{k-1} - t_{k-2}``:
 An optional first-order low-pass (cutoff ``fc`` Hz, ``y <- y + a (x - y)``,
 ``a = 1 - exp(-2 pi fc L)``) acts on ``acc`` and identically on ``u_{k-1}``,
 so the two stay time-aligned in Eq. (5); ``fc = 0`` for a member or a joint
-means no filter there.  Intervals within 1 ns of ``L`` count as ``L`` (stamps
+means no filter there.  The filter's state follows the unfiltered estimates
+while it is off, so a filter switched on at run time starts from them.  Intervals within 1 ns of ``L`` count as ``L`` (stamps
 are integer nanoseconds on the wire).
 """
 
@@ -108,8 +109,10 @@ def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W, hdr, pw, shdr, 
             if a != 0.0:            # fc = 0 for this member or joint: no filter
                 acc = S[s + S_ACCF] + a * (acc - S[s + S_ACCF])
                 up = S[s + S_UF] + a * (up - S[s + S_UF])
-            S[s + S_ACCF] = acc
-            S[s + S_UF] = up
+        # the filter's state follows the estimates even while it is off, so that a
+        # filter switched on at run time starts from them (bumpless)
+        S[s + S_ACCF] = acc
+        S[s + S_UF] = up
         OUT[o0 + R_QD_EST * n + i] = x2
         OUT[o0 + R_ACC_EST * n + i] = acc
         W[i] = up

@@ -688,6 +688,21 @@ class AnticipatingController(Controller):
                 else plan.demand[0, :, cell]
 
 
+def planner_fits_the_period(cfg: Any) -> Optional[str]:
+    """Check the planner's timing in control periods: a request installs before the next one."""
+    a, L = cfg.anticipation, cfg.control_period
+    install = max(1, int(round(a.install_delay / L)))
+    replan = max(1, int(round(a.replan_period / L)))
+    if replan <= install:
+        return (f'anticipation.replan_period: expected more than install_delay '
+                f'({a.install_delay} s = {install} periods of {L:g} s), got {a.replan_period} s '
+                f'({replan} periods)')
+    if a.grid < L:
+        return (f'anticipation.grid: expected at least one control period ({L} s), got '
+                f'{a.grid} s')
+    return None
+
+
 def _controller(spec: LawSpec, params: Any, reference: Optional[Reference],
                 limits: TorqueLimits, period: float, **kwargs: Any) -> AnticipatingController:
     return AnticipatingController(spec, params, reference, limits, period, **kwargs)
@@ -696,7 +711,8 @@ def _controller(spec: LawSpec, params: Any, reference: Optional[Reference],
 LAWS: Tuple[LawSpec, ...] = (
     LawSpec('anticipating', 'the proposed law tracking a feasible reference planned ahead of '
             'the torque limits from its own data (model-free)', 'anticipating',
-            params_from_config, backstepping.KERNEL, rate_gains=TRACKER.rate_gains,
+            params_from_config, backstepping.KERNEL,
+            rules=TRACKER.rules + (planner_fits_the_period,), rate_gains=TRACKER.rate_gains,
             tunable=TRACKER.tunable, uses_mbar=True, options=TRACKER.options,
             measured_velocity=TRACKER.measured_velocity,
             controller=_controller, plans=True, member_references=True, stack=stack),

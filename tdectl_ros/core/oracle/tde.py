@@ -115,6 +115,9 @@ class TDEState:
             self.acc_f = np.where(on, self.acc_f + filt * (acc - self.acc_f), acc)
             self.u_f = np.where(on, self.u_f + filt * (u_prev - self.u_f), u_prev)
             return x2, self.acc_f, self.u_f
+        # the filter's state follows the estimates while it is off (bumpless switch-on)
+        self.acc_f = np.broadcast_to(acc, np.shape(self.acc_f)).copy()
+        self.u_f = np.broadcast_to(u_prev, np.shape(self.u_f)).copy()
         return x2, acc, u_prev
 
     def advance(self, t: float, q: np.ndarray, u_store: np.ndarray) -> None:
