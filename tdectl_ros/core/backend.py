@@ -352,7 +352,7 @@ class BackgroundCompile:
         from .laws import get_law
         sig = str(_signatures()['law'])
         with _LOCK:
-            have = {key for key in _COMPILED}
+            have = set(_COMPILED)
         steps = {(get_law(name).kernel.step, sig) for name in self.laws}
         groups = {(getattr(_k, entry), str(_signatures()[entry]))
                   for group in self.groups for entry in GROUPS[group]}

@@ -23,8 +23,9 @@ An optional first-order low-pass (cutoff ``fc`` Hz, ``y <- y + a (x - y)``,
 ``a = 1 - exp(-2 pi fc L)``) acts on ``acc`` and identically on ``u_{k-1}``,
 so the two stay time-aligned in Eq. (5); ``fc = 0`` for a member or a joint
 means no filter there.  The filter's state follows the unfiltered estimates
-while it is off, so a filter switched on at run time starts from them.  Intervals within 1 ns of ``L`` count as ``L`` (stamps
-are integer nanoseconds on the wire).
+while it is off, so a filter switched on at run time starts from them.
+Intervals within 1 ns of ``L`` count as ``L`` (stamps are integer
+nanoseconds on the wire).
 """
 
 import math
