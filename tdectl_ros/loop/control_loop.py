@@ -744,7 +744,6 @@ class ControlLoop:
             self.state.counters.update_errors += 1
             self.state.last_error = f'gain ramp stopped by the law: {err}'
 
-
     @property
     def ramping(self) -> bool:
         """Whether a gain change is being ramped in."""

@@ -46,7 +46,7 @@ RAMP_STEPS = 200        # safety.gain_ramp_time 0.2 s at L = 1 ms (the default)
 
 
 def _number(draw, spec, current):
-    """A value of a float parameter: inside its bounds, log-uniform around ``current``."""
+    """Return a value of a float parameter: in its bounds, log-uniform around ``current``."""
     lo = -math.inf if spec.min is None else spec.min
     hi = math.inf if spec.max is None else spec.max
     if math.isfinite(lo) and math.isfinite(hi) and hi - lo <= 10.0:
