@@ -544,7 +544,7 @@ def test_a_slow_planner_thread_never_delays_the_steps_and_the_last_plan_stays():
     def slow(request):
         calls.append(request.request_id)
         if hang.is_set():                  # on time until the loop says, then it hangs
-            release.wait(20.0)
+            release.wait(60.0)             # wall-clock bound of the hang (released below)
         return compute_plan(request)
 
     loop = ControlLoop(cfg, planner_thread=True, planner_solve=slow)
@@ -560,7 +560,7 @@ def test_a_slow_planner_thread_never_delays_the_steps_and_the_last_plan_stays():
             robot.apply(a)
             plans.append(None if law.state is None else law.state.plan)
             if k < 1500:                   # an on-time worker: wait for each plan
-                loop.planner.wait_idle(5.0)
+                loop.planner.wait_idle(60.0)
             elif k == 1500:
                 hang.set()
         assert kinds[1:] == [ActionKind.STEP] * 2499     # every tick stepped
@@ -570,11 +570,11 @@ def test_a_slow_planner_thread_never_delays_the_steps_and_the_last_plan_stays():
         assert hung is not None and all(p is hung for p in plans[-500:])   # the last plan stays
         late = stats.late
         release.set()
-        assert loop.planner.wait_idle(10.0)
+        assert loop.planner.wait_idle(60.0)
         for k in range(2500, 2700):
             loop.on_sample(robot.sample(received_ns=k * MS))
             robot.apply(loop.tick(k * MS))
-            loop.planner.wait_idle(5.0)
+            loop.planner.wait_idle(60.0)
         assert law.state.plan is not hung and law.stats.installed > 3
         assert loop.status(2700 * MS).values['plans_late'] >= late
     finally:

@@ -8,6 +8,8 @@ other checkouts do not see each other's topics.
 
 import gc
 import os
+import time
+import types
 
 import pytest
 
@@ -41,20 +43,118 @@ def ctx():
         gc.unfreeze()
 
 
+#: Default bound of a wait for something that must happen, in wall-clock seconds.  Generous:
+#: a wait returns as soon as its condition holds, so the bound only matters when the
+#: test is about to fail, and a loaded machine (the other core busy, a child process
+#: still importing or compiling) must not make a correct node fail.
+WAIT = 60.0
+
+#: Bound of a wait for the first message (or the first entity) of a node process the
+#: test has just started: its imports and its kernels' cold numba compile come first,
+#: and that compile took up to 106 s on this 2-core machine with the other core busy.
+FIRST_WAIT = 120.0
+
+#: Interval between two states a feeding helper publishes, wall-clock seconds.
+FEED_PERIOD = 0.002
+
+
+@pytest.fixture
+def wait_bounds():
+    """Return the wait bounds, s: ``wait`` (:data:`WAIT`) and ``first`` (:data:`FIRST_WAIT`)."""
+    return types.SimpleNamespace(wait=WAIT, first=FIRST_WAIT)
+
+
 @pytest.fixture
 def spin_until():
     """Return :func:`_spin_until`."""
     return _spin_until
 
 
-def _spin_until(executor, predicate, *, max_iterations=2000, timeout_sec=0.01):
+@pytest.fixture
+def spin_for():
+    """Return :func:`_spin_for`."""
+    return _spin_for
+
+
+@pytest.fixture
+def feed_until():
+    """Return :func:`_feed_until`."""
+    return _feed_until
+
+
+@pytest.fixture
+def feed_for():
+    """Return :func:`_feed_for`."""
+    return _feed_for
+
+
+def _spin_until(executor, predicate, *, timeout=WAIT, poll=0.01):
     """
     Spin ``executor`` until ``predicate()`` holds; return whether it did.
 
-    Bounded: at most ``max_iterations`` waits of ``timeout_sec`` each.
+    Bounded by ``timeout`` seconds of wall-clock time (``time.monotonic``), never
+    by a number of spins: one spin returns early on every callback, so a count
+    bounds nothing in time.  ``poll`` is the longest single wait, the same in
+    every spin (see :func:`_feed_until` for why), so the bound may be passed by
+    up to one ``poll``.
     """
-    for _ in range(max_iterations):
-        if predicate():
-            return True
-        executor.spin_once(timeout_sec=timeout_sec)
-    return predicate()
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() >= deadline:
+            return bool(predicate())
+        executor.spin_once(timeout_sec=poll)
+    return True
+
+
+def _spin_for(executor, seconds, *, poll=0.01):
+    """
+    Spin ``executor`` for ``seconds`` of wall-clock time (a window in which nothing may happen).
+
+    For the negative checks (``nothing is published while inactive``): the window is
+    a duration, however many callbacks run in it (at least ``seconds``, at most one
+    ``poll`` more: every spin waits the same ``poll``, see :func:`_feed_until`).
+    """
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=poll)
+
+
+def _feed_until(executor, publish, predicate, *, timeout=WAIT, period=FEED_PERIOD,
+                poll=FEED_PERIOD / 2):
+    """
+    Call ``publish()`` every ``period`` s while spinning, until ``predicate()`` holds.
+
+    Returns whether it held.  Bounded by ``timeout`` seconds of wall-clock time;
+    the states are paced by the clock too (one per ``period``, never a burst to
+    catch up after a stall), and the predicate is checked after every callback,
+    so the wait ends as soon as it holds.  ``executor`` is anything with
+    ``spin_once(timeout_sec=...)``.
+
+    Every spin waits the same ``poll``: rclpy's executor starts a new wait (and
+    drops the callbacks already found ready) whenever ``spin_once`` is called
+    with other arguments than the last time, and a new wait lists the timers
+    before the subscriptions, so a timeout that changed from call to call left
+    the controller's 1 kHz timer, ready at every wait on a busy machine, the only
+    callback that ever ran: the states fed were never taken.
+    """
+    now = time.monotonic()
+    deadline, due = now + timeout, now
+    while not predicate():
+        now = time.monotonic()
+        if now >= deadline:
+            return bool(predicate())
+        if now >= due:
+            publish()
+            due = now + period
+        executor.spin_once(timeout_sec=poll)
+    return True
+
+
+def _feed_for(executor, publish, seconds, *, period=FEED_PERIOD):
+    """
+    Call ``publish()`` every ``period`` s while spinning, for ``seconds`` of wall-clock time.
+
+    For the negative checks under input (``inactive: nothing is published
+    however many states arrive``): a window of time, one state per ``period``.
+    """
+    _feed_until(executor, publish, lambda: False, timeout=seconds, period=period)

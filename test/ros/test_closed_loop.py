@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 
 import numpy as np
 import pytest
@@ -68,7 +67,7 @@ def test_lockstep_in_one_process_matches_offline_simulation():
     np.testing.assert_allclose(summary.q_final, ref.q[-1], rtol=0.0, atol=1e-9)
 
 
-def test_lockstep_across_two_processes_matches_offline_simulation(ctx, spin_until):
+def test_lockstep_across_two_processes_matches_offline_simulation(ctx, spin_until, wait_bounds):
     duration, L = 2.0, 0.001
     steps = int(round(duration / L))
     node = rclpy.create_node('recorder_probe', context=ctx)
@@ -88,11 +87,13 @@ def test_lockstep_across_two_processes_matches_offline_simulation(ctx, spin_unti
                  '-p', 'sim.wait_for_subscribers:=2')
     ctrl = _start('controller_node', *lock, '-p', 'use_sim_time:=true')
     try:
-        deadline = time.monotonic() + 120.0
-        while sim.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        assert sim.returncode == 0, _output(sim)
-        spin_until(executor, lambda: len(received) >= steps, max_iterations=200)
+        # Both processes start cold (imports, the controller's compile at configure)
+        # before the first state, then the 2000 lock-step round trips run.
+        spin_until(executor, lambda: sim.poll() is not None,
+                   timeout=wait_bounds.first + wait_bounds.wait, poll=0.05)
+        assert sim.returncode == 0, _output(sim) + _output(ctrl)
+        # the states still queued here (the sim published them all before it exited)
+        spin_until(executor, lambda: len(received) >= steps)
     finally:
         _kill(sim, ctrl)
         executor.shutdown()
@@ -108,7 +109,7 @@ def test_lockstep_across_two_processes_matches_offline_simulation(ctx, spin_unti
     assert err < 1e-9
 
 
-def test_realtime_closed_loop_across_processes_tracks(ctx):
+def test_realtime_closed_loop_across_processes_tracks(ctx, spin_until, wait_bounds):
     node = rclpy.create_node('state_probe', context=ctx)
     rows = []
     node.create_subscription(Float64MultiArray, '/tde_controller/state',
@@ -124,14 +125,17 @@ def test_realtime_closed_loop_across_processes_tracks(ctx):
                   '-p', 'use_sim_time:=true')
     sim = None
     try:
-        deadline = time.monotonic() + 60.0
-        while (node.count_publishers('/tde_controller/state') == 0
-               and ctrl.poll() is None and time.monotonic() < deadline):
-            executor.spin_once(timeout_sec=0.05)
+        # the controller is configured (compiled) once its ~/state publisher exists
+        spin_until(executor, lambda: (node.count_publishers('/tde_controller/state') > 0
+                                      or ctrl.poll() is not None),
+                   timeout=wait_bounds.first, poll=0.05)
         assert node.count_publishers('/tde_controller/state') == 1, _output(ctrl)
         sim = _start('sim_node', '-p', 'sim.duration:=3.0')
-        while sim.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+        # the first ~/state answers the (cold-started) simulator's first states ...
+        spin_until(executor, lambda: rows or sim.poll() is not None,
+                   timeout=wait_bounds.first, poll=0.05)
+        # ... then the 3 s of simulated time run
+        spin_until(executor, lambda: sim.poll() is not None, poll=0.05)
         assert sim.returncode == 0, _output(sim)
         assert rows, 'no ~/state received from the controller:\n' + _output(ctrl)
     finally:
@@ -163,7 +167,7 @@ def test_realtime_closed_loop_across_processes_tracks(ctx):
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_shutdown_publishes_zero_effort(ctx, spin_until, sig):
+def test_shutdown_publishes_zero_effort(ctx, spin_until, spin_for, wait_bounds, sig):
     node = rclpy.create_node('driver_probe', context=ctx)
     commands = []
     node.create_subscription(Float64MultiArray, '/effort_controller/commands',
@@ -183,14 +187,16 @@ def test_shutdown_publishes_zero_effort(ctx, spin_until, sig):
     executor.add_node(node)
     ctrl = _start('controller_node', '-p', 'safety.joint_state_timeout:=1.0')
     try:
+        # the first commands of a freshly started controller process (cold compile)
         assert spin_until(executor, lambda: len(commands) >= 20 and any(commands[-1]),
-                          max_iterations=3000), _output(ctrl)
+                          timeout=wait_bounds.first), _output(ctrl)
         ctrl.send_signal(sig)
-        deadline = time.monotonic() + 20.0
-        while ctrl.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
+        spin_until(executor, lambda: ctrl.poll() is not None)
         assert ctrl.returncode == 0, _output(ctrl)
-        spin_until(executor, lambda: False, max_iterations=50)
+        # Its last command (the node waits for its acknowledgement before it exits) is
+        # queued here: take it, then whatever may be queued behind it (a 0.5 s window).
+        spin_until(executor, lambda: commands[-1] == [0.0, 0.0])
+        spin_for(executor, 0.5)
     finally:
         _kill(ctrl)
         executor.shutdown()

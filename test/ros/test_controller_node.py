@@ -1,5 +1,5 @@
 """
-In-process tests of the controller node: one private Context, bounded spin loops.
+In-process tests of the controller node: one private Context, wall-clock bounded waits.
 
 Most tests use the PD law with a constant zero reference and ``kd = 0``, so
 the expected command is a hand calculation: ``u = clip(-kp * q)``.  The loop
@@ -34,8 +34,9 @@ PD = {'law': 'pd', 'reference.type': 'constant', 'reference.offset': [0.0, 0.0],
 class Harness:
     """A controller plus a 'driver' node that publishes states and records commands."""
 
-    def __init__(self, ctx, overrides, spin_until):
+    def __init__(self, ctx, overrides, spin_until, feed_until):
         self._spin = spin_until
+        self._feed = feed_until
         self.ctrl = ControllerNode(
             context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
         self.driver = rclpy.create_node('driver', context=ctx)
@@ -72,18 +73,17 @@ class Harness:
     def spin_until(self, predicate, **kw):
         return self._spin(self.executor, predicate, **kw)
 
-    def feed_until(self, names, positions, predicate, max_iterations=500):
-        """Publish a state per iteration until ``predicate()`` holds."""
-        for _ in range(max_iterations):
-            if predicate():
-                return True
-            self.publish(names, positions)
-            self.executor.spin_once(timeout_sec=0.002)
-        return predicate()
+    def feed_until(self, names, positions, predicate, **kw):
+        """Publish a state every ~2 ms (wall clock) until ``predicate()`` holds (``timeout=``)."""
+        return self._feed(self.executor, lambda: self.publish(names, positions), predicate, **kw)
+
+    def feed_for(self, names, positions, seconds):
+        """Publish a state every ~2 ms (wall clock) for ``seconds``, spinning."""
+        self.feed_until(names, positions, lambda: False, timeout=seconds)
 
     def call(self, srv_type, name, request):
         client = self.driver.create_client(srv_type, name)
-        assert client.wait_for_service(timeout_sec=5.0)
+        assert self.spin_until(client.service_is_ready)
         future = client.call_async(request)
         assert self.spin_until(future.done)
         return future.result()
@@ -95,10 +95,10 @@ class Harness:
 
 
 @pytest.fixture
-def harness(ctx, request, spin_until):
+def harness(ctx, request, spin_until, feed_until):
     overrides = dict(PD)
     overrides.update(getattr(request, 'param', {}))
-    h = Harness(ctx, overrides, spin_until)
+    h = Harness(ctx, overrides, spin_until, feed_until)
     yield h
     h.close()
 
@@ -106,9 +106,9 @@ def harness(ctx, request, spin_until):
 NAMES = ['joint1', 'joint2']
 
 
-def test_no_command_before_the_first_joint_states(harness):
-    # ~100 timer periods pass with no input: nothing may be published.
-    harness.spin_until(lambda: False, max_iterations=100, timeout_sec=0.001)
+def test_no_command_before_the_first_joint_states(harness, spin_for):
+    # ~100 timer periods (0.1 s) pass with no input: nothing may be published.
+    spin_for(harness.executor, 0.1)
     assert harness.commands == []
     assert harness.ctrl.counters['commands'] == 0
     assert harness.ctrl.diagnostics_status().message.startswith('waiting')
@@ -167,7 +167,7 @@ def test_timeout_gives_zero_effort_then_recovers(harness):
     # Input stops: within the timeout (20 ms) plus a tick, the safe effort (0) goes out.
     counters = harness.ctrl.loop.state.counters
     assert harness.spin_until(lambda: harness.commands[-1] == [0.0, 0.0]
-                              and counters.timeouts == 1, max_iterations=500)
+                              and counters.timeouts == 1)
     assert 'stale' in harness.ctrl.diagnostics_status().message
     # Input returns: the law resumes from the measurement.
     assert harness.feed_until(NAMES, q, lambda: harness.commands[-1] != [0.0, 0.0])
@@ -176,13 +176,13 @@ def test_timeout_gives_zero_effort_then_recovers(harness):
     assert harness.ctrl.loop.state.counters.timeouts == 1
 
 
-def test_nan_and_wrong_length_input_rejected_and_counted(harness):
+def test_nan_and_wrong_length_input_rejected_and_counted(harness, spin_for):
     harness.publish(NAMES, [float('nan'), 0.2])       # non-finite position
     harness.publish(NAMES, [0.1])                     # wrong length
     harness.publish(['joint1', 'joint3'], [0.1, 0.2])                # joint2 missing
     harness.publish(NAMES, [0.1, 0.2], [1.0])         # velocity wrong length
     assert harness.spin_until(lambda: harness.ctrl.counters['rejected'] == 4)
-    harness.spin_until(lambda: False, max_iterations=20, timeout_sec=0.001)
+    spin_for(harness.executor, 0.02)               # ~20 timer periods more
     assert harness.commands == []                  # nothing reached the law
     values = {kv.key: kv.value for kv in harness.ctrl.diagnostics_status().values}
     assert values['rejected_messages'] == '4'
@@ -269,8 +269,8 @@ def test_set_enabled_service_is_the_lifecycle(harness):
     assert response.success and harness.ctrl.lifecycle_state == 'inactive'
     assert harness.spin_until(lambda: harness.commands[-1] == [0.0, 0.0])
     n = len(harness.commands)
-    assert not harness.feed_until(NAMES, q, lambda: len(harness.commands) > n,
-                                  max_iterations=30)   # inactive: publishes nothing more
+    harness.feed_for(NAMES, q, 0.06)               # 30 states over 0.06 s ...
+    assert len(harness.commands) == n              # ... inactive: publishes nothing more
     assert 'inactive' in harness.ctrl.diagnostics_status().message
     response = harness.call(SetBool, '/tde_controller/set_enabled', SetBool.Request(data=True))
     assert response.success and harness.ctrl.lifecycle_state == 'active'
@@ -296,7 +296,8 @@ def test_lifecycle_transitions_through_the_services(harness):
     assert _lifecycle(harness, Transition.TRANSITION_CONFIGURE)
     assert _state(harness).id == State.PRIMARY_STATE_INACTIVE
     assert harness.spin_until(lambda: harness.ctrl.command_pub.get_subscription_count() >= 1)
-    assert not harness.feed_until(NAMES, q, lambda: harness.commands, max_iterations=30)
+    harness.feed_for(NAMES, q, 0.06)               # configured, inactive: nothing out
+    assert harness.commands == []
     assert _lifecycle(harness, Transition.TRANSITION_ACTIVATE)
     assert harness.feed_until(NAMES, q, lambda: len(harness.commands) >= 3)
     assert harness.commands[-1] == pytest.approx([-1.0, -4.0])
@@ -304,8 +305,8 @@ def test_lifecycle_transitions_through_the_services(harness):
     assert _lifecycle(harness, Transition.TRANSITION_DEACTIVATE)
     assert harness.spin_until(lambda: harness.commands[-1] == [0.0, 0.0])
     n = len(harness.commands)
-    assert not harness.feed_until(NAMES, q, lambda: len(harness.commands) > n,
-                                  max_iterations=30)
+    harness.feed_for(NAMES, q, 0.06)
+    assert len(harness.commands) == n
     # activate again: the law restarts from the measurement, no jump in the hand value
     assert _lifecycle(harness, Transition.TRANSITION_ACTIVATE)
     assert harness.feed_until(NAMES, q, lambda: harness.commands[-1] != [0.0, 0.0])
@@ -417,10 +418,10 @@ def _step(ctrl, driver):
     return u
 
 
-def test_reset_service_is_bumpless_on_a_law_with_memory(ctx, spin_until):
+def test_reset_service_is_bumpless_on_a_law_with_memory(ctx, spin_until, feed_until):
     # The proposed law (observer, auxiliary system, adaptive bound) on the core
     # plant, driven tick by tick; ~/reset mid-run must not step the torque.
-    h = Harness(ctx, {'joints': NAMES}, spin_until)
+    h = Harness(ctx, {'joints': NAMES}, spin_until, feed_until)
     try:
         response = h.call(Trigger, '/tde_controller/reset', Trigger.Request())
         assert not response.success and 'no valid joint state' in response.message
@@ -439,7 +440,19 @@ def test_reset_service_is_bumpless_on_a_law_with_memory(ctx, spin_until):
         h.close()
 
 
-def test_watchdog_thread_publishes_the_safe_command_when_the_executor_stops(ctx, spin_until):
+class _BothExecutors:
+    """Spin the controller's executor (up to ``timeout_sec``), then the probe's (no wait)."""
+
+    def __init__(self, first, second):
+        self.first, self.second = first, second
+
+    def spin_once(self, timeout_sec):
+        self.first.spin_once(timeout_sec=timeout_sec)
+        self.second.spin_once(timeout_sec=0.0)
+
+
+def test_watchdog_thread_publishes_the_safe_command_when_the_executor_stops(
+        ctx, spin_until, feed_until):
     # The executor thread stops (a callback that never returns, a stopped spin):
     # nothing in it can publish, so the watchdog thread must.  The probe listens
     # from a second context with its own executor; the controller's is not spun
@@ -447,7 +460,7 @@ def test_watchdog_thread_publishes_the_safe_command_when_the_executor_stops(ctx,
     import time
     from rclpy.context import Context
 
-    h = Harness(ctx, PD, spin_until)
+    h = Harness(ctx, PD, spin_until, feed_until)
     ctx2 = Context()
     rclpy.init(context=ctx2)
     probe = rclpy.create_node('probe', context=ctx2)
@@ -460,18 +473,12 @@ def test_watchdog_thread_publishes_the_safe_command_when_the_executor_stops(ctx,
     ex2.add_node(probe)
     try:
         assert h.spin_until(lambda: h.ctrl.command_pub.get_subscription_count() >= 2)
-        for _ in range(2000):
-            if any(any(u) for _, u in got):
-                break
-            h.publish(NAMES, [0.1, 0.2])
-            h.executor.spin_once(timeout_sec=0.002)
-            ex2.spin_once(timeout_sec=0.0)
-        assert any(any(u) for _, u in got), 'the loop never closed'
+        assert feed_until(_BothExecutors(h.executor, ex2), lambda: h.publish(NAMES, [0.1, 0.2]),
+                          lambda: any(any(u) for _, u in got)), 'the loop never closed'
         # from here on, only ex2 spins
         stopped = h.ctrl._last_publish_ns
         n = len(got)
-        assert spin_until(ex2, lambda: any(not any(u) for _, u in got[n:]),
-                          max_iterations=400, timeout_sec=0.005)
+        assert spin_until(ex2, lambda: any(not any(u) for _, u in got[n:]), poll=0.005)
         first_zero = next(t for t, u in got[n:] if not any(u))
         settings = h.ctrl.loop.settings
         timeout = settings.timeout_ns + max(5 * settings.period_ns, settings.timeout_ns // 2)
@@ -489,11 +496,12 @@ def test_watchdog_thread_publishes_the_safe_command_when_the_executor_stops(ctx,
         h.close()
 
 
-def test_command_joint_state_echo_carries_the_names_and_the_published_efforts(ctx, spin_until):
+def test_command_joint_state_echo_carries_the_names_and_the_published_efforts(
+        ctx, spin_until, feed_until):
     # io.command_joint_state_topic: every command again as a JointState with the joint
     # names, the same wire efforts (here x2 by input.effort_scale), stamped now.
     h = Harness(ctx, {**PD, 'io.command_joint_state_topic': '/test/command_echo',
-                      'input.effort_scale': [2.0, 2.0]}, spin_until)
+                      'input.effort_scale': [2.0, 2.0]}, spin_until, feed_until)
     echoes = []
     h.driver.create_subscription(JointState, '/test/command_echo', echoes.append,
                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))

@@ -29,7 +29,8 @@ IN, OUT = '/test/guard_in', '/test/guard_out'
 class GuardHarness:
     """The guard, a peer node publishing to its input and recording its output."""
 
-    def __init__(self, ctx, msg_type, **params):
+    def __init__(self, ctx, spin_until, msg_type, **params):
+        self._spin = spin_until
         overrides = {'guard.input_topic': IN, 'guard.output_topic': OUT,
                      'guard.timeout': 0.02, **params}
         self.guard = CommandGuardNode(context=ctx, parameter_overrides=[
@@ -46,11 +47,9 @@ class GuardHarness:
         assert self.spin_until(lambda: self.pub.get_subscription_count() == 1 and
                                self.guard.pub.get_subscription_count() == 1)
 
-    def spin_until(self, predicate, limit=5.0):
-        end = time.monotonic() + limit
-        while not predicate() and time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.002)
-        return predicate()
+    def spin_until(self, predicate, **kw):
+        """Spin until ``predicate()`` holds (wall clock, ``timeout=``); return whether it held."""
+        return self._spin(self.ex, predicate, poll=0.002, **kw)
 
     def close(self):
         self.ex.shutdown()
@@ -67,8 +66,8 @@ def efforts(values, seq):
 
 
 @pytest.fixture
-def effort_guard(ctx):
-    h = GuardHarness(ctx, Float64MultiArray)
+def effort_guard(ctx, spin_until):
+    h = GuardHarness(ctx, spin_until, Float64MultiArray)
     yield h
     h.close()
 
@@ -95,7 +94,7 @@ def test_safe_command_within_the_timeout_when_commands_stop(effort_guard):
     for seq in range(1, 20):
         h.pub.publish(efforts([2.0, -3.0], seq))
         h.ex.spin_once(timeout_sec=0.001)
-    assert h.spin_until(lambda: any(list(m.data) == [0.0, 0.0] for _, m in h.got), 2.0)
+    assert h.spin_until(lambda: any(list(m.data) == [0.0, 0.0] for _, m in h.got))
     # From the guard's receipt of the last command (its own steady-clock time) to the
     # peer's receipt of the zero: the timeout plus at most a few check periods (1 ms)
     # and callback latency.  (Not from the peer's receipt of the last forwarded
@@ -111,7 +110,7 @@ def test_safe_command_within_the_timeout_when_commands_stop(effort_guard):
         return next((h.got[i][0] for i in range(last + 1, len(data))
                      if data[i] == [0.0, 0.0]), None)
 
-    assert h.spin_until(lambda: zero_after_last() is not None, 2.0)
+    assert h.spin_until(lambda: zero_after_last() is not None)
     last_in = h.guard._last_ns
     latency = (zero_after_last() - last_in) * 1e-9
     assert 0.02 <= latency <= 0.02 + 0.03, latency
@@ -134,15 +133,16 @@ def test_a_stuck_publisher_repeating_one_command_is_timed_out(effort_guard):
     assert list(h.got[-1][1].data) == [0.0, 0.0]
 
 
-def test_force_is_bounded_and_zeroed_on_timeout(ctx):
-    h = GuardHarness(ctx, Vector3, **{'guard.message': 'vector3', 'guard.max_force': 1.5})
+def test_force_is_bounded_and_zeroed_on_timeout(ctx, spin_until):
+    h = GuardHarness(ctx, spin_until, Vector3,
+                     **{'guard.message': 'vector3', 'guard.max_force': 1.5})
     try:
         h.pub.publish(Vector3(x=3.0, y=0.0, z=4.0))          # |F| = 5 N
         assert h.spin_until(lambda: h.got)
         f = h.got[0][1]
         np.testing.assert_allclose([f.x, f.y, f.z], [0.9, 0.0, 1.2])   # 5 N scaled to 1.5 N
         assert h.spin_until(lambda: (h.got[-1][1].x, h.got[-1][1].y, h.got[-1][1].z)
-                            == (0.0, 0.0, 0.0), 2.0)
+                            == (0.0, 0.0, 0.0))
     finally:
         h.close()
 

@@ -55,7 +55,8 @@ def _overrides(extra):
 class OmniLoop:
     """The fake-driver simulator, the controller and a probe in one executor."""
 
-    def __init__(self, ctx, *, lockstep, sim_extra=None, ctrl_extra=None):
+    def __init__(self, ctx, spin_until, *, lockstep, sim_extra=None, ctrl_extra=None):
+        self._spin = spin_until
         common = {'loop.lockstep': lockstep}
         # No parameter services: nothing outside the process reaches them, and
         # they slow every executor wait down.
@@ -82,18 +83,15 @@ class OmniLoop:
         for node in (self.sim, self.ctrl, self.probe):
             self.executor.add_node(node)
 
-    def spin_until(self, predicate, wall_limit):
-        """Spin until ``predicate()`` holds or ``wall_limit`` s passed; return whether it held."""
-        end = time.perf_counter() + wall_limit
-        while not predicate() and time.perf_counter() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
+    def spin_until(self, predicate, **kw):
+        """Spin until ``predicate()`` holds (wall clock, ``timeout=``); return whether it held."""
+        return self._spin(self.executor, predicate, **kw)
 
     def freeze(self, on):
         client = self.probe.create_client(SetBool, '/sim_robot/freeze')
-        assert client.wait_for_service(timeout_sec=5.0)
+        assert self.spin_until(client.service_is_ready)
         future = client.call_async(SetBool.Request(data=on))
-        assert self.spin_until(future.done, 10.0)
+        assert self.spin_until(future.done)
         assert future.result().success
         self.probe.destroy_client(client)
 
@@ -116,14 +114,14 @@ def _tracking_error(k, q):
     return q - yd
 
 
-def test_lockstep_tracks_through_fake_driver_as_offline_simulation(ctx):
+def test_lockstep_tracks_through_fake_driver_as_offline_simulation(ctx, spin_until):
     duration = 1.5
-    loop = OmniLoop(ctx, lockstep=True,
+    loop = OmniLoop(ctx, spin_until, lockstep=True,
                     # a re-sent state would get two Vector3 answers (no stamp to
                     # tell them apart): keep re-sending out of a healthy run
                     sim_extra={'sim.duration': duration, 'sim.resend_period': 10.0})
     try:
-        assert loop.spin_until(lambda: loop.sim.done, 120.0)
+        assert loop.spin_until(lambda: loop.sim.done, timeout=120.0)
         steps = int(round(duration / 0.001))
         lc = loop.ctrl.loop.state.counters
         assert loop.sim.k == steps and lc.steps == steps
@@ -133,7 +131,7 @@ def test_lockstep_tracks_through_fake_driver_as_offline_simulation(ctx):
 
         # What the fake driver published: six names, position only, gimbal as set,
         # the shoulder at its locked 0.5 rad.
-        assert loop.spin_until(lambda: len(loop.states) >= steps, 10.0)
+        assert loop.spin_until(lambda: len(loop.states) >= steps)
         msg = loop.states[-1][1]
         assert tuple(msg.name) == OMNI_COMMON_NAMES
         assert len(msg.velocity) == 0 and len(msg.effort) == 0
@@ -165,18 +163,19 @@ def test_lockstep_tracks_through_fake_driver_as_offline_simulation(ctx):
         loop.close()
 
 
-def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx):
+def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx, spin_until, spin_for):
     # The safe-start file's 0.05 s timeout is for a real device; one Python process
     # running the simulator, the controller and the probe on a shared machine
     # sometimes stalls longer than that, which would trip the watchdog before the
     # freeze.  0.2 s keeps the test about the freeze, with the same code path.
     timeout = 0.2
-    loop = OmniLoop(ctx, lockstep=False, ctrl_extra={'safety.joint_state_timeout': timeout})
+    loop = OmniLoop(ctx, spin_until, lockstep=False,
+                    ctrl_extra={'safety.joint_state_timeout': timeout})
     try:
         # Real time: the sim ticks on a 1 ms steady timer (slower when the one
         # executor cannot keep up; the law uses the state stamps, so only the
         # wall rate changes).  0.5 s of simulated time first.
-        assert loop.spin_until(lambda: loop.sim.k >= 500, 60.0)
+        assert loop.spin_until(lambda: loop.sim.k >= 500)
         assert loop.ctrl.loop.state.counters.timeouts == 0
         assert np.linalg.norm(loop.forces[-1][1]) > 0.0
         k0, q0, _, _ = loop.trace()
@@ -186,7 +185,7 @@ def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx):
         loop.freeze(True)
         n_states = len(loop.states)
         assert loop.spin_until(lambda: loop.ctrl.loop.state.counters.timeouts == 1 and any(
-            not f.any() for _, f in loop.forces[-5:]), 10.0)
+            not f.any() for _, f in loop.forces[-5:]))
         last_state = loop.states[-1][0]
         assert len(loop.states) <= n_states + 1      # the one in flight at most
         first_zero = next(t for t, f in loop.forces if t > last_state and not f.any())
@@ -200,8 +199,7 @@ def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx):
         assert all(f.any() for f in held)
 
         # Stay frozen 0.1 s: only zero forces, and the sim applies zero torque.
-        t_zero = time.perf_counter()
-        loop.spin_until(lambda: time.perf_counter() > t_zero + 0.1, 1.0)
+        spin_for(loop.executor, 0.1)
         assert all(not f.any() for t, f in loop.forces if t > first_zero)
         assert not loop.trace()[3][-1].any()
         assert loop.ctrl.diagnostics_status().message.startswith('joint states stale')
@@ -210,7 +208,8 @@ def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx):
         loop.freeze(False)
         k_resume, steps = loop.sim.k, loop.ctrl.loop.state.counters.steps
         t_resume = time.perf_counter()
-        assert loop.spin_until(lambda: loop.ctrl.loop.state.counters.steps >= steps + 2000, 90.0)
+        assert loop.spin_until(lambda: loop.ctrl.loop.state.counters.steps >= steps + 2000,
+                               timeout=90.0)
         ts = np.array([t for t, _ in loop.states if t > t_resume])
         assert loop.ctrl.loop.state.counters.timeouts == 1, (
             'longest wait between two states after the freeze (this one process runs '
@@ -238,8 +237,13 @@ def test_watchdog_zero_force_when_fake_driver_freezes_then_recovers(ctx):
 
 
 # ---------------------------------------------------------------- unit level
-def _node_pair(ctx, overrides, msg_type, topic):
-    """Return a controller, a driver node publishing JointState, the received list, executor."""
+def _node_pair(ctx, spin_until, overrides, msg_type, topic):
+    """
+    Return a controller, a driver node publishing JointState, the received list, executor.
+
+    The driver's subscription is matched with the controller's command publisher, so
+    the driver receives every command the controller publishes.
+    """
     ctrl = ControllerNode(context=ctx, start_parameter_services=False,
                           parameter_overrides=overrides)
     driver = rclpy.create_node('driver', context=ctx, start_parameter_services=False)
@@ -251,30 +255,30 @@ def _node_pair(ctx, overrides, msg_type, topic):
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(ctrl)
     executor.add_node(driver)
+    assert spin_until(executor, lambda: ctrl.command_pub.get_subscription_count() >= 1)
     return ctrl, driver, pub, got, executor
 
 
-def _feed(executor, pub, names, positions, predicate, max_iterations=500):
-    for _ in range(max_iterations):
-        if predicate():
-            return True
-        pub.publish(JointState(name=list(names), position=[float(v) for v in positions]))
-        executor.spin_once(timeout_sec=0.002)
-    return predicate()
+def _publisher(pub, names, positions):
+    """Return a function publishing one JointState of ``names`` at ``positions``."""
+    return lambda: pub.publish(JointState(name=list(names),
+                                          position=[float(v) for v in positions]))
 
 
-def test_joint_state_effort_output_carries_names_and_clipped_efforts(ctx):
+def test_joint_state_effort_output_carries_names_and_clipped_efforts(ctx, spin_until,
+                                                                     feed_until):
     pd = {'law': 'pd', 'reference.type': 'constant', 'reference.offset': [0.0, 0.0],
           'gains.kp': [10.0, 20.0], 'gains.kd': [0.0, 0.0],
           'output.adapter': 'joint_state_effort', 'output.topic': '/cmd_js',
           'input.effort_scale': [1000.0, 1000.0]}        # the driver takes mN m
     ctrl, driver, pub, got, executor = _node_pair(
-        ctx, [Parameter(k, value=v) for k, v in pd.items()], JointState, '/cmd_js')
+        ctx, spin_until, [Parameter(k, value=v) for k, v in pd.items()], JointState, '/cmd_js')
     try:
         assert ctrl.command_pub.topic_name == '/cmd_js'
         # u = -kp q = [-10 * 0.1, -20 * 2.0] = [-1, -40] N m, clipped to the
         # recommended limits [-16, 15] -> [-1, -16] N m -> [-1000, -16000] mN m.
-        assert _feed(executor, pub, ['joint2', 'joint1'], [2.0, 0.1], lambda: len(got) >= 3)
+        assert feed_until(executor, _publisher(pub, ['joint2', 'joint1'], [2.0, 0.1]),
+                          lambda: len(got) >= 3)
         msg = got[-1]
         assert list(msg.name) == ['joint1', 'joint2']
         np.testing.assert_allclose(msg.effort, [-1000.0, -16000.0], rtol=1e-12)
@@ -286,25 +290,29 @@ def test_joint_state_effort_output_carries_names_and_clipped_efforts(ctx):
         driver.destroy_node()
 
 
-def test_cartesian_force_follows_the_adapter_and_is_zero_when_disabled(ctx):
+def test_cartesian_force_follows_the_adapter_and_is_zero_when_disabled(ctx, spin_until,
+                                                                       feed_until, feed_for):
     from tdectl_ros.ros.adapters import cartesian_force_command
 
     ctrl, driver, pub, got, executor = _node_pair(
-        ctx, _overrides({'safety.joint_state_timeout': 1.0}), Vector3, FORCE_TOPIC)
+        ctx, spin_until, _overrides({'safety.joint_state_timeout': 1.0}), Vector3, FORCE_TOPIC)
     try:
         names = ['roll', 'elbow', 'pitch', 'shoulder', 'yaw', 'waist']   # any order
         pos = [float('nan'), 0.25, 1e9, 0.45, -3.0, 0.05]   # gimbal values never used
         counters = ctrl.loop.state.counters
-        assert _feed(executor, pub, names, pos, lambda: counters.steps >= 5)
+        assert feed_until(executor, _publisher(pub, names, pos), lambda: counters.steps >= 5)
         assert ctrl.counters['rejected'] == 0
         # Stop feeding: the controller now re-publishes its last command every tick
-        # (held ticks), so the last message received answers the loop's last torque.
-        held, n = counters.held, len(got)
-        for _ in range(500):
-            if counters.held >= held + 3 and len(got) >= n + 3:
-                break
-            executor.spin_once(timeout_sec=0.002)
+        # (held ticks), so the last message received answers the loop's last torque
+        # once the messages up to a held tick's have arrived (a count of messages
+        # received since feeding stopped is not that: on a busy machine the answers
+        # to the last states fed may still be in flight).
+        held = counters.held
+        spin_until(executor, lambda: counters.held >= held + 3, poll=0.002)
+        published = ctrl.counters['commands']          # the last one a held tick's
+        spin_until(executor, lambda: len(got) >= published, poll=0.002)
         assert counters.held >= held + 3 and not ctrl.loop.state.stale
+        assert len(got) >= published
         # The force published is the adapter's map of the last clipped torque at the
         # message's base angles (waist 0.05, shoulder 0.45, elbow 0.25 rad).
         cmd = cartesian_force_command([0.05, 0.45, 0.25], ctrl.loop.state.last_u,
@@ -317,22 +325,17 @@ def test_cartesian_force_follows_the_adapter_and_is_zero_when_disabled(ctx):
         assert float(values['sigma_min']) == pytest.approx(cmd.sigma_min, rel=1e-4)
 
         client = driver.create_client(SetBool, '/tde_controller/set_enabled')
-        assert client.wait_for_service(timeout_sec=5.0)
+        assert spin_until(executor, client.service_is_ready)
         future = client.call_async(SetBool.Request(data=False))
-        for _ in range(500):
-            if future.done():
-                break
-            executor.spin_once(timeout_sec=0.01)
-        assert future.done() and future.result().success
+        assert spin_until(executor, future.done) and future.result().success
         # Disabled (deactivated): the zero force goes out and stays the last command
         # (one published before the call may still have been in flight).
-        for _ in range(500):
-            if got and (got[-1].x, got[-1].y, got[-1].z) == (0.0, 0.0, 0.0):
-                break
-            executor.spin_once(timeout_sec=0.002)
+        spin_until(executor, lambda: got and (got[-1].x, got[-1].y, got[-1].z) == (0.0, 0.0, 0.0),
+                   poll=0.002)
         n = len(got)
         assert (got[-1].x, got[-1].y, got[-1].z) == (0.0, 0.0, 0.0)
-        assert not _feed(executor, pub, names, pos, lambda: len(got) > n, max_iterations=50)
+        feed_for(executor, _publisher(pub, names, pos), 0.1)    # 50 states over 0.1 s ...
+        assert len(got) == n                                     # ... and nothing published
     finally:
         executor.shutdown()
         ctrl.destroy_node()

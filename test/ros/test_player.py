@@ -117,7 +117,7 @@ def test_player_node_parameters(tmp_path):
         rclpy.try_shutdown(context=ctx)
 
 
-def _replay(node, bag, **kwargs):
+def _replay(node, bag, spin_until, **kwargs):
     """Play ``bag`` in a thread while a listener spins here; return (player, rx)."""
     rx = {'/data': [], '/clock': []}
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -128,28 +128,26 @@ def _replay(node, bag, **kwargs):
     player = Player(node, bag, log_times=True, topics=['/data'], **kwargs)
     ex = SingleThreadedExecutor(context=node.context)
     ex.add_node(node)
-    deadline = time.monotonic() + 10.0
-    while node.count_publishers('/data') == 0 or \
-            player._pubs['/data'].get_subscription_count() == 0:
-        assert time.monotonic() < deadline
-        ex.spin_once(timeout_sec=0.01)
+    # Every publisher of the player (its /data, a recorded or its own /clock) is
+    # matched with the listener before the first message goes out.
+    pubs = [*player._pubs.values(), *([player._clock_pub] if player._clock_pub else [])]
+    assert spin_until(ex, lambda: node.count_publishers('/data') > 0 and
+                      all(p.get_subscription_count() > 0 for p in pubs))
     thread = threading.Thread(target=player.play)
     thread.start()
     n = sum(1 for _, topic in player.schedule() if topic == '/data')
-    deadline = time.monotonic() + 30.0
-    while len(rx['/data']) < n and time.monotonic() < deadline:
-        ex.spin_once(timeout_sec=0.01)
-    thread.join(timeout=30.0)
-    # Take what is still queued (bounded).
-    for _ in range(50):
-        ex.spin_once(timeout_sec=0.01)
+    # /clock: one per message played when the player makes it, else the recorded ones
+    n_clock = (player.message_count if player._clock_pub is not None else
+               sum(1 for _, topic in player.schedule() if topic == '/clock'))
+    spin_until(ex, lambda: len(rx['/data']) >= n and len(rx['/clock']) >= n_clock)
+    spin_until(ex, lambda: not thread.is_alive())
     ex.shutdown()
     return player, rx
 
 
-def test_timing_rate_1_and_clock_follows_log_time(node, tmp_path):
+def test_timing_rate_1_and_clock_follows_log_time(node, tmp_path, spin_until):
     times = _write_bag(tmp_path / 'bag')
-    player, rx = _replay(node, tmp_path / 'bag')
+    player, rx = _replay(node, tmp_path / 'bag', spin_until)
     want = np.diff(times) * 1e-9
     pub_t = np.array([p[0] for p in player.published if p[2] == '/data'])
     assert pub_t.size == times.size
@@ -170,9 +168,9 @@ def test_timing_rate_1_and_clock_follows_log_time(node, tmp_path):
     assert rx['/clock'] == [int(t) for t in times]
 
 
-def test_recorded_clock_is_replayed_as_recorded(node, tmp_path):
+def test_recorded_clock_is_replayed_as_recorded(node, tmp_path, spin_until):
     times = _write_bag(tmp_path / 'bag', clock=True)
-    player, rx = _replay(node, tmp_path / 'bag', rate=4.0)
+    player, rx = _replay(node, tmp_path / 'bag', spin_until, rate=4.0)
     assert player._clock_pub is None
     k = np.arange(times.size)
     assert rx['/clock'] == [int(10**12 + v * 10**6) for v in k]

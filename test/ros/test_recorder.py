@@ -2,11 +2,10 @@
 In-process tests of the recorder node: round trip at 1 kHz, parameters, QoS matching.
 
 Every test uses a private rclpy Context and spins a SingleThreadedExecutor in
-bounded ``spin_once`` loops.
+waits bounded by wall-clock time (``spin_until``, ``spin_for`` of the conftest).
 """
 
 import os
-import time
 
 import numpy as np
 import pytest
@@ -25,16 +24,6 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from tdectl_ros.ros.recorder_node import RecorderError, RecorderNode  # noqa: E402
 from tdectl_ros.ros.recorder_node import unique_bag_path  # noqa: E402
-
-
-def spin_until(executor, predicate, timeout: float, step: float = 0.01) -> bool:
-    """Spin ``executor`` until ``predicate()`` holds or ``timeout`` s pass; return it."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=step)
-    return True
 
 
 def mcap_file(bag):
@@ -81,7 +70,7 @@ def _recorder(context, tmp_path, **params):
     return RecorderNode(context=context, parameter_overrides=overrides)
 
 
-def test_round_trip_1khz_no_drops(context, tmp_path):
+def test_round_trip_1khz_no_drops(context, tmp_path, spin_until):
     pub_node = rclpy.create_node('talker', context=context)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     js_pub = pub_node.create_publisher(JointState, '/joint_states', qos)
@@ -94,7 +83,7 @@ def test_round_trip_1khz_no_drops(context, tmp_path):
     # publishers see the subscription (so nothing published is lost to matching).
     assert spin_until(ex, lambda: len(rec.subscribed) == 2 and
                       js_pub.get_subscription_count() == 1 and
-                      cmd_pub.get_subscription_count() == 1, timeout=10.0)
+                      cmd_pub.get_subscription_count() == 1)
     sent = [0]
 
     def tick():
@@ -105,8 +94,8 @@ def test_round_trip_1khz_no_drops(context, tmp_path):
             sent[0] += 1
 
     pub_node.create_timer(0.001, tick)
-    assert spin_until(ex, lambda: sent[0] == N_MSG, timeout=30.0)
-    assert spin_until(ex, lambda: min(rec.counts.values()) == N_MSG, timeout=10.0), rec.counts
+    assert spin_until(ex, lambda: sent[0] == N_MSG)
+    assert spin_until(ex, lambda: min(rec.counts.values()) == N_MSG), rec.counts
     path = rec.close()
     assert rec.close() == path            # idempotent
     ex.shutdown()
@@ -159,7 +148,7 @@ def test_round_trip_1khz_no_drops(context, tmp_path):
     np.testing.assert_array_equal(bag.commands.data, np.stack([k, 2.0 * k, 0.5 * k], axis=1))
 
 
-def test_best_effort_publisher_is_matched(context, tmp_path):
+def test_best_effort_publisher_is_matched(context, tmp_path, spin_until, spin_for):
     pub_node = rclpy.create_node('talker', context=context)
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
     pub = pub_node.create_publisher(JointState, '/joint_states', qos)
@@ -167,29 +156,29 @@ def test_best_effort_publisher_is_matched(context, tmp_path):
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(pub_node)
     ex.add_node(rec)
-    assert spin_until(ex, lambda: pub.get_subscription_count() == 1, timeout=10.0)
+    assert spin_until(ex, lambda: pub.get_subscription_count() == 1)
     sub_qos = rec._subs['/joint_states'].qos_profile
     assert sub_qos.reliability == ReliabilityPolicy.BEST_EFFORT
     for k in range(20):
         pub.publish(_joint_state(k))
-        ex.spin_once(timeout_sec=0.01)
-    assert spin_until(ex, lambda: rec.counts['/joint_states'] >= 15, timeout=5.0)
+        spin_for(ex, 0.01)                  # paced: one message per 10 ms
+    assert spin_until(ex, lambda: rec.counts['/joint_states'] >= 15)
     rec.close()
     ex.shutdown()
 
 
-def test_topic_appearing_later_is_recorded(context, tmp_path):
+def test_topic_appearing_later_is_recorded(context, tmp_path, spin_until, spin_for):
     rec = _recorder(context, tmp_path, topics=['/late'])
     ex = SingleThreadedExecutor(context=context)
     ex.add_node(rec)
-    ex.spin_once(timeout_sec=0.1)
+    spin_for(ex, 0.1)                       # two discovery periods: nothing to subscribe to
     assert rec.subscribed == []
     pub_node = rclpy.create_node('late_talker', context=context)
     ex.add_node(pub_node)
     pub = pub_node.create_publisher(Float64MultiArray, 'late', 10)
-    assert spin_until(ex, lambda: pub.get_subscription_count() == 1, timeout=10.0)
+    assert spin_until(ex, lambda: pub.get_subscription_count() == 1)
     pub.publish(_command(7))
-    assert spin_until(ex, lambda: rec.counts.get('/late') == 1, timeout=5.0)
+    assert spin_until(ex, lambda: rec.counts.get('/late') == 1)
     path = rec.close()
     from tdectl_ros.analysis.bag import read_bag
     assert read_bag(path, require=()).topics['/late'].count == 1

@@ -4,8 +4,8 @@ The recorder as a separate process: SIGINT/SIGTERM close the bag, SIGKILL loses 
 The recorder runs as ``python -m tdectl_ros.ros.recorder_node --ros-args -p ...``
 in the same ROS domain as the test, which publishes ``Float64MultiArray``
 messages carrying their sequence number at 1 kHz (reliable, depth 1000).
-Waits are bounded polls of an observable condition (subscription matched,
-messages acknowledged, messages readable in the file).
+Waits are polls of an observable condition (subscription matched, messages
+acknowledged, messages readable in the file) bounded by wall-clock time.
 """
 
 import os
@@ -35,15 +35,13 @@ FLUSH_PERIOD = 0.1    # s, recorder parameter
 RATE = 1000.0         # Hz
 
 
-def _poll(predicate, timeout: float, executor=None) -> bool:
+def _poll(predicate, timeout: float) -> bool:
+    """Poll ``predicate()`` every 10 ms until it holds or ``timeout`` s passed (no spinning)."""
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:
             return False
-        if executor is not None:
-            executor.spin_once(timeout_sec=0.01)
-        else:
-            time.sleep(0.01)
+        time.sleep(0.01)                # the pace of the poll, not a wait for anything
     return True
 
 
@@ -75,8 +73,8 @@ def _start_recorder(tmp_path):
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def _publish(node, pub, ex, n: int) -> None:
-    """Publish messages 0..n-1 at RATE from a timer (bounded spin)."""
+def _publish(node, pub, ex, n: int, spin_until, wait) -> None:
+    """Publish messages 0..n-1 at RATE from a timer (``n / RATE`` s, plus ``wait`` s)."""
     sent = [0]
 
     def tick():
@@ -87,7 +85,7 @@ def _publish(node, pub, ex, n: int) -> None:
             sent[0] += 1
 
     timer = node.create_timer(1.0 / RATE, tick)
-    assert _poll(lambda: sent[0] == n, timeout=10.0 + 3.0 * n / RATE, executor=ex)
+    assert spin_until(ex, lambda: sent[0] == n, timeout=wait + n / RATE)
     node.destroy_timer(timer)
 
 
@@ -96,19 +94,21 @@ def _values(bag):
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_signal_leaves_complete_bag(talker, tmp_path, sig):
+def test_signal_leaves_complete_bag(talker, tmp_path, sig, spin_until, wait_bounds):
     node, pub, ex = talker
     proc = _start_recorder(tmp_path)
     try:
-        assert _poll(lambda: pub.get_subscription_count() == 1, 30.0, ex), 'no recorder'
+        # the recorder process just started: its subscription is its first entity
+        assert spin_until(ex, lambda: pub.get_subscription_count() == 1,
+                          timeout=wait_bounds.first), 'no recorder'
         n = 1000
-        _publish(node, pub, ex, n)
-        assert pub.wait_for_all_acked(Duration(seconds=10.0))
+        _publish(node, pub, ex, n, spin_until, wait_bounds.wait)
+        assert pub.wait_for_all_acked(Duration(seconds=wait_bounds.wait))
         bag = tmp_path / 'run'
         # Everything delivered is in the file once a flush has passed.
-        assert _poll(lambda: _mcap_count(bag) == n, 10.0)
+        assert _poll(lambda: _mcap_count(bag) == n, wait_bounds.wait)
         proc.send_signal(sig)
-        out, _ = proc.communicate(timeout=20.0)
+        out, _ = proc.communicate(timeout=wait_bounds.wait)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -118,15 +118,17 @@ def test_signal_leaves_complete_bag(talker, tmp_path, sig):
     assert _values(bag) == [float(k) for k in range(n)]       # rosbags reads it: complete
 
 
-def test_sigkill_loses_at_most_the_last_flush_period(talker, tmp_path):
+def test_sigkill_loses_at_most_the_last_flush_period(talker, tmp_path, spin_until,
+                                                     wait_bounds):
     node, pub, ex = talker
     proc = _start_recorder(tmp_path)
     try:
-        assert _poll(lambda: pub.get_subscription_count() == 1, 30.0, ex), 'no recorder'
+        assert spin_until(ex, lambda: pub.get_subscription_count() == 1,
+                          timeout=wait_bounds.first), 'no recorder'
         n = 3000
-        _publish(node, pub, ex, n)
+        _publish(node, pub, ex, n, spin_until, wait_bounds.wait)
         proc.send_signal(signal.SIGKILL)      # right after the last message
-        proc.communicate(timeout=20.0)
+        proc.communicate(timeout=wait_bounds.wait)
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -18,12 +18,14 @@ process and every network namespace of the machine shares.
 import contextlib
 import json
 import os
+import queue
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
 import textwrap
+import threading
 import time
 
 import numpy as np
@@ -76,7 +78,8 @@ def _kill(*procs):
 class Probe:
     """Records the simulator's joint states and the controller's commands and state."""
 
-    def __init__(self, ctx):
+    def __init__(self, ctx, spin_until, spin_for):
+        self._until, self._for = spin_until, spin_for
         self.node = rclpy.create_node('safety_probe', context=ctx)
         self.states = []      # (steady ns, stamp ns, effort, position, velocity)
         self.commands = []    # (steady ns, data)
@@ -103,15 +106,12 @@ class Probe:
                             np.array(m.effort), np.array(m.position), np.array(m.velocity)))
 
     def spin_for(self, seconds):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.005)
+        """Spin for ``seconds`` of wall-clock time."""
+        self._for(self.ex, seconds, poll=0.005)
 
-    def spin_until(self, predicate, limit):
-        end = time.monotonic() + limit
-        while not predicate() and time.monotonic() < end:
-            self.ex.spin_once(timeout_sec=0.005)
-        return predicate()
+    def spin_until(self, predicate, **kw):
+        """Spin until ``predicate()`` holds (wall clock, ``timeout=``); return whether it held."""
+        return self._until(self.ex, predicate, poll=0.005, **kw)
 
     def close(self):
         self.ex.shutdown()
@@ -123,30 +123,50 @@ def _running(probe, n=300):
     return len(probe.states) > n and all(np.any(s[2] != 0.0) for s in probe.states[-n:])
 
 
+def _states_after_last_command(probe, periods):
+    """Tell whether a state ``periods`` periods after the one the last command answers came."""
+    if not probe.states or not probe.commands or probe.commands[-1][2] is None:
+        return False
+    answered = probe.commands[-1][2][0]
+    return probe.states[-1][1] >= answered + int(round(periods * PERIOD * 1e9))
+
+
 @contextlib.contextmanager
-def _closed_loop(probe, *ctrl_args):
-    """Start the controller, then ``sim_robot``; yield both once the loop is closed; kill both."""
+def _closed_loop(probe, first, *ctrl_args):
+    """
+    Start the controller, then ``sim_robot``; yield both once the loop is closed; kill both.
+
+    ``first`` bounds each wait for a process just started (imports, cold compile), s.
+    """
     ctrl = _start('controller_node', *ctrl_args)
     sim = None
     try:
+        # configured (its kernels compiled) once its ~/state publisher exists
         assert probe.spin_until(lambda: probe.node.count_publishers('/tde_controller/state'),
-                                60.0), _output(ctrl)
+                                timeout=first), _output(ctrl)
         sim = _start('sim_node')
-        assert probe.spin_until(lambda: _running(probe), 60.0), _output(sim) + _output(ctrl)
+        assert probe.spin_until(lambda: _running(probe), timeout=first), (_output(sim) +
+                                                                          _output(ctrl))
         yield ctrl, sim
     finally:
         _kill(*[p for p in (ctrl, sim) if p is not None])
 
 
-def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx):
-    probe = Probe(ctx)
+def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx, spin_until, spin_for,
+                                                              wait_bounds):
+    probe = Probe(ctx, spin_until, spin_for)
     try:
-        with _closed_loop(probe, '-p', 'safety.joint_state_timeout:=0.2') as (ctrl, sim):
+        with _closed_loop(probe, wait_bounds.first,
+                          '-p', 'safety.joint_state_timeout:=0.2') as (ctrl, sim):
             ctrl.send_signal(signal.SIGKILL)
             ctrl.wait(timeout=10)
             n = len(probe.states)
-            # at least 0.3 s of the robot's states after the kill (a busy probe may lag)
-            assert probe.spin_until(lambda: len(probe.states) > n + 300, 10.0)
+            # At least 0.3 s of the robot's states after the kill.  A busy probe lags
+            # behind the 1 kHz streams, so 300 states more than it had taken at the
+            # kill may all be older than the kill: also wait for a state 300 periods
+            # after the one the controller's last command answers (sim stamps).
+            assert probe.spin_until(lambda: len(probe.states) > n + 300 and
+                                    _states_after_last_command(probe, 300))
     finally:
         probe.close()
     # The states carry the torque applied over the period before them.  After the
@@ -171,21 +191,22 @@ def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx):
     assert held_steps <= MAX_HELD_STEPS, held_steps
 
 
-def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_the_gap(ctx):
-    probe = Probe(ctx)
+def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_the_gap(
+        ctx, spin_until, spin_for, wait_bounds):
+    probe = Probe(ctx, spin_until, spin_for)
     # At zero torque during the stop the simulated arm falls freely (no brakes, no
     # friction to speak of) and its light second link can whip past the default
     # plausibility limit; that rule has its own tests, this one is about the gap.
     args = ('-p', 'safety.joint_state_timeout:=1.0', '-p', 'io.state_decimation:=1',
             '-p', 'safety.max_joint_speed:=[1000.0, 1000.0]')
     try:
-        with _closed_loop(probe, *args) as (ctrl, sim):
+        with _closed_loop(probe, wait_bounds.first, *args) as (ctrl, sim):
             ctrl.send_signal(signal.SIGSTOP)
             stopped = time.monotonic_ns()
             probe.spin_for(0.5)
             ctrl.send_signal(signal.SIGCONT)
             resumed = time.monotonic_ns()
-            assert probe.spin_until(lambda: any(t > resumed for t, _ in probe.rows), 10.0)
+            assert probe.spin_until(lambda: any(t > resumed for t, _ in probe.rows))
             probe.spin_for(0.3)
     finally:
         probe.close()
@@ -237,18 +258,22 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
         step = rows[j + 1]
         assert np.all(np.abs(step[idx['acc_est']]) < 1e-6), step[idx['acc_est']]
         q = step[idx['q']]
-        k = [i for i, s in enumerate(probe.states) if np.array_equal(s[3], q)]
-        if not k:
+        # the state the law stepped on: every state with its q (several while the
+        # simulator holds the arm at q0 until the first command; the first of those
+        # has no state before it)
+        ks = [i for i, s in enumerate(probe.states) if np.array_equal(s[3], q)]
+        if not ks:
             continue        # the probe missed that state (it cannot check this one)
         restarts += 1
-        k = k[0]
         qd_est = step[idx['qd_est']]
         quotients = [(probe.states[k][3] - probe.states[i][3]) /
                      ((probe.states[k][1] - probe.states[i][1]) * 1e-9)
-                     for i in range(max(0, k - 10), k)]
+                     for k in ks for i in range(max(0, k - 10), k)]
+        k = ks[-1]
         assert any(np.allclose(qd_est, v, rtol=1e-9, atol=1e-12) for v in quotients), (
-            qd_est,
-            [(probe.states[i][1], probe.states[i][3].tolist()) for i in range(k - 3, k + 1)],
+            qd_est, len(ks),
+            [(probe.states[i][1], probe.states[i][3].tolist())
+             for i in range(max(0, k - 3), k + 1)],
             step[idx['stamp']], t_law[j], rows[j][idx['q']])
     assert restarts or not len(np.flatnonzero(np.diff(t_law) > 0.050 + 1e-9))
 
@@ -329,7 +354,29 @@ PROBE_SCRIPT = textwrap.dedent("""
 """)
 
 
-def test_cut_link_the_guard_zeroes_the_robot_and_the_loop_recovers(namespaces, tmp_path):
+def _lines(stream):
+    """Return a queue of the lines of ``stream`` (read in a thread; ``None`` at its end)."""
+    lines = queue.Queue()
+
+    def read():
+        for line in stream:
+            lines.put(line.strip())
+        lines.put(None)
+
+    threading.Thread(target=read, daemon=True).start()
+    return lines
+
+
+def _next_line(lines, timeout):
+    """Return the next line of ``lines``, or ``None`` at the end or after ``timeout`` s."""
+    try:
+        return lines.get(timeout=timeout)
+    except queue.Empty:
+        return None
+
+
+def test_cut_link_the_guard_zeroes_the_robot_and_the_loop_recovers(namespaces, tmp_path,
+                                                                   wait_bounds):
     env = dict(os.environ)
     env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
                 # shared memory would cross the namespaces: UDP only, so a cut is a cut
@@ -355,21 +402,26 @@ def test_cut_link_the_guard_zeroes_the_robot_and_the_loop_recovers(namespaces, t
                             '-p', 'safety.joint_state_timeout:=0.1',
                             '-p', 'safety.max_joint_speed:=[1000.0, 1000.0]',
                             prefix=in_ctrl, env=env))
+        # (the probe's own limit only backs up the waits below; SIGINT ends it)
         probe = subprocess.Popen([*in_robot, sys.executable, str(script), str(probe_file),
-                                  '60.0'], env=env, stdout=subprocess.PIPE, text=True)
+                                  str(wait_bounds.first + wait_bounds.wait)],
+                                 env=env, stdout=subprocess.PIPE, text=True)
         procs.append(probe)
-        # bring-up of three Python nodes and DDS discovery over UDP: wait until the
-        # probe sees the guard forward the controller's commands
-        assert probe.stdout.readline().strip() == 'flowing', '\n'.join(
+        # bring-up of three Python nodes (the controller's cold compile) and DDS
+        # discovery over UDP: wait until the probe sees the guard forward the
+        # controller's commands
+        assert _next_line(_lines(probe.stdout), wait_bounds.first) == 'flowing', '\n'.join(
             _output(p) for p in procs[:3])
         assert all(p.poll() is None for p in procs[:3]), '\n'.join(
             _output(p) for p in procs[:3])
         cut_start = time.monotonic_ns()
         assert _ip('-n', NS_CTRL, 'link', 'set', VETH_C, 'down').returncode == 0
         cut = time.monotonic_ns()          # the link is down for sure from here
-        time.sleep(1.0)
+        time.sleep(1.0)                    # the cut: 1 s (a window, the probe records it)
         restored = time.monotonic_ns()
         assert _ip('-n', NS_CTRL, 'link', 'set', VETH_C, 'up').returncode == 0
+        # the window the assertions judge: the loop closed again from 2 s after the
+        # link is back until 4 s after (the probe records it; nothing to wait for here)
         time.sleep(4.0)
         probe.send_signal(signal.SIGINT)
         probe.wait(timeout=30)
