@@ -390,6 +390,11 @@ class ControlLoop:
         """
         self._backend_request = backend
 
+    @property
+    def next_config(self) -> Config:
+        """Return the configuration the next tick runs: a queued update, else the current one."""
+        return self._pending if self._pending is not None else self.config
+
     def request_update(self, new: Config) -> None:
         """Queue a validated configuration; it is applied at the top of the next tick."""
         self._pending = new

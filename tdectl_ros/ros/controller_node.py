@@ -528,7 +528,10 @@ class ControllerNode(LifecycleNode):
             return SetParametersResult(successful=True)
         loop = self.loop
         try:
-            base = loop.config if loop is not None else read_config(self, CONTROLLER)
+            # rclpy calls this once per parameter of a non-atomic request (what `ros2
+            # param load` and rqt send): each builds on the ones before it, so all of
+            # them reach the loop and apply together at its next cycle boundary.
+            base = (loop.next_config if loop is not None else read_config(self, CONTROLLER))
             new = base.with_params(updates)
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))

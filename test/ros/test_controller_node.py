@@ -134,7 +134,7 @@ def test_autostart_closes_the_loop_and_reports_the_backend(harness):
     ctrl = harness.ctrl
     assert harness.feed_until(NAMES, [0.1, 0.2],
                               lambda: ctrl.loop.controller.backend == want and
-                              len(harness.commands) > 3, max_iterations=20000)
+                              len(harness.commands) > 3, timeout=120.0)
     values = {kv.key: kv.value for kv in ctrl.diagnostics_status().values}
     assert values['backend'] == want
 
