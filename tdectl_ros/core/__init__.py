@@ -19,7 +19,7 @@ from .build import build_controller, build_disturbance, build_model, build_refer
 from .config import Config, load_config, load_params_file, node_params, param_table
 from .controller import Controller, KernelController, Planning, StepResult
 from .errors import ConfigError, CoreError, ShapeError
-from .laws import get_law, law_names, law_params, laws, LawSpec
+from .laws import all_laws, get_law, law_names, law_params, LawSpec
 from .metrics import compute_metrics, format_table, Metrics
 from .model import RobotModel, TwoLinkArm
 from .saturation import TorqueLimits
@@ -29,7 +29,7 @@ from ..wire import DIAGNOSTIC_SIGNALS
 
 __all__ = [
     'BACKENDS', 'Config', 'ConfigError', 'Controller', 'CoreError', 'DIAGNOSTIC_SIGNALS',
-    'KernelController', 'LawSpec', 'Lemma1Report', 'Planning', 'law_names', 'laws',
+    'KernelController', 'LawSpec', 'Lemma1Report', 'Planning', 'all_laws', 'law_names',
     'Metrics', 'Plant', 'RobotModel', 'ShapeError', 'SimResult', 'StepResult', 'TorqueLimits',
     'TwoLinkArm', 'build_controller', 'build_disturbance', 'build_model', 'build_reference',
     'check_lemma1', 'compute_metrics', 'format_table', 'get_law', 'law_params', 'load_config',

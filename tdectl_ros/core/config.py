@@ -680,8 +680,10 @@ def _coerce_type(spec: ParamSpec, value: Any, where: str) -> Any:
             raise ConfigError(f'{name}: expected a string, got {value!r}')
         if spec.mode is not None:
             return parse_mode(spec.mode, value, name)
-        if spec.choices and value not in spec.choices:
+        if spec.choices_of is None and spec.choices and value not in spec.choices:
             raise ConfigError(f'{name}: expected one of {list(spec.choices)}, got {value!r}')
+        # choices from a provider (the law registry) are checked by a rule, which can say
+        # more (e.g. which plugin failed to load)
         return value
     if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):
         raise ConfigError(f'{name}: expected a list, got {value!r}')

@@ -36,7 +36,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ['BUILTIN', 'DEFAULT_LAW', 'ENTRY_POINT_GROUP', 'ChangeKind', 'Kernel',
            'KernelContext', 'Layout', 'LawSpec', 'RampFields', 'RateGain', 'get_law', 'law_names',
-           'law_params', 'laws', 'plugin_problems', 'refresh']
+           'law_params', 'all_laws', 'plugin_problems', 'refresh']
 
 #: The package's law modules, in the order of the ``law`` parameter's choices.
 BUILTIN: Tuple[str, ...] = ('backstepping', 'model_backstepping', 'tdc', 'pd', 'anticipating')
@@ -95,7 +95,7 @@ def _build() -> Tuple[Mapping[str, LawSpec], List[str]]:
     return MappingProxyType(registry), problems
 
 
-def laws() -> Mapping[str, LawSpec]:
+def all_laws() -> Mapping[str, LawSpec]:
     """Return every law by name: the package's, then the plugins' (loaded once)."""
     global _REGISTRY
     with _LOCK:
@@ -115,12 +115,12 @@ def refresh() -> None:
 
 def law_names() -> Tuple[str, ...]:
     """Return the law names (the ``law`` parameter's choices)."""
-    return tuple(laws())
+    return tuple(all_laws())
 
 
 def plugin_problems() -> Tuple[str, ...]:
     """Return one line per law plugin that was left out, with the reason."""
-    laws()
+    all_laws()
     return tuple(_PROBLEMS)
 
 
@@ -135,7 +135,7 @@ def get_law(name: str) -> LawSpec:
         that failed to load).
 
     """
-    registry = laws()
+    registry = all_laws()
     try:
         return registry[name]
     except KeyError:

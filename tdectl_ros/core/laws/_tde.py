@@ -33,7 +33,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .spec import KernelContext, Layout
+from .spec import BASE_PARAMS, BASE_STATE, KernelContext, Layout, pack_base
 from ..kernels import R_ACC_EST, R_QD_EST, R_TAU, R_U, snap
 from ..modes import UPrevSource, VelocitySource
 
@@ -43,10 +43,6 @@ __all__ = ['BASE_PARAMS', 'BASE_STATE', 'TDE_PARAMS', 'TDE_STATE', 'tde_front', 
 #: The backend may compile the functions of this module.
 KERNEL_MODULE = True
 
-#: Slots of every law: the period; per joint the limits and the safe torque.
-BASE_PARAMS = Layout(header=('L',), joint=('lo', 'hi', 'safe'))
-#: Every law's state starts with the time of the last sample.
-BASE_STATE = Layout(header=('t',), joint=())
 #: The TDE laws' slots: the velocity and u(t - L) sources, the filter.
 TDE_PARAMS = BASE_PARAMS.extend(header=('vel', 'uprev', 'filter_on'), joint=('filt',))
 #: The TDE delay line: times and positions of the two previous samples, the torque
@@ -57,7 +53,7 @@ H_L = BASE_PARAMS.h('L')
 H_VEL = TDE_PARAMS.h('vel')
 H_UPREV = TDE_PARAMS.h('uprev')
 H_FILT = TDE_PARAMS.h('filter_on')
-J_LO = BASE_PARAMS.j('lo')
+J_LO = BASE_PARAMS.j('lo')      # the same offsets as spec.J_LO, J_HI, J_SAFE
 J_HI = BASE_PARAMS.j('hi')
 J_SAFE = BASE_PARAMS.j('safe')
 J_FILT = TDE_PARAMS.j('filt')
@@ -149,16 +145,6 @@ def filter_coefficient(cutoff_hz: Any, period: float) -> Optional[np.ndarray]:
     if not np.any(fc):
         return None
     return 1.0 - np.exp(-2.0 * math.pi * fc * period)
-
-
-def pack_base(layout: Layout, ctx: KernelContext) -> np.ndarray:
-    """Return a parameter vector of ``layout`` with the period and the limits written."""
-    P = layout.blank(ctx.pre, ctx.n)
-    layout.put(P, ctx.n, 'L', ctx.period)
-    layout.put(P, ctx.n, 'lo', ctx.limits.lower_array)
-    layout.put(P, ctx.n, 'hi', ctx.limits.upper_array)
-    layout.put(P, ctx.n, 'safe', ctx.limits.safe_torque())
-    return P
 
 
 def pack_tde(layout: Layout, ctx: KernelContext, velocity_source: VelocitySource,

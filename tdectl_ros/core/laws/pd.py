@@ -18,8 +18,8 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from . import _tde
-from ._tde import BASE_PARAMS, BASE_STATE, H_L, J_HI, J_LO, J_SAFE
-from .spec import choice, gain_arrays, Kernel, KernelContext, LawSpec, RampFields, RateGain
+from .spec import (BASE_PARAMS, BASE_STATE, choice, gain_arrays, H_L, J_HI, J_LO, J_SAFE,
+                   Kernel, KernelContext, LawSpec, pack_base, RampFields, RateGain)
 from ..errors import ConfigError
 from ..kernels import (clip1, ERR_INTERVAL, model_gravity, nan_row, OK, R_ACC_EST, R_D_HAT, R_E1,
                        R_E2, R_ERROR, R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U,
@@ -80,7 +80,7 @@ def pack(p: PDParams, ctx: KernelContext) -> Optional[Tuple[np.ndarray, Optional
         MP = ctx.model.kernel_vector(ctx.pre[0] if ctx.pre else None)
         if MP is None:
             return None
-    P = _tde.pack_base(PARAMS, ctx)
+    P = pack_base(PARAMS, ctx)
     PARAMS.put(P, ctx.n, 'vel', float(p.velocity_source is VelocitySource.MEASURED))
     PARAMS.put(P, ctx.n, 'grav', float(p.gravity_compensation))
     PARAMS.put(P, ctx.n, 'kp', p.kp)

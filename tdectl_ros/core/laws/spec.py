@@ -57,8 +57,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..config import Config
     from ..controller import Controller
 
-__all__ = ['ChangeKind', 'Layout', 'Kernel', 'KernelContext', 'LawSpec', 'RampFields',
-           'RateGain', 'Rule', 'gain_arrays', 'choice', 'never', 'always']
+__all__ = ['BASE_PARAMS', 'BASE_STATE', 'ChangeKind', 'H_L', 'J_HI', 'J_LO', 'J_SAFE',
+           'Layout', 'Kernel', 'KernelContext', 'LawSpec', 'RampFields', 'RateGain', 'Rule',
+           'S_T', 'always', 'choice', 'gain_arrays', 'never', 'pack_base', 'stack_flat']
 
 P = TypeVar('P')
 
@@ -152,6 +153,20 @@ class Layout:
         return {name: self.get(vec, n, name) for name in self.header + self.joint}
 
 
+#: The slots every law's parameter vector starts with: the control period; per joint the
+#: effort limits and the torque closest to zero inside them (:func:`pack_base`).  A law
+#: extends it with :meth:`Layout.extend`; its kernel reads these offsets as ``H_L``,
+#: ``J_LO``, ``J_HI``, ``J_SAFE``.
+BASE_PARAMS = Layout(header=('L',), joint=('lo', 'hi', 'safe'))
+#: Every law's state starts with ``t``, the time of the last sample (``S_T``).
+BASE_STATE = Layout(header=('t',), joint=())
+H_L = BASE_PARAMS.h('L')
+J_LO = BASE_PARAMS.j('lo')
+J_HI = BASE_PARAMS.j('hi')
+J_SAFE = BASE_PARAMS.j('safe')
+S_T = BASE_STATE.h('t')
+
+
 @dataclass(frozen=True)
 class KernelContext:
     """
@@ -217,6 +232,16 @@ class Kernel:
     def __post_init__(self) -> None:
         if not self.state.header or self.state.header[0] != 't':
             raise ValueError("kernel state layout: the header must start with 't'")
+
+
+def pack_base(layout: Layout, ctx: 'KernelContext') -> np.ndarray:
+    """Return a parameter vector of ``layout`` with the period and the limits written."""
+    P = layout.blank(ctx.pre, ctx.n)
+    layout.put(P, ctx.n, 'L', ctx.period)
+    layout.put(P, ctx.n, 'lo', ctx.limits.lower_array)
+    layout.put(P, ctx.n, 'hi', ctx.limits.upper_array)
+    layout.put(P, ctx.n, 'safe', ctx.limits.safe_torque())
+    return P
 
 
 # --------------------------------------------------------------------------- parameters
