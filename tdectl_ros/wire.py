@@ -109,7 +109,7 @@ STATE_SIGNALS: Tuple[str, ...] = (
     'acc_est',    # rad/s^2, delayed acceleration estimate
     'effort_min',  # N m, lower torque limit (constant; makes a bag self-describing)
     'effort_max',  # N m, upper torque limit
-    # law 'anticipating' (NaN for the others): what it planned and what it learned
+    # the planning law (PLANNING_SIGNALS; NaN for the others): what it planned and learned
     'plan_offset',        # rad, planned reference minus yd
     'tau_plan',           # N m, torque the plan expects
     'demand_hat',         # N m, learned torque demand along yd
