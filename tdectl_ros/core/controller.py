@@ -159,6 +159,20 @@ class Controller(ABC):
     def reference(self, reference: Optional[Reference]) -> None:
         self._check_reference(reference)
         self._reference = reference
+        self._reference_changed(reference)
+
+    def _reference_changed(self, reference: Optional[Reference]) -> None:
+        """React to a new reference (a subclass packs it, forgets what it learned, ...)."""
+
+    def _check_shapes(self, params: Any) -> None:
+        """Check that every array field of ``params`` broadcasts to the state shape."""
+        for name, value in vars(params).items():
+            if isinstance(value, np.ndarray) and value.ndim:
+                try:
+                    np.broadcast_to(value, self.shape)
+                except ValueError:
+                    raise ConfigError(f'{name}: expected shape broadcastable to '
+                                      f'{self.shape}, got {value.shape}') from None
 
     def warm_up(self) -> float:
         """Compile or load this controller's kernels now; return the seconds it took."""
@@ -211,7 +225,11 @@ class Controller(ABC):
 
         """
 
-    @abstractmethod
+    @property
+    def ready(self) -> bool:
+        """Whether the controller has been reset (it may step)."""
+        return self.snapshot() is not None
+
     def step(self, t: float, q: Any, qd: Any = None, u_meas: Any = None) -> StepResult:
         """
         Compute the torque for the measurement ``q`` taken at time ``t``.
@@ -221,8 +239,16 @@ class Controller(ABC):
         measured velocity, used only with ``velocity_source='measured'``;
         ``u_meas`` the torque the robot reports as applied over the last
         interval, used only with ``u_prev_source='measured'``.  Inputs are
-        validated (shape and finiteness) before they can reach the state.
+        validated (shape and finiteness) before they can reach the state,
+        then the reference is evaluated at ``t`` for :meth:`step_arrays`.
         """
+        if not self.ready:
+            raise RuntimeError('controller.step() called before reset()')
+        if self.reference is None:
+            raise RuntimeError('controller has no reference; use step_arrays()')
+        q, qd, u_meas = self.validate_inputs(q, qd, u_meas)
+        yd, yd_dot, yd_ddot = self.reference.evaluate(float(t))
+        return self.step_arrays(float(t), q, qd, yd, yd_dot, yd_ddot, u_meas)
 
     @abstractmethod
     def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
@@ -302,27 +328,9 @@ class KernelController(Controller):
             MP = np.zeros(self.shape[:-1] + (MODEL_LEN,))
         return P, MP
 
-    def _check_shapes(self, params: Any) -> None:
-        """Check that every array field broadcasts to the state shape."""
-        for name, value in vars(params).items():
-            if isinstance(value, np.ndarray) and value.ndim:
-                try:
-                    np.broadcast_to(value, self.shape)
-                except ValueError:
-                    raise ConfigError(f'{name}: expected shape broadcastable to '
-                                      f'{self.shape}, got {value.shape}') from None
-
-    @property  # type: ignore[override]
-    def reference(self) -> Optional[Reference]:
-        """Return the desired trajectory :meth:`step` evaluates (``None``: use ``step_arrays``)."""
-        return self._reference
-
-    @reference.setter
-    def reference(self, reference: Optional[Reference]) -> None:
-        self._check_reference(reference)
-        self._reference = reference
+    def _reference_changed(self, reference: Optional[Reference]) -> None:
         if getattr(self, '_engine', None) is not None:
-            self._engine.set_reference(reference)
+            self._engine.set_reference(reference)       # packed for the kernel
 
     def warm_up(self) -> float:
         """Compile or load this controller's kernels now; return the seconds it took."""
@@ -348,6 +356,11 @@ class KernelController(Controller):
             numba_law(self.kernel.step)
         self._engine = self._engine.converted(backend)
         self.backend = backend
+
+    @property
+    def ready(self) -> bool:
+        """Whether the controller has been reset (it may step)."""
+        return self._engine.S is not None
 
     def reset(self, t: float, q: Any, qd: Any = None, u_prev: Any = None) -> None:
         """Re-initialise the state from a measurement (see :meth:`Controller.reset`)."""

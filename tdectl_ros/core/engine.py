@@ -261,8 +261,8 @@ class Engine:
         raise NotImplementedError
 
 
-class _PythonEngine(Engine):
-    """A single robot on the kernels run by CPython (lists of floats)."""
+class _OnPython(Engine):
+    """The data as lists and the law's step as it is (CPython runs the kernels)."""
 
     backend = 'python'
 
@@ -270,12 +270,34 @@ class _PythonEngine(Engine):
         self.k = python_kernels()
         super().__init__(*args)
         self.law = self.step_fn
-        self.W = [0.0] * K.wsize(self.n)
-        self.OUT = [0.0] * (K.NROWS * self.n)
-        self.SAT = [False] * self.n
 
     def _vec(self, arr: np.ndarray) -> Any:
         return np.asarray(arr, dtype=float).tolist()
+
+
+class _OnNumba(Engine):
+    """The data as contiguous float64 arrays and the law's step compiled."""
+
+    backend = 'numba'
+    group = ''
+
+    def __init__(self, *args: Any):
+        self.k = numba_kernels(self.group)
+        super().__init__(*args)
+        self.law = numba_law(self.step_fn)
+
+    def _vec(self, arr: np.ndarray) -> Any:
+        return np.ascontiguousarray(arr, dtype=float)
+
+
+class _PythonEngine(_OnPython):
+    """A single robot on the kernels run by CPython (lists of floats)."""
+
+    def __init__(self, *args: Any):
+        super().__init__(*args)
+        self.W = [0.0] * K.wsize(self.n)
+        self.OUT = [0.0] * (K.NROWS * self.n)
+        self.SAT = [False] * self.n
 
     def _out(self) -> StepResult:
         return _result(np.array(self.OUT).reshape(K.NROWS, self.n), np.array(self.SAT))
@@ -315,20 +337,15 @@ class _PythonEngine(Engine):
         return self._out()
 
 
-class _NumbaEngine(Engine):
+class _NumbaEngine(_OnNumba):
     """A single robot on the compiled kernels."""
 
-    backend = 'numba'
+    group = 'step'
 
     def __init__(self, *args: Any):
-        self.k = numba_kernels('step')
         super().__init__(*args)
-        self.law = numba_law(self.step_fn)
         self.W = np.zeros(K.wsize(self.n))
         self.olen = K.NROWS * self.n
-
-    def _vec(self, arr: np.ndarray) -> Any:
-        return np.ascontiguousarray(arr, dtype=float)
 
     def step(self, t: float, q: Any, qd: Any = None, u_meas: Any = None) -> StepResult:
         """Step with validated inputs and the reference evaluated (``Controller.step``)."""
@@ -366,34 +383,20 @@ class _NumbaEngine(Engine):
         return _result(out.reshape(K.NROWS, n), sat)
 
 
-class _BatchEngine(Engine):
-    """A batch of ``B`` robots (arrays ``(B, n)``); the reference is given per step."""
+def _batch_rows(engine: Engine, x: Any) -> np.ndarray:
+    return np.broadcast_to(np.asarray(x, dtype=float), engine.shape)
+
+
+class _PythonBatchEngine(_OnPython):
+    """A batch of ``B`` robots on the kernels run by CPython (one list per member)."""
 
     def __init__(self, *args: Any):
         super().__init__(*args)
         self.nb = self.shape[0]
-
-    def _rows(self, x: Any) -> np.ndarray:
-        return np.broadcast_to(np.asarray(x, dtype=float), self.shape)
-
-    def step(self, t: float, q: Any, qd: Any = None, u_meas: Any = None) -> StepResult:
-        """Validate, evaluate the reference, then :meth:`step_arrays`."""
-        return Engine.step(self, t, q, qd, u_meas)
-
-
-class _PythonBatchEngine(_BatchEngine):
-    """A batch on the kernels run by CPython (one list per member)."""
-
-    backend = 'python'
-
-    def __init__(self, *args: Any):
-        self.k = python_kernels()
-        super().__init__(*args)
-        self.law = self.step_fn
         self.W = [[0.0] * K.wsize(self.n) for _ in range(self.nb)]
 
-    def _vec(self, arr: np.ndarray) -> Any:
-        return np.asarray(arr, dtype=float).tolist()
+    def _rows(self, x: Any) -> np.ndarray:
+        return _batch_rows(self, x)
 
     def step_arrays(self, t: float, q: Any, qd: Any, yd: Any, yd_dot: Any, yd_ddot: Any,
                     u_meas: Any = None) -> StepResult:
@@ -416,19 +419,18 @@ class _PythonBatchEngine(_BatchEngine):
         return _result(np.array(out).reshape(nb, K.NROWS, n), np.array(sat).reshape(nb, n))
 
 
-class _NumbaBatchEngine(_BatchEngine):
-    """A batch on the compiled kernels."""
+class _NumbaBatchEngine(_OnNumba):
+    """A batch of ``B`` robots on the compiled kernels (arrays ``(B, n)``)."""
 
-    backend = 'numba'
+    group = 'batch_step'
 
     def __init__(self, *args: Any):
-        self.k = numba_kernels('batch_step')
         super().__init__(*args)
-        self.law = numba_law(self.step_fn)
+        self.nb = self.shape[0]
         self.W = np.zeros((self.nb, K.wsize(self.n)))
 
-    def _vec(self, arr: np.ndarray) -> Any:
-        return np.ascontiguousarray(arr, dtype=float)
+    def _rows(self, x: Any) -> np.ndarray:
+        return _batch_rows(self, x)
 
     def step_arrays(self, t: float, q: Any, qd: Any, yd: Any, yd_dot: Any, yd_ddot: Any,
                     u_meas: Any = None) -> StepResult:

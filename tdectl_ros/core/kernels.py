@@ -512,20 +512,10 @@ def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
     :func:`model_forward`: compiled, a dispatching call with array arguments
     costs more than the arm's dynamics (plant step 1.0 -> 0.66 us here).
     """
-    # scratch: u clipped, d at three stages, k1v..k4v, k2q..k4q, the stage positions
-    wu = 0
-    wd0 = n
-    wdm = 2 * n
-    wd1 = 3 * n
-    wq = 4 * n
-    wv = 5 * n
-    k1v = 6 * n
-    k2q = 7 * n
-    k2v = 8 * n
-    k3q = 9 * n
-    k3v = 10 * n
-    k4q = 11 * n
-    k4v = 12 * n
+    # scratch, n each: u clipped, d at three stages, q, qd, the stages k1v..k4v and k2q..k4q,
+    # the stage positions (2 n), then the dynamics' own
+    wu, wd0, wdm, wd1, wq, wv = 0, n, 2 * n, 3 * n, 4 * n, 5 * n
+    k1v, k2q, k2v, k3q, k3v, k4q, k4v = 6 * n, 7 * n, 8 * n, 9 * n, 10 * n, 11 * n, 12 * n
     wfree = 13 * n
     ws = wfree + 2 * n
     two_link = MP[0] == MODEL_TWO_LINK
@@ -582,6 +572,29 @@ def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
 # =========================================================================================
 # stepping a law
 # =========================================================================================
+def put_torque(OUT, o0, n, i, tau, P, b, SAT, s0):
+    """
+    Write joint ``i``'s commanded and applied torque and its saturation flag; return ``u``.
+
+    ``P[b:]`` is the joint's parameter block, which starts with the base slots
+    (``lo``, ``hi``, ``safe``: :data:`tdectl_ros.core.laws.spec.BASE_PARAMS`).
+    """
+    lo = P[b]
+    hi = P[b + 1]
+    u = clip1(tau, lo, hi, P[b + 2])
+    OUT[o0 + R_TAU * n + i] = tau
+    OUT[o0 + R_U * n + i] = u
+    SAT[s0 + i] = tau > hi or tau < lo
+    return u
+
+
+def put_tracking(OUT, o0, n, i, y, y_dot, e):
+    """Write joint ``i``'s reference, reference velocity and tracking error rows."""
+    OUT[o0 + R_YD * n + i] = y
+    OUT[o0 + R_YD_DOT * n + i] = y_dot
+    OUT[o0 + R_ERROR * n + i] = e
+
+
 def nan_row(OUT, o0, n, row):
     """Fill output row ``row`` with NaN (a signal the law does not have)."""
     for i in range(n):
@@ -629,6 +642,18 @@ def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb
 # =========================================================================================
 # offline closed loops (``simulate``, ``simulate_batch``)
 # =========================================================================================
+def nan_tail(out_q, out_qd, out_o, out_sat, row0, row1, n):
+    """Fill the output rows ``row0 <= row < row1`` with NaN, flags false (every loop died)."""
+    for row in range(row0, row1):
+        for i in range(n):
+            out_q[row * n + i] = math.nan
+            out_qd[row * n + i] = math.nan
+            out_sat[row * n + i] = False
+        for r in range(NROWS):
+            for i in range(n):
+                out_o[row * NROWS * n + r * n + i] = math.nan
+
+
 def closed_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measured, n,
                 k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied):
     """
@@ -661,14 +686,7 @@ def closed_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measur
             if math.isfinite(qs[i]):
                 finite = True
         if not finite:
-            for kk in range(k + 1, steps):
-                for i in range(n):
-                    out_q[kk * n + i] = math.nan
-                    out_qd[kk * n + i] = math.nan
-                    out_sat[kk * n + i] = False
-                for r in range(NROWS):
-                    for i in range(n):
-                        out_o[kk * NROWS * n + r * n + i] = math.nan
+            nan_tail(out_q, out_qd, out_o, out_sat, k + 1, steps, n)
             return -(k + 1)
     return k1
 
@@ -709,15 +727,6 @@ def batch_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measure
                 if math.isfinite(qb[i]):
                     finite = True
         if not finite:
-            for kk in range(k + 1, steps):
-                for b in range(nb):
-                    row = kk * nb + b
-                    for i in range(n):
-                        out_q[row * n + i] = math.nan
-                        out_qd[row * n + i] = math.nan
-                        out_sat[row * n + i] = False
-                    for r in range(NROWS):
-                        for i in range(n):
-                            out_o[row * NROWS * n + r * n + i] = math.nan
+            nan_tail(out_q, out_qd, out_o, out_sat, (k + 1) * nb, steps * nb, n)
             return -(k + 1)
     return k1

@@ -16,12 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tdectl_ros.core.kernels import (clip1, ERR_INTERVAL, KERNEL_SIGNALS, model_gravity,
-                                     nan_row, OK, R_ERROR, R_QD_EST, R_TAU, R_U, R_YD, R_YD_DOT,
-                                     ROW, snap)
-from tdectl_ros.core.laws.spec import (always, BASE_PARAMS, BASE_STATE, gain_arrays, H_L, J_HI,
-                                       J_LO, J_SAFE, Kernel, LawSpec, pack_base, RampFields,
-                                       RateGain, S_T)
+from tdectl_ros.core.kernels import (ERR_INTERVAL, KERNEL_SIGNALS, model_gravity, nan_row, OK,
+                                     put_torque, put_tracking, R_QD_EST, ROW, snap)
+from tdectl_ros.core.laws.spec import (always, BASE_PARAMS, BASE_STATE, gain_arrays, H_L, Kernel,
+                                       LawSpec, pack_base, RampFields, RateGain, S_T)
 
 #: The backend may compile this module's step.
 KERNEL_MODULE = True
@@ -55,7 +53,7 @@ def params(cfg):
 
 def pack(p, ctx):
     """Return the parameter vector and the model's kernel vector (``None``: no kernel)."""
-    MP = ctx.model.kernel_vector(ctx.pre[0] if ctx.pre else None)
+    MP = ctx.model_vector('law gravity_pd')
     if MP is None:
         return None
     P = pack_base(PARAMS, ctx)
@@ -84,15 +82,9 @@ def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, 
         x2 = (q[i] - S[s + S_Q1]) / h
         e = q[i] - yd[r0 + i]
         tau = -P[b + J_KP] * e - P[b + J_KD] * (x2 - ydd[r0 + i]) + W[i]
-        lo = P[b + J_LO]
-        hi = P[b + J_HI]
-        OUT[o0 + R_TAU * n + i] = tau
-        OUT[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
-        OUT[o0 + R_YD * n + i] = yd[r0 + i]
-        OUT[o0 + R_YD_DOT * n + i] = ydd[r0 + i]
-        OUT[o0 + R_ERROR * n + i] = e
+        put_torque(OUT, o0, n, i, tau, P, b, SAT, s0)
+        put_tracking(OUT, o0, n, i, yd[r0 + i], ydd[r0 + i], e)
         OUT[o0 + R_QD_EST * n + i] = x2
-        SAT[s0 + i] = tau > hi or tau < lo
         S[s + S_Q1] = q[i]
     for row in NAN_ROWS:
         nan_row(OUT, o0, n, row)

@@ -33,11 +33,11 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .spec import BASE_PARAMS, BASE_STATE, KernelContext, Layout, pack_base
+from .spec import BASE_PARAMS, H_L, KernelContext, Layout, pack_base
 from ..kernels import R_ACC_EST, R_QD_EST, R_TAU, R_U, snap
 from ..modes import UPrevSource, VelocitySource
 
-__all__ = ['BASE_PARAMS', 'BASE_STATE', 'TDE_PARAMS', 'TDE_STATE', 'tde_front', 'tde_advance',
+__all__ = ['TDE_PARAMS', 'TDE_STATE', 'tde_front', 'tde_advance',
            'pack_base', 'pack_tde', 'tde_initial_state', 'filter_coefficient']
 
 #: The backend may compile the functions of this module.
@@ -49,21 +49,10 @@ TDE_PARAMS = BASE_PARAMS.extend(header=('vel', 'uprev', 'filter_on'), joint=('fi
 #: applied over the last period, the filtered acceleration and torque.
 TDE_STATE = Layout(header=('t', 't2'), joint=('q1', 'q2', 'uprev', 'accf', 'uf'))
 
-H_L = BASE_PARAMS.h('L')
-H_VEL = TDE_PARAMS.h('vel')
-H_UPREV = TDE_PARAMS.h('uprev')
-H_FILT = TDE_PARAMS.h('filter_on')
-J_LO = BASE_PARAMS.j('lo')      # the same offsets as spec.J_LO, J_HI, J_SAFE
-J_HI = BASE_PARAMS.j('hi')
-J_SAFE = BASE_PARAMS.j('safe')
+H_VEL, H_UPREV, H_FILT = TDE_PARAMS.h_of('vel', 'uprev', 'filter_on')
 J_FILT = TDE_PARAMS.j('filt')
-S_T = TDE_STATE.h('t')
-S_T2 = TDE_STATE.h('t2')
-S_Q1 = TDE_STATE.j('q1')
-S_Q2 = TDE_STATE.j('q2')
-S_UPREV = TDE_STATE.j('uprev')
-S_ACCF = TDE_STATE.j('accf')
-S_UF = TDE_STATE.j('uf')
+S_T, S_T2 = TDE_STATE.h_of('t', 't2')
+S_Q1, S_Q2, S_UPREV, S_ACCF, S_UF = TDE_STATE.j_of('q1', 'q2', 'uprev', 'accf', 'uf')
 
 #: Codes of ``options.u_prev`` in slot ``uprev``.
 UPREV_CODE = {UPrevSource.APPLIED: 0.0, UPrevSource.COMMANDED: 1.0, UPrevSource.MEASURED: 2.0}

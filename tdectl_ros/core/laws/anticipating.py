@@ -348,15 +348,7 @@ class AnticipatingController(Controller):
         self.backend = self.tracker.backend
 
     # ----------------------------------------------------------- reference
-    @property  # type: ignore[override]
-    def reference(self) -> Optional[Reference]:
-        """Return the desired trajectory (single robot)."""
-        return self._reference
-
-    @reference.setter
-    def reference(self, value: Optional[Reference]) -> None:
-        self._check_reference(value)
-        self._reference = value
+    def _reference_changed(self, value: Optional[Reference]) -> None:
         if getattr(self, 'tracker', None) is not None:
             self.tracker.reference = value
         if not getattr(self, '_init_done', False):
@@ -421,6 +413,11 @@ class AnticipatingController(Controller):
             return None
         import copy
         return {'tracker': self.tracker.snapshot(), 'law': copy.deepcopy(self._state)}
+
+    @property
+    def ready(self) -> bool:
+        """Whether the law has been reset (it may step)."""
+        return self._state is not None
 
     @property
     def state(self) -> Optional[AnticipatingState]:
@@ -616,16 +613,6 @@ class AnticipatingController(Controller):
             return
         e0, ed0, w0 = self._current(t)
         st.plan = return_plan(st.plan, t, e0, ed0, w0, self._constants)
-
-    def step(self, t: float, q: Any, qd: Any = None, u_meas: Any = None) -> StepResult:
-        """Check the inputs, evaluate the reference at ``t``, then one period (as below)."""
-        if self._state is None:
-            raise RuntimeError('controller.step() called before reset()')
-        if self.reference is None:
-            raise RuntimeError('controller has no reference; use step_arrays()')
-        q, qd, u_meas = self.validate_inputs(q, qd, u_meas)
-        yd, yd_dot, yd_ddot = self.reference.evaluate(float(t))
-        return self.step_arrays(float(t), q, qd, yd, yd_dot, yd_ddot, u_meas)
 
     def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
                     yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,

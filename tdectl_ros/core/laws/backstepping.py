@@ -56,13 +56,11 @@ from typing import Any, Tuple
 import numpy as np
 
 from . import _tde
-from ._tde import (H_L, J_HI, J_LO, J_SAFE, tde_advance, tde_front, TDE_PARAMS,
-                   TDE_STATE)
-from .spec import (choice, gain_arrays, Kernel, KernelContext, LawSpec, RampFields,
-                   RateGain)
+from ._tde import tde_advance, tde_front, TDE_PARAMS, TDE_STATE
+from .spec import choice, gain_arrays, H_L, Kernel, KernelContext, LawSpec, RampFields, RateGain
 from ..errors import ConfigError
-from ..kernels import (clip1, ERR_INTERVAL, OK, R_ACC_EST, R_D_HAT, R_E1, R_E2, R_ERROR,
-                       R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U, R_YD, R_YD_DOT)
+from ..kernels import (ERR_INTERVAL, OK, put_torque, put_tracking, R_ACC_EST, R_D_HAT, R_E1, R_E2,
+                       R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U)
 from ..modes import AuxSystem, Compensation, Integration, UPrevSource, VelocitySource
 
 __all__ = ['BacksteppingParams', 'KERNEL', 'LAWS', 'PARAMS', 'STATE', 'params_from_config']
@@ -78,36 +76,16 @@ PARAMS = TDE_PARAMS.extend(
 #: State: the TDE delay line, then the observer, auxiliary and adaptive states.
 STATE = TDE_STATE.extend(joint=('z', 'lam1', 'lam2', 'theta'))
 
-HDR = PARAMS.hdr
-PW = PARAMS.pw
-SHDR = STATE.hdr
-SW = STATE.pw
-H_MINV2 = PARAMS.h('minv2')
-H_OBS = PARAMS.h('obs')
-H_AUX = PARAMS.h('aux')
-H_ADAPT = PARAMS.h('adapt')
-H_COMP = PARAMS.h('comp')
-H_EXACT = PARAMS.h('exact')
-J_MBAR = PARAMS.j('mbar')
-J_K1 = PARAMS.j('k1')
-J_K2 = PARAMS.j('k2')
-J_P1 = PARAMS.j('p1')
-J_P2 = PARAMS.j('p2')
-J_J = PARAMS.j('j')
-J_SIGMA = PARAMS.j('sigma')
-J_INV_MBAR = PARAMS.j('inv_mbar')
-J_EXP_J = PARAMS.j('exp_j')
-J_EXP_P1 = PARAMS.j('exp_p1')
-J_GAIN_P1 = PARAMS.j('gain_p1')
-J_P2_MBAR = PARAMS.j('p2_mbar')
-J_THETA_GAIN = PARAMS.j('theta_gain')
-J_THETA_LEAK = PARAMS.j('theta_leak')
-J_COMP_GAIN = PARAMS.j('comp_gain')
-J_EXP_A0 = PARAMS.j('exp_a0')        # exp(-p2 Mbar^-1 L): exp(-a L) while dtau = 0
-S_Z = STATE.j('z')
-S_LAM1 = STATE.j('lam1')
-S_LAM2 = STATE.j('lam2')
-S_THETA = STATE.j('theta')
+HDR, PW = PARAMS.hdr, PARAMS.pw
+SHDR, SW = STATE.hdr, STATE.pw
+(H_MINV2, H_OBS, H_AUX, H_ADAPT, H_COMP, H_EXACT) = \
+    PARAMS.h_of('minv2', 'obs', 'aux', 'adapt', 'comp', 'exact')
+# (exp_a0 = exp(-p2 Mbar^-1 L): exp(-a L) while dtau = 0)
+(J_MBAR, J_K1, J_K2, J_P1, J_P2, J_J, J_SIGMA, J_INV_MBAR, J_EXP_J, J_EXP_P1, J_GAIN_P1,
+ J_P2_MBAR, J_THETA_GAIN, J_THETA_LEAK, J_COMP_GAIN, J_EXP_A0) = \
+    PARAMS.j_of('mbar', 'k1', 'k2', 'p1', 'p2', 'j', 'sigma', 'inv_mbar', 'exp_j', 'exp_p1',
+                'gain_p1', 'p2_mbar', 'theta_gain', 'theta_leak', 'comp_gain', 'exp_a0')
+S_Z, S_LAM1, S_LAM2, S_THETA = STATE.j_of('z', 'lam1', 'lam2', 'theta')
 
 #: Codes of the discrete options in their header slots.
 AUX_CODE = {AuxSystem.OFF: 0.0, AuxSystem.NO_NORM_TERM: 1.0, AuxSystem.FULL: 2.0}
@@ -281,23 +259,16 @@ def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, 
             tau = tau + P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * lam2 * theta
         elif comp == 2.0:
             tau = tau - P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * abs(lam2) * theta
-        lo = P[b + J_LO]
-        hi = P[b + J_HI]
-        u = clip1(tau, lo, hi, P[b + J_SAFE])
+        u = put_torque(OUT, o0, n, i, tau, P, b, SAT, s0)
         dtau = u - tau
         dsum = dsum + dtau * dtau
-        OUT[o0 + R_TAU * n + i] = tau
-        OUT[o0 + R_U * n + i] = u
-        OUT[o0 + R_YD * n + i] = yd[r0 + i]
-        OUT[o0 + R_YD_DOT * n + i] = y_dot
-        OUT[o0 + R_ERROR * n + i] = e
+        put_tracking(OUT, o0, n, i, yd[r0 + i], y_dot, e)
         OUT[o0 + R_E1 * n + i] = e1
         OUT[o0 + R_E2 * n + i] = e2
         OUT[o0 + R_D_HAT * n + i] = d_hat if observer else math.nan
         OUT[o0 + R_LAMBDA1 * n + i] = lam1
         OUT[o0 + R_LAMBDA2 * n + i] = lam2
         OUT[o0 + R_THETA_HAT * n + i] = theta if adaptive else math.nan
-        SAT[s0 + i] = tau > hi or tau < lo
     minv2 = P[H_MINV2]
     for i in range(n):
         b = HDR + PW * i

@@ -23,12 +23,11 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from . import _tde
-from .spec import (always, BASE_PARAMS, BASE_STATE, choice, gain_arrays, H_L, J_HI, J_LO,
-                   J_SAFE, Kernel, KernelContext, LawSpec, pack_base, RampFields, RateGain)
-from ..errors import ConfigError
-from ..kernels import (clip1, ERR_INTERVAL, friction, model_bias, model_mass, OK, R_ACC_EST,
-                       R_D_HAT, R_E1, R_E2, R_ERROR, R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU,
-                       R_THETA_HAT, R_U, R_YD, R_YD_DOT, snap, solve_small)
+from .spec import (always, BASE_PARAMS, BASE_STATE, choice, gain_arrays, H_L, Kernel,
+                   KernelContext, LawSpec, pack_base, RampFields, RateGain)
+from ..kernels import (ERR_INTERVAL, friction, model_bias, model_mass, OK, put_torque,
+                       put_tracking, R_ACC_EST, R_D_HAT, R_E1, R_E2, R_LAMBDA1, R_LAMBDA2,
+                       R_QD_EST, R_TAU, R_THETA_HAT, R_U, snap, solve_small)
 from ..modes import VelocitySource
 
 __all__ = ['ModelBacksteppingParams', 'KERNEL', 'LAWS']
@@ -39,24 +38,13 @@ KERNEL_MODULE = True
 PARAMS = BASE_PARAMS.extend(header=('vel',),
                             joint=('k1', 'k2', 'p1', 'p2', 'sigma', 'gamma', 'beta', 'exp_p1'))
 STATE = BASE_STATE.extend(joint=('q1', 'lam1', 'lam2', 'rho'))
-HDR = PARAMS.hdr
-PW = PARAMS.pw
-SHDR = STATE.hdr
-SW = STATE.pw
+HDR, PW = PARAMS.hdr, PARAMS.pw
+SHDR, SW = STATE.hdr, STATE.pw
 H_VEL = PARAMS.h('vel')
-J_K1 = PARAMS.j('k1')
-J_K2 = PARAMS.j('k2')
-J_P1 = PARAMS.j('p1')
-J_P2 = PARAMS.j('p2')
-J_SIGMA = PARAMS.j('sigma')
-J_GAMMA = PARAMS.j('gamma')
-J_BETA = PARAMS.j('beta')
-J_EXP_P1 = PARAMS.j('exp_p1')
+(J_K1, J_K2, J_P1, J_P2, J_SIGMA, J_GAMMA, J_BETA, J_EXP_P1) = \
+    PARAMS.j_of('k1', 'k2', 'p1', 'p2', 'sigma', 'gamma', 'beta', 'exp_p1')
 S_T = STATE.h('t')
-S_Q1 = STATE.j('q1')
-S_LAM1 = STATE.j('lam1')
-S_LAM2 = STATE.j('lam2')
-S_RHO = STATE.j('rho')
+S_Q1, S_LAM1, S_LAM2, S_RHO = STATE.j_of('q1', 'lam1', 'lam2', 'rho')
 
 
 @dataclass(frozen=True)
@@ -95,9 +83,7 @@ def params_from_config(cfg: Any) -> ModelBacksteppingParams:
 def pack(p: ModelBacksteppingParams, ctx: KernelContext
          ) -> Optional[Tuple[np.ndarray, Optional[np.ndarray]]]:
     """Return the parameter vector and the model's."""
-    if ctx.model is None:
-        raise ConfigError('law model_backstepping: needs a robot model (plant.*)')
-    MP = ctx.model.kernel_vector(ctx.pre[0] if ctx.pre else None)
+    MP = ctx.model_vector(f'law {LAWS[0].name}')
     if MP is None:
         return None
     P = pack_base(PARAMS, ctx)
@@ -154,9 +140,7 @@ def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, 
         alpha_dot = yddd[r0 + i] - k1 * (x2 - y_dot) + (k1 - p1) * (-p1 * lam1 + lam2)
         W[wv + i] = -P[b + J_K2] * e2 - e1 + alpha_dot \
             - S[s + S_RHO] * math.tanh(P[b + J_SIGMA] * e2)
-        OUT[o0 + R_YD * n + i] = yd[r0 + i]
-        OUT[o0 + R_YD_DOT * n + i] = y_dot
-        OUT[o0 + R_ERROR * n + i] = e
+        put_tracking(OUT, o0, n, i, yd[r0 + i], y_dot, e)
         OUT[o0 + R_QD_EST * n + i] = x2
         OUT[o0 + R_E1 * n + i] = e1
         OUT[o0 + R_E2 * n + i] = e2
@@ -175,12 +159,7 @@ def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, 
         for j in range(n):
             mv = mv + W[wm + i * n + j] * W[wv + j]
         tau = mv + (W[wc + i] - W[wf + i]) - P[b + J_P2] * S[s + S_LAM2]
-        lo = P[b + J_LO]
-        hi = P[b + J_HI]
-        u = clip1(tau, lo, hi, P[b + J_SAFE])
-        OUT[o0 + R_TAU * n + i] = tau
-        OUT[o0 + R_U * n + i] = u
-        SAT[s0 + i] = tau > hi or tau < lo
+        put_torque(OUT, o0, n, i, tau, P, b, SAT, s0)
     for i in range(n):
         b = HDR + PW * i
         s = SHDR + SW * i

@@ -18,12 +18,11 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from . import _tde
-from .spec import (BASE_PARAMS, BASE_STATE, choice, gain_arrays, H_L, J_HI, J_LO, J_SAFE,
-                   Kernel, KernelContext, LawSpec, pack_base, RampFields, RateGain)
-from ..errors import ConfigError
-from ..kernels import (clip1, ERR_INTERVAL, model_gravity, nan_row, OK, R_ACC_EST, R_D_HAT, R_E1,
-                       R_E2, R_ERROR, R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U,
-                       R_YD, R_YD_DOT, snap)
+from .spec import (BASE_PARAMS, BASE_STATE, choice, gain_arrays, H_L, Kernel, KernelContext,
+                   LawSpec, pack_base, RampFields, RateGain)
+from ..kernels import (ERR_INTERVAL, model_gravity, nan_row, OK, put_torque, put_tracking,
+                       R_ACC_EST, R_D_HAT, R_E1, R_E2, R_LAMBDA1, R_LAMBDA2, R_QD_EST,
+                       R_THETA_HAT, snap)
 from ..modes import VelocitySource
 
 __all__ = ['PDParams', 'KERNEL', 'LAWS']
@@ -33,14 +32,10 @@ KERNEL_MODULE = True
 
 PARAMS = BASE_PARAMS.extend(header=('vel', 'grav'), joint=('kp', 'kd'))
 STATE = BASE_STATE.extend(joint=('q1',))
-HDR = PARAMS.hdr
-PW = PARAMS.pw
-SHDR = STATE.hdr
-SW = STATE.pw
-H_VEL = PARAMS.h('vel')
-H_GRAV = PARAMS.h('grav')
-J_KP = PARAMS.j('kp')
-J_KD = PARAMS.j('kd')
+HDR, PW = PARAMS.hdr, PARAMS.pw
+SHDR, SW = STATE.hdr, STATE.pw
+H_VEL, H_GRAV = PARAMS.h_of('vel', 'grav')
+J_KP, J_KD = PARAMS.j_of('kp', 'kd')
 S_T = STATE.h('t')
 S_Q1 = STATE.j('q1')
 
@@ -75,9 +70,7 @@ def pack(p: PDParams, ctx: KernelContext) -> Optional[Tuple[np.ndarray, Optional
     """Return the parameter vector and, with gravity compensation, the model's."""
     MP = None
     if p.gravity_compensation:
-        if ctx.model is None:
-            raise ConfigError('options.gravity_compensation: needs a robot model (plant.*)')
-        MP = ctx.model.kernel_vector(ctx.pre[0] if ctx.pre else None)
+        MP = ctx.model_vector('options.gravity_compensation')
         if MP is None:
             return None
     P = pack_base(PARAMS, ctx)
@@ -115,15 +108,9 @@ def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, 
         tau = -P[b + J_KP] * e - P[b + J_KD] * (x2 - y_dot)
         if grav:
             tau = tau + W[i]
-        lo = P[b + J_LO]
-        hi = P[b + J_HI]
-        OUT[o0 + R_TAU * n + i] = tau
-        OUT[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
-        OUT[o0 + R_YD * n + i] = yd[r0 + i]
-        OUT[o0 + R_YD_DOT * n + i] = y_dot
-        OUT[o0 + R_ERROR * n + i] = e
+        put_torque(OUT, o0, n, i, tau, P, b, SAT, s0)
+        put_tracking(OUT, o0, n, i, yd[r0 + i], y_dot, e)
         OUT[o0 + R_QD_EST * n + i] = x2
-        SAT[s0 + i] = tau > hi or tau < lo
         S[s + S_Q1] = q[i]
     for row in (R_ACC_EST, R_E1, R_E2, R_D_HAT, R_LAMBDA1, R_LAMBDA2, R_THETA_HAT):
         nan_row(OUT, o0, n, row)

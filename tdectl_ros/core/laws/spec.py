@@ -115,6 +115,14 @@ class Layout:
         """Return the offset of slot ``name`` inside a joint's block."""
         return self.joint.index(name)
 
+    def h_of(self, *names: str) -> Tuple[int, ...]:
+        """Return the offsets of header slots ``names``, in order (to unpack into constants)."""
+        return tuple(self.h(name) for name in names)
+
+    def j_of(self, *names: str) -> Tuple[int, ...]:
+        """Return the offsets of joint slots ``names``, in order (to unpack into constants)."""
+        return tuple(self.j(name) for name in names)
+
     def size(self, n: int) -> int:
         """Return the vector length for ``n`` joints."""
         return self.hdr + self.pw * n
@@ -161,9 +169,9 @@ BASE_PARAMS = Layout(header=('L',), joint=('lo', 'hi', 'safe'))
 #: Every law's state starts with ``t``, the time of the last sample (``S_T``).
 BASE_STATE = Layout(header=('t',), joint=())
 H_L = BASE_PARAMS.h('L')
-J_LO = BASE_PARAMS.j('lo')
-J_HI = BASE_PARAMS.j('hi')
-J_SAFE = BASE_PARAMS.j('safe')
+J_LO, J_HI, J_SAFE = BASE_PARAMS.j_of('lo', 'hi', 'safe')
+# kernels.put_torque reads a joint's limits from the first three slots of its block
+assert (J_LO, J_HI, J_SAFE) == (0, 1, 2)
 S_T = BASE_STATE.h('t')
 
 
@@ -190,6 +198,17 @@ class KernelContext:
     def pre(self) -> Tuple[int, ...]:
         """Return the leading (batch) shape: ``()`` or ``(B,)``."""
         return self.shape[:-1]
+
+    def model_vector(self, what: str) -> Optional[np.ndarray]:
+        """
+        Return the robot model's kernel vector for this shape (``None``: it has none).
+
+        Raises :class:`ConfigError` ``'<what>: needs a robot model (plant.*)'``
+        without a model.
+        """
+        if self.model is None:
+            raise ConfigError(f'{what}: needs a robot model (plant.*)')
+        return self.model.kernel_vector(self.pre[0] if self.pre else None)  # type: ignore
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,10 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from . import _tde
-from ._tde import J_HI, J_LO, J_SAFE, tde_advance, tde_front, TDE_PARAMS, TDE_STATE
+from ._tde import tde_advance, tde_front, TDE_PARAMS, TDE_STATE
 from .spec import choice, gain_arrays, Kernel, KernelContext, LawSpec, RampFields, RateGain
-from ..kernels import (clip1, ERR_INTERVAL, nan_row, OK, R_ACC_EST, R_D_HAT, R_E1, R_E2, R_ERROR,
-                       R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U, R_YD,
-                       R_YD_DOT)
+from ..kernels import (ERR_INTERVAL, nan_row, OK, put_torque, put_tracking, R_ACC_EST, R_D_HAT,
+                       R_E1, R_E2, R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_THETA_HAT)
 from ..modes import UPrevSource, VelocitySource
 
 __all__ = ['TDCParams', 'KERNEL', 'LAWS']
@@ -31,13 +30,9 @@ KERNEL_MODULE = True
 
 PARAMS = TDE_PARAMS.extend(joint=('mbar', 'kp', 'kd'))
 STATE = TDE_STATE
-HDR = PARAMS.hdr
-PW = PARAMS.pw
-SHDR = STATE.hdr
-SW = STATE.pw
-J_MBAR = PARAMS.j('mbar')
-J_KP = PARAMS.j('kp')
-J_KD = PARAMS.j('kd')
+HDR, PW = PARAMS.hdr, PARAMS.pw
+SHDR, SW = STATE.hdr, STATE.pw
+J_MBAR, J_KP, J_KD = PARAMS.j_of('mbar', 'kp', 'kd')
 
 
 @dataclass(frozen=True)
@@ -98,14 +93,8 @@ def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, 
         e = q[i] - yd[r0 + i]
         tau = W[i] - mbar * acc + mbar * (yddd[r0 + i] - P[b + J_KD] * (x2 - y_dot)
                                           - P[b + J_KP] * e)
-        lo = P[b + J_LO]
-        hi = P[b + J_HI]
-        OUT[o0 + R_TAU * n + i] = tau
-        OUT[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
-        OUT[o0 + R_YD * n + i] = yd[r0 + i]
-        OUT[o0 + R_YD_DOT * n + i] = y_dot
-        OUT[o0 + R_ERROR * n + i] = e
-        SAT[s0 + i] = tau > hi or tau < lo
+        put_torque(OUT, o0, n, i, tau, P, b, SAT, s0)
+        put_tracking(OUT, o0, n, i, yd[r0 + i], y_dot, e)
     for row in (R_E1, R_E2, R_D_HAT, R_LAMBDA1, R_LAMBDA2, R_THETA_HAT):
         nan_row(OUT, o0, n, row)
     tde_advance(P, S, t, q, n, OUT, o0, SHDR, SW)

@@ -1,46 +1,12 @@
 """
 The numpy reference of the TDE backstepping family (the oracle of :mod:`..laws.backstepping`).
 
-One discrete step at ``t = kL`` (corrected equations; see PAPER-NOTES and
-``docs/reproduction.md``)::
-
-    Dhat  = z + J x2                                          Eq. (13)
-    e1    = q - yd - lambda1                                  Eq. (21)
-    alpha = -K1 e1 + yd_dot - p1 lambda1                      Eq. (25)
-    e2    = x2 - alpha - lambda2                              Eq. (21)
-    adot  = yd_ddot - K1 (x2 - yd_dot) + (K1 - p1)(-p1 lambda1 + lambda2)
-    tau   = u_{k-1} - Mbar (acc + Dhat) + Mbar (-K2 e2 - e1 + adot) - p2 lambda2 + comp
-    u     = clip(tau),  dtau = u - tau
-
-with the saturation-compensation term ``comp``
-
-* ``'paper'``:   ``+ mu tansig(sigma e2) |Mbar^-1|^2 lambda2 theta``  (Eq. 44 as printed)
-* ``'derived'``: ``- Mbar tansig(sigma e2) |lambda2| theta mu |Mbar^-1|^2`` (the sign and
-  absolute value that the Lyapunov steps (31)-(34) require)
-* ``'none'``.
-
-The states then advance over one period with the inputs held:
-
-* observer (13): ``zdot = -J (z + w)``, ``w = Mbar^-1 (u - u_{k-1}) + acc + J x2``;
-  exact: ``z <- -w + exp(-J L) (z + w)``;
-* auxiliary system (18): ``lambda1dot = -p1 lambda1 + lambda2``,
-  ``lambda2dot = -a lambda2 + Mbar^-1 dtau`` with
-  ``a = Mbar^-1 p2 + |Mbar^-1|^2 |dtau|^2`` (stiff: a = 743 .. 5200 1/s for the
-  paper's gains); both are linear over a step and solved exactly;
-* adaptive bound (37), per joint, explicit Euler (slow, rate mu beta):
-  ``theta <- theta + L mu (mu |e2| |Mbar^-1|^2 lambda2' - beta theta)``, with
-  ``lambda2' = lambda2`` ('paper') or ``|lambda2|`` ('derived').
-
-``integration='euler'`` replaces the exact steps of ``z``, ``lambda1`` and
-``lambda2`` by explicit Euler, which diverges at L = 1 ms (kept to show it).
-``|Mbar^-1|`` is the spectral norm, ``1 / min(Mbar_ii)`` for diagonal Mbar.
-
-Baselines, all the same class with parts switched off:
-
-* ``tde_backstepping`` (ref. [23] reconstruction): no observer, no
-  auxiliary system, no adaptive term;
-* ``aux_backstepping`` (ref. [37] stand-in B1): auxiliary system (18)
-  without the ``|Mbar^-1|^2 |dtau|^2`` term, no observer, no adaptive term.
+The equations are those of :mod:`tdectl_ros.core.laws.backstepping` (the proposed
+law of Liu, Wang and Yang with the corrected signs, its auxiliary system solved
+exactly over a period, the adaptive bound by explicit Euler; ``integration:
+euler`` for the stiff states), written here as array code over ``(n,)`` or
+``(B, n)``; ``tde_backstepping`` and ``aux_backstepping`` are the same class with
+parts switched off.
 """
 
 from dataclasses import dataclass

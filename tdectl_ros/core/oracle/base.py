@@ -13,7 +13,6 @@ same :class:`~tdectl_ros.core.controller.Controller` interface, so
 
 from abc import abstractmethod
 import copy
-from dataclasses import fields
 from typing import Any, Dict, Optional
 
 import numpy as np
@@ -49,15 +48,8 @@ class OracleController(Controller):
         self._check_params(params)
 
     def _check_params(self, params: Any) -> None:
-        """Check that every array field broadcasts to the state shape."""
-        for f in fields(params):
-            value = getattr(params, f.name)
-            if isinstance(value, np.ndarray) and value.ndim:
-                try:
-                    np.broadcast_to(value, self.shape)
-                except ValueError:
-                    raise ConfigError(f'{f.name}: expected shape broadcastable to '
-                                      f'{self.shape}, got {value.shape}') from None
+        """Check the parameters against the state shape (a law may derive constants too)."""
+        self._check_shapes(params)
 
     def set_params(self, params: Any) -> None:
         """Swap in new parameters of the same law, keeping the state."""
@@ -77,15 +69,10 @@ class OracleController(Controller):
                        u_prev: np.ndarray) -> Any:
         """Build the law's state dataclass."""
 
-    def step(self, t: float, q: Any, qd: Any = None, u_meas: Any = None) -> StepResult:
-        """Validate, evaluate the reference at ``t``, then :meth:`step_arrays`."""
-        if self.state is None:
-            raise RuntimeError('controller.step() called before reset()')
-        if self.reference is None:
-            raise RuntimeError('controller has no reference; use step_arrays()')
-        q, qd, u_meas = self.validate_inputs(q, qd, u_meas)
-        yd, yd_dot, yd_ddot = self.reference.evaluate(float(t))
-        return self.step_arrays(float(t), q, qd, yd, yd_dot, yd_ddot, u_meas)
+    @property
+    def ready(self) -> bool:
+        """Whether the law has been reset."""
+        return self.state is not None
 
     @property
     def measured_velocity(self) -> bool:
