@@ -19,11 +19,9 @@ from typing import Optional, Tuple
 import numpy as np
 
 from .errors import ConfigError
+from .modes import Friction, Gravity, parse_mode
 
-__all__ = ['RobotModel', 'TwoLinkArm', 'GRAVITY_MODES', 'FRICTION_MODES']
-
-GRAVITY_MODES = ('corrected', 'as_printed')
-FRICTION_MODES = ('position', 'velocity', 'none')
+__all__ = ['RobotModel', 'TwoLinkArm']
 
 
 class RobotModel(ABC):
@@ -129,8 +127,8 @@ class TwoLinkArm(RobotModel):
     r1: float = 0.38
     r2: float = 0.31
     g: float = 9.8
-    gravity_mode: str = 'corrected'
-    friction_mode: str = 'position'
+    gravity_mode: Gravity = Gravity.CORRECTED
+    friction_mode: Friction = Friction.POSITION
     friction_coeff: float = 0.02
     joint_names: Tuple[str, ...] = ('joint1', 'joint2')
 
@@ -146,19 +144,17 @@ class TwoLinkArm(RobotModel):
             return None
         out = np.zeros(pre + (K.MODEL_LEN,))
         out[..., 0] = K.MODEL_TWO_LINK
-        out[..., K.TL_GRAV] = 0.0 if self.gravity_mode == 'corrected' else 1.0
+        out[..., K.TL_GRAV] = 0.0 if self.gravity_mode is Gravity.CORRECTED else 1.0
         out[..., K.TL_FRIC] = K.friction_code(self.friction_mode)
         for slot, v in zip((K.TL_M1, K.TL_M2, K.TL_R1, K.TL_R2, K.TL_G, K.TL_C), values):
             out[..., slot] = np.broadcast_to(v, pre)
         return out
 
     def __post_init__(self):
-        if self.gravity_mode not in GRAVITY_MODES:
-            raise ConfigError(f'plant.gravity: expected one of {GRAVITY_MODES}, '
-                              f'got {self.gravity_mode!r}')
-        if self.friction_mode not in FRICTION_MODES:
-            raise ConfigError(f'plant.friction: expected one of {FRICTION_MODES}, '
-                              f'got {self.friction_mode!r}')
+        object.__setattr__(self, 'gravity_mode',
+                           parse_mode(Gravity, self.gravity_mode, 'plant.gravity'))
+        object.__setattr__(self, 'friction_mode',
+                           parse_mode(Friction, self.friction_mode, 'plant.friction'))
         for name in ('m1', 'm2', 'r1', 'r2'):
             value = np.asarray(getattr(self, name), dtype=float)
             if not np.all(np.isfinite(value)) or np.any(value <= 0):
@@ -196,7 +192,7 @@ class TwoLinkArm(RobotModel):
         g = self.g
         c12 = np.cos(q[..., 0] + q[..., 1])
         g2 = m2 * r2 * g * c12
-        if self.gravity_mode == 'corrected':
+        if self.gravity_mode is Gravity.CORRECTED:
             g1 = (m1 + m2) * r1 * g * np.cos(q[..., 0]) + g2
         else:
             g1 = (m1 + m2) * r1 * r1 * g * np.cos(q[..., 1]) + g2
@@ -207,9 +203,9 @@ class TwoLinkArm(RobotModel):
         q = np.asarray(q, dtype=float)
         c = np.asarray(self.friction_coeff, dtype=float)
         c = c[..., None] if c.ndim else c        # a batch of plants: (N,) -> (N, 1)
-        if self.friction_mode == 'position':
+        if self.friction_mode is Friction.POSITION:
             return c * np.sin(q)
-        if self.friction_mode == 'velocity':
+        if self.friction_mode is Friction.VELOCITY:
             return c * np.sin(np.asarray(qd, dtype=float))
         return np.zeros_like(q)
 
@@ -233,7 +229,7 @@ class TwoLinkArm(RobotModel):
         m11 = (m1 + m2) * r1 * r1 + a + 2.0 * b
         m12 = a + b
         g2 = m2 * r2 * g * np.cos(q1 + q2)
-        if self.gravity_mode == 'corrected':
+        if self.gravity_mode is Gravity.CORRECTED:
             g1 = (m1 + m2) * r1 * g * np.cos(q1) + g2
         else:
             g1 = (m1 + m2) * r1 * r1 * g * c2 + g2
@@ -259,7 +255,7 @@ class TwoLinkArm(RobotModel):
 
     def potential_energy(self, q):
         """Potential of the corrected gravity, J (undefined for ``as_printed``)."""
-        if self.gravity_mode != 'corrected':
+        if self.gravity_mode is not Gravity.CORRECTED:
             raise NotImplementedError('the as-printed gravity of Eq. (45) has no potential')
         q, m1, m2, r1, r2 = self._terms(q)
         return self.g * ((m1 + m2) * r1 * np.sin(q[..., 0])

@@ -90,7 +90,8 @@ from typing import Any, Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
 import numpy as np
 
 from .errors import ConfigError, ShapeError
-from .model import FRICTION_MODES, RobotModel
+from .model import RobotModel
+from .modes import Friction, parse_mode
 
 __all__ = [
     'LINK_LENGTH', 'BASE_JOINTS', 'JOINT_RANGE', 'OMNI_COMMON_AXES', 'T_RAW', 'CavusogluParams',
@@ -387,7 +388,7 @@ class PhantomOmni(RobotModel):
     locked: Tuple[float, ...] = (0.0, 0.5, 0.0)
     g: float = 9.81
     inertia_scale: float = 1.0
-    friction_mode: str = 'velocity'
+    friction_mode: Friction = Friction.VELOCITY
     friction_coeff: float = 0.0
     joint_names: Tuple[str, ...] = BASE_JOINTS
     # Lumped coefficients (a0, a2, a3, b, m22, m33, k2, k3), derived in __post_init__.
@@ -403,9 +404,8 @@ class PhantomOmni(RobotModel):
                               f'got {list(self.joint_names)}')
         if len(self.locked) != 3 or not all(np.isfinite(self.locked)):
             raise ConfigError(f'omni.locked: expected 3 finite angles (rad), got {self.locked!r}')
-        if self.friction_mode not in FRICTION_MODES:
-            raise ConfigError(f'plant.friction: expected one of {FRICTION_MODES}, '
-                              f'got {self.friction_mode!r}')
+        object.__setattr__(self, 'friction_mode',
+                           parse_mode(Friction, self.friction_mode, 'plant.friction'))
         if not (np.isfinite(self.inertia_scale) and self.inertia_scale > 0.0):
             raise ConfigError(f'omni.inertia_scale: expected a finite value > 0, '
                               f'got {self.inertia_scale!r}')
@@ -515,9 +515,9 @@ class PhantomOmni(RobotModel):
     def friction(self, q, qd):
         """Friction torque, N m: ``c sin(q)``, ``c sin(qd)`` or zero (core semantics)."""
         q = np.asarray(q, dtype=float)
-        if self.friction_mode == 'position':
+        if self.friction_mode is Friction.POSITION:
             return self.friction_coeff * np.sin(q)
-        if self.friction_mode == 'velocity':
+        if self.friction_mode is Friction.VELOCITY:
             return self.friction_coeff * np.sin(np.asarray(qd, dtype=float))
         return np.zeros_like(q)
 

@@ -5,7 +5,8 @@ import pytest
 
 from tdectl_ros.bound.dynamics import (OmniSymbolic, symbolic_model, TwoLinkSymbolic)
 from tdectl_ros.core.errors import ConfigError
-from tdectl_ros.core.model import FRICTION_MODES, GRAVITY_MODES, RobotModel, TwoLinkArm
+from tdectl_ros.core.model import RobotModel, TwoLinkArm
+from tdectl_ros.core.modes import choices, Friction, Gravity
 from tdectl_ros.core.omni import PARAMETER_SETS, PhantomOmni
 
 ca = pytest.importorskip('casadi')
@@ -36,8 +37,8 @@ def _compare(model, rng, states=200):
     return worst
 
 
-@pytest.mark.parametrize('gravity', GRAVITY_MODES)
-@pytest.mark.parametrize('friction', FRICTION_MODES)
+@pytest.mark.parametrize('gravity', choices(Gravity))
+@pytest.mark.parametrize('friction', choices(Friction))
 def test_two_link_equals_core_model(gravity, friction):
     rng = np.random.default_rng(11)
     model = TwoLinkArm(m1=1.7, m2=1.1, r1=0.41, r2=0.27, g=9.81, gravity_mode=gravity,
@@ -46,7 +47,7 @@ def test_two_link_equals_core_model(gravity, friction):
 
 
 @pytest.mark.parametrize('active', [(0, 1, 2), (0, 2), (2, 0), (1,)])
-@pytest.mark.parametrize('friction', FRICTION_MODES)
+@pytest.mark.parametrize('friction', choices(Friction))
 @pytest.mark.parametrize('param_set', sorted(PARAMETER_SETS))
 def test_omni_equals_core_model(active, friction, param_set):
     rng = np.random.default_rng(12)
