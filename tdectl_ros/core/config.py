@@ -89,33 +89,41 @@ class LimitsConfig:
 
 @dataclass(frozen=True)
 class Gains:
-    """Controller gains (diagonal matrices as per-joint lists)."""
+    """
+    Controller gains (diagonal matrices as per-joint lists).
+
+    Every gain has an absolute range of its own (no bound here depends on another
+    gain); each law adds the rate bounds it declares (``K L < 1``, the table below
+    the parameters in the README), checked by :func:`gains_act_within_a_period`.
+    """
 
     mbar: Tuple[float, ...] = _p([0.25, 0.035], 'TDE inertia Mbar (diagonal)', 'kg m^2',
-                                 lo=0.0, lo_open=True, per_joint=True)
+                                 lo=0.0, lo_open=True, hi=1e3, per_joint=True)
     k1: Tuple[float, ...] = _p([2.0, 2.0], 'backstepping gain K1', '1/s', lo=0.0,
-                               lo_open=True, per_joint=True)
+                               lo_open=True, hi=1e5, per_joint=True)
     k2: Tuple[float, ...] = _p([20.0, 20.0], 'backstepping gain K2', '1/s', lo=0.0,
-                               lo_open=True, per_joint=True)
+                               lo_open=True, hi=1e5, per_joint=True)
     p1: Tuple[float, ...] = _p([2.0, 2.0], 'auxiliary-system gain p1 (> 0.5, Eq. 41)', '1/s',
-                               lo=0.5, lo_open=True, per_joint=True)
+                               lo=0.5, lo_open=True, hi=1e5, per_joint=True)
     p2: Tuple[float, ...] = _p([260.0, 260.0], 'auxiliary-system gain p2', 'N m s/rad',
-                               lo=0.0, lo_open=True, per_joint=True)
+                               lo=0.0, lo_open=True, hi=1e6, per_joint=True)
     j: Tuple[float, ...] = _p([50.0, 50.0], 'TDE-error observer gain J (> 0.5, Eq. 13)',
-                              '1/s', lo=0.5, lo_open=True, per_joint=True)
-    beta: float = _p(0.01, 'adaptive-law leakage beta (Eq. 37)', '', lo=0.0)
+                              '1/s', lo=0.5, lo_open=True, hi=1e5, per_joint=True)
+    beta: float = _p(0.01, 'adaptive-law leakage beta (Eq. 37)', '', lo=0.0, hi=1e3)
     mu: float = _p(0.8, 'adaptive-law gain mu, 0 < mu < 1 (Eq. 29)', '', lo=0.0, hi=1.0,
                    lo_open=True, hi_open=True)
-    sigma: float = _p(20.0, 'tansig slope sigma (Eq. 43)', 's/rad', lo=0.0, lo_open=True)
+    sigma: float = _p(20.0, 'tansig slope sigma (Eq. 43)', 's/rad', lo=0.0, lo_open=True,
+                      hi=1e4)
     theta0: Tuple[float, ...] = _p([0.01, 0.01], 'initial adaptive bound theta_hat(0)', '',
-                                   per_joint=True)
+                                   lo=-1e3, hi=1e3, per_joint=True)
     kp: Tuple[float, ...] = _p([100.0, 100.0], 'PD/TDC proportional gain (tdc: 1/s^2, '
-                               'pd: N m/rad)', '', lo=0.0, per_joint=True)
+                               'pd: N m/rad)', '', lo=0.0, hi=1e7, per_joint=True)
     kd: Tuple[float, ...] = _p([20.0, 20.0], 'PD/TDC derivative gain (tdc: 1/s, pd: N m s/rad)',
-                               '', lo=0.0, per_joint=True)
+                               '', lo=0.0, hi=1e5, per_joint=True)
     gamma: float = _p(1.0, 'model_backstepping: adaptation rate of the robust gain', '1/s',
-                      lo=0.0)
-    rho0: float = _p(0.0, 'model_backstepping: initial robust gain', 'rad/s^2', lo=0.0)
+                      lo=0.0, hi=1e4)
+    rho0: float = _p(0.0, 'model_backstepping: initial robust gain', 'rad/s^2', lo=0.0,
+                     hi=1e4)
 
 
 @dataclass(frozen=True)
@@ -307,11 +315,25 @@ class SafetyConfig:
     start_enabled: bool = _p(True, 'activate at start with loop.autostart (else '
                              '~/set_enabled or a lifecycle activate starts it)',
                              read_only=True, nodes=_CTRL)
-    max_joint_speed: Tuple[float, ...] = _p([50.0, 50.0], 'a sample implying a faster joint '
-                                            'motion than this is rejected (encoder wrap, '
-                                            'glitch); the Omni configs set 20', 'rad/s',
+    max_joint_speed: Tuple[float, ...] = _p([1000.0, 1000.0], 'plausibility of a sample that '
+                                            'has no velocity before it (the first after a '
+                                            'start or a restart): a faster motion from the '
+                                            'last accepted sample is rejected (an encoder '
+                                            'wrap); the Omni configs set 20', 'rad/s',
                                             lo=0.0, lo_open=True,
                                             per_joint=True, read_only=True, nodes=_CTRL)
+    max_joint_acceleration: Tuple[float, ...] = _p([1e5, 1e5], 'plausibility of every other '
+                                                   'sample: a position farther from the one '
+                                                   'the last velocity predicts than '
+                                                   'a dt^2 + 1 mrad is rejected (a wrap, '
+                                                   'a glitch); real motion, however fast, '
+                                                   'passes', 'rad/s^2', lo=0.0, lo_open=True,
+                                                   per_joint=True, read_only=True,
+                                                   nodes=_CTRL)
+    effort_margin: float = _p(0.1, 'a reported effort outside the limits by more than this '
+                              'fraction of the torque range is implausible (wrong units, a '
+                              'glitch): not used, counted; the law then takes the torque it '
+                              'commanded', '', lo=0.0, read_only=True, nodes=_CTRL)
     implausible_latch: int = _p(3, 'this many rejected implausible samples in a row latch a '
                                 'fault: safe effort until ~/reset or re-activation', lo=1,
                                 read_only=True, nodes=_CTRL)

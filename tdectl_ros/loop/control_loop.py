@@ -100,6 +100,8 @@ __all__ = ['Action', 'ActionKind', 'ControlLoop', 'LoopSettings', 'LoopState', '
 
 #: How far back (in periods) a sample may lie to rebuild the delay line from it.
 _HISTORY_PERIODS = 3
+#: rad: what the plausibility rule allows beyond the predicted position (sensor noise).
+_POSITION_MARGIN = 1e-3
 
 
 class ActionKind(Enum):
@@ -189,6 +191,9 @@ class LoopSettings:
     jitter_tolerance: float
     max_gap_periods: int
     max_joint_speed: np.ndarray
+    max_joint_acceleration: np.ndarray
+    effort_low: np.ndarray          # below this a reported effort is implausible, N m
+    effort_high: np.ndarray
     implausible_latch: int
     gain_ramp_steps: int
 
@@ -196,6 +201,9 @@ class LoopSettings:
     def from_config(cls, cfg: Config) -> 'LoopSettings':
         """Take the loop settings from a validated configuration."""
         period_ns = int(round(cfg.control_period * 1e9))
+        lo = np.asarray(cfg.limits.effort_min, dtype=float)
+        hi = np.asarray(cfg.limits.effort_max, dtype=float)
+        margin = cfg.safety.effort_margin * (hi - lo)
         return cls(
             period_ns=period_ns,
             timeout_ns=int(round(cfg.safety.joint_state_timeout * 1e9)),
@@ -204,6 +212,8 @@ class LoopSettings:
             jitter_tolerance=float(cfg.loop.jitter_tolerance),
             max_gap_periods=int(cfg.loop.max_gap_periods),
             max_joint_speed=np.asarray(cfg.safety.max_joint_speed, dtype=float),
+            max_joint_acceleration=np.asarray(cfg.safety.max_joint_acceleration, dtype=float),
+            effort_low=lo - margin, effort_high=hi + margin,
             implausible_latch=int(cfg.safety.implausible_latch),
             gain_ramp_steps=int(round(cfg.safety.gain_ramp_time / cfg.control_period)))
 
@@ -221,8 +231,12 @@ class Counters:
     out_of_order: int = 0
     implausible: int = 0
     rebases: int = 0
+    forward_jumps: int = 0
     gaps: int = 0
     step_errors: int = 0
+    nonfinite_outputs: int = 0
+    implausible_efforts: int = 0
+    missing_efforts: int = 0
     saturated_steps: int = 0
     resends: int = 0
     updates: int = 0
@@ -245,6 +259,7 @@ class LoopState:
     stamp_mode: Optional[StampSource] = None   # resolved stamp source of this activation
     latest: Optional[Sample] = None            # newest accepted sample
     latest_time_ns: Optional[int] = None       # its time per stamp_mode
+    before: Optional[Tuple[int, np.ndarray]] = None   # (time, q) of the accepted one before
     stepped: Optional[Sample] = None           # sample of the last law step
     stepped_time_ns: Optional[int] = None      # its time per stamp_mode
     law_ns: Optional[int] = None               # law time of the last step, ns since anchor
@@ -262,6 +277,7 @@ class LoopState:
     last_step_ns: Optional[int] = None         # steady time of the last step
     mailbox: Optional[Sample] = None           # lock-step: the state to answer
     last_error: str = ''
+    last_effort_issue: str = ''
     counters: Counters = field(default_factory=Counters)
 
 
@@ -340,6 +356,7 @@ class ControlLoop:
         s.stamp_mode = None
         s.latest = s.stepped = None
         s.latest_time_ns = s.stepped_time_ns = None
+        s.before = None
         s.fault = None
         s.implausible_run = 0
         s.stale = False
@@ -370,6 +387,7 @@ class ControlLoop:
             s.implausible_run = 0
             s.latest = None          # accept the next sample whatever its position
             s.latest_time_ns = None
+            s.before = None
         self._reset_from_applied()
         return True
 
@@ -460,6 +478,14 @@ class ControlLoop:
                 c.out_of_order += 1
                 return SampleVerdict.OUT_OF_ORDER
             rebase = True
+        elif s.latest is not None and s.latest_time_ns is not None and \
+                (time_ns - s.latest_time_ns) - (sample.received_ns - s.latest.received_ns) \
+                > self.settings.timeout_ns:
+            # the stamps ran ahead of the arrivals by more than the timeout: the robot's
+            # clock jumped forward (or one sample is an outlier); as for a jump back, the
+            # law's time goes on from where it was, so the reference does not jump
+            rebase = True
+            c.forward_jumps += 1
         if s.latest is not None and not rebase and not self._plausible(sample, time_ns):
             c.implausible += 1
             s.implausible_run += 1
@@ -472,18 +498,56 @@ class ControlLoop:
         if rebase:
             c.rebases += 1
             s.rebase = True
+        sample = self._checked_effort(sample)
+        if s.latest is not None and s.latest_time_ns is not None and not rebase:
+            s.before = (s.latest_time_ns, s.latest.q)
+        else:
+            s.before = None
         s.latest = sample
         s.latest_time_ns = time_ns
         self._grid.observe(time_ns)
         return SampleVerdict.ACCEPTED
 
+    def _checked_effort(self, sample: Sample) -> Sample:
+        """Drop a reported effort outside the limits by more than the margin (counted)."""
+        effort = sample.effort
+        if effort is None:
+            self.state.counters.missing_efforts += 1
+            return sample
+        st = self.settings
+        if np.all(effort >= st.effort_low) and np.all(effort <= st.effort_high):
+            return sample
+        self.state.counters.implausible_efforts += 1
+        self.state.last_effort_issue = (
+            f'reported effort {np.round(effort, 3).tolist()} N m outside the limits by more '
+            'than safety.effort_margin (units? a glitch?): the law takes the torque it '
+            'commanded instead')
+        return Sample(sample.q, sample.qd, None, sample.stamp_ns, sample.received_ns,
+                      sample.extra)
+
     def _plausible(self, sample: Sample, time_ns: int) -> bool:
+        """
+        Tell whether ``sample`` is a position the robot can have reached.
+
+        With a velocity from the two accepted samples before (``before`` and
+        ``latest``): the position must lie within ``a dt^2 + 1 mrad`` of the one
+        that velocity predicts (``a``: ``safety.max_joint_acceleration``; a
+        motion of constant acceleration ``a`` misses the secant prediction by
+        ``a dt^2`` at equal intervals), so real motion passes however fast it
+        is.  Without one (the first
+        sample after a start or a restart): the motion from the last accepted
+        sample must be slower than ``safety.max_joint_speed``.
+        """
         s = self.state
         assert s.latest is not None and s.latest_time_ns is not None
-        dt = max(time_ns - s.latest_time_ns, self.settings.period_ns) * 1e-9
-        jump = np.abs(sample.q - s.latest.q)
-        allowed = self.settings.max_joint_speed * dt
-        return bool(np.all(jump <= allowed))
+        st = self.settings
+        dt = max(time_ns - s.latest_time_ns, st.period_ns) * 1e-9
+        if s.before is not None and 0 < s.latest_time_ns - s.before[0] <= st.timeout_ns:
+            h = (s.latest_time_ns - s.before[0]) * 1e-9
+            predicted = s.latest.q + (s.latest.q - s.before[1]) * (dt / h)
+            allowed = st.max_joint_acceleration * dt * dt + _POSITION_MARGIN
+            return bool(np.all(np.abs(sample.q - predicted) <= allowed))
+        return bool(np.all(np.abs(sample.q - s.latest.q) <= st.max_joint_speed * dt))
 
     def _jump_text(self, sample: Sample) -> str:
         latest = self.state.latest
@@ -601,6 +665,15 @@ class ControlLoop:
                 if not self._reset_law(sample, law_ns, t):
                     return self._prime(sample, time_ns, law_ns)
             res = self.controller.step(t, sample.q, sample.qd, sample.effort)
+            if not np.all(np.isfinite(res.tau_cmd)):
+                s.counters.nonfinite_outputs += 1
+                s.fault = (f'the law computed a non-finite torque {res.tau_cmd.tolist()} (its '
+                           'state diverged): safe effort until ~/reset')
+                s.last_error = s.fault
+                s.stepped = sample
+                s.stepped_time_ns = time_ns
+                s.history = []
+                return self._safe(s.fault, sample.stamp_ns)
         except CoreError as err:
             s.counters.step_errors += 1
             s.last_error = f'control step failed: {err}'

@@ -177,6 +177,19 @@ def render_markdown_table() -> str:
     return '\n'.join(rows)
 
 
+def render_law_bounds() -> str:
+    """Render each law's rate bounds on its gains (markdown), as the table checks them."""
+    from tdectl_ros.core.laws import all_laws
+    rows = ['| law | gains bounded by the control period L (each value, per joint) |', '|---|---|']
+    for spec in all_laws().values():
+        parts = []
+        for r in spec.rate_gains:
+            scale = 'L' if r.order == 1 else f'L^{r.order}'
+            parts.append(f'`{r.gain}` < {"Mbar" if r.per_mbar else "1"} / {scale}')
+        rows.append(f'| `{spec.name}` | {", ".join(parts) if parts else "none"} |')
+    return '\n'.join(rows)
+
+
 def wants_help(argv: Optional[Sequence[str]]) -> bool:
     """Whether ``argv`` asks for help (``-h``/``--help`` before any ``--ros-args``)."""
     args = list(sys.argv[1:] if argv is None else argv[1:])
@@ -209,7 +222,10 @@ def readme_with_table(text: str) -> str:
     _, sep2, tail = rest.partition(README_END)
     if not sep or not sep2:
         raise ValueError(f'README: expected the markers {README_BEGIN!r} and {README_END!r}')
-    return f'{head}{README_BEGIN}\n{render_markdown_table()}\n{README_END}{tail}'
+    return (f'{head}{README_BEGIN}\n{render_markdown_table()}\n\n'
+            f'Besides its range, a gain must keep the discrete law from reversing within one '
+            f'period; each law says which of its gains that bounds:\n\n'
+            f'{render_law_bounds()}\n{README_END}{tail}')
 
 
 def run_params(*, write: Optional[str] = None) -> int:

@@ -112,8 +112,9 @@ def test_rules_are_named_functions_that_return_the_reason():
     ({'joints': ['a', 'a']}, r'joints: expected unique names'),
     ({'joints': ['a', 'b', 'c']}, r'limits.effort_min: expected 3 values'),
     ({'simulation.substeps': 1.5}, r'simulation.substeps: expected an integer'),
-    ({'gains.k2': [1e300, 20.0]}, r'gains.k2\[0\]: expected a value below 1/L = 1000 for '
-                                  r'law proposed at L = 0.001 s, got 1e\+300: .* bang-bang'),
+    ({'gains.k2': [1e300, 20.0]}, r'gains.k2: expected values > 0.0 and <= 100000.0'),
+    ({'gains.k2': [5000.0, 20.0]}, r'gains.k2\[0\]: expected a value below 1/L = 1000 for '
+                                   r'law proposed at L = 0.001 s, got 5000: .* bang-bang'),
     ({'gains.j': [50.0, 1000.0]}, r'gains.j\[1\]: expected a value below 1/L = 1000'),
     ({'law': 'tdc', 'gains.kp': [1e6, 1.0]}, r'gains.kp\[0\]: expected a value below '
                                              r'1/L\^2 = 1e\+06'),
