@@ -14,6 +14,7 @@ unreadable file) end with a one-line message and exit code 2, not a traceback.
 
 import argparse
 import csv
+import math
 from pathlib import Path
 import sys
 from typing import Any, Dict, List, Optional
@@ -25,29 +26,84 @@ from .extras import MissingExtraError, require
 __all__ = ['main']
 
 DEFAULT_CONFIG = 'recommended'
+#: Memory the demo's analysis takes per step of the recorded bag (measured upper estimate).
+_DEMO_BYTES_PER_STEP = 4000
 
 
 def _resolve_config(name: Optional[str]) -> Path:
-    """Return a config path: an existing file, or a shipped config by name."""
-    from .resources import config_path
-    if name is None:
-        return config_path(DEFAULT_CONFIG)
-    path = Path(name)
-    if path.exists():
-        return path
-    return config_path(name)
+    """Return a config path: an existing file, or a shipped config by its bare name."""
+    from .resources import resolve_config
+    return resolve_config(DEFAULT_CONFIG if name is None else name)
 
 
 def _parse_overrides(items: List[str]) -> Dict[str, Any]:
-    """Parse ``--set name=value`` items; values are YAML (``[1.0, 2.0]``, ``true``)."""
-    import yaml
+    """
+    Parse ``--set name=value`` items.
+
+    Values are read as the nodes read ``-p name:=value`` (:mod:`tdectl_ros.core.paramfile`:
+    ``[1.0, 2.0]``, ``true``, ``1.0e300``).
+    """
+    from .core.paramfile import parse_value
     out: Dict[str, Any] = {}
     for item in items:
         if '=' not in item:
             raise ValueError(f'--set {item!r}: expected NAME=VALUE')
         key, value = item.split('=', 1)
-        out[key.strip()] = yaml.safe_load(value)
+        out[key.strip()] = parse_value(value, f'--set {key.strip()}')
     return out
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (and exit code 2)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        """Print ``<prog>: error: <message>`` on one line and exit with code 2."""
+        self.exit(2, f'{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n')
+
+
+def _one_line(text: str, limit: int = 600) -> str:
+    """Return ``text`` on one line, at most ``limit`` characters."""
+    text = ' '.join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+def _number(kind: str = 'float', *, lo: Optional[float] = None, hi: Optional[float] = None,
+            lo_open: bool = False, hi_open: bool = False):
+    """
+    Return an argparse type: a finite number (``int`` or ``float``) inside the bounds.
+
+    The text is read by the rule every entry point uses
+    (:func:`tdectl_ros.core.paramfile.parse_scalar`, ROS's own), so ``1e3``,
+    ``1.0e300`` and ``0.5`` are numbers here as they are in parameter files.
+    """
+    from .core.paramfile import parse_scalar
+
+    parts = []
+    if lo is not None:
+        parts.append(f"{'>' if lo_open else '>='} {lo:g}")
+    if hi is not None:
+        parts.append(f"{'<' if hi_open else '<='} {hi:g}")
+    bounds = (' ' + ' and '.join(parts)) if parts else ''
+    noun = 'an integer' if kind == 'int' else 'a finite number'
+
+    def convert(text: str):
+        value = parse_scalar(text.strip())
+        ok_type = (isinstance(value, int) if kind == 'int' else
+                   isinstance(value, (int, float))) and not isinstance(value, bool)
+        if not ok_type or not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f'expected {noun}{bounds}, got {text!r}')
+        low = lo is not None and (value < lo or (lo_open and value == lo))
+        high = hi is not None and (value > hi or (hi_open and value == hi))
+        if low or high:
+            raise argparse.ArgumentTypeError(f'expected {noun}{bounds}, got {text!r}')
+        return int(value) if kind == 'int' else float(value)
+    convert.__name__ = kind    # argparse names the type in its messages
+    return convert
+
+
+def _positive():
+    """Return the argparse type of a finite number > 0."""
+    return _number(lo=0.0, lo_open=True)
 
 
 def _load(args) -> Any:
@@ -60,7 +116,7 @@ def _load(args) -> Any:
     overrides = _parse_overrides(args.set or [])
     if getattr(args, 'controller', None):
         overrides['law'] = args.controller
-    if getattr(args, 'period', None):
+    if getattr(args, 'period', None) is not None:
         overrides['control_period'] = args.period
     return load_config(_resolve_config(args.config), overrides)
 
@@ -77,25 +133,55 @@ def _progress_printer(label: str):
     return show
 
 
-def write_csv(path: Path, result) -> None:
+def write_csv(path: Path, result, *, rows_per_write: int = 10_000) -> None:
     """Write one row per control step: ``t``, then ``q_i, qd_i, yd_i, tau_cmd_i, u_i``."""
     n = result.q.shape[1]
     head = ['t'] + [f'{name}_{i + 1}' for i in range(n)
                     for name in ('q', 'qd', 'yd', 'tau_cmd', 'u')]
-    cols = [result.t[:, None]]
-    for i in range(n):
-        cols += [result.q[:, i:i + 1], result.qd[:, i:i + 1], result.yd[:, i:i + 1],
-                 result.tau_cmd[:, i:i + 1], result.u[:, i:i + 1]]
-    data = np.hstack(cols)
     with open(path, 'w', newline='') as fh:
         writer = csv.writer(fh)
         writer.writerow(head)
-        writer.writerows(data.tolist())
+        # in blocks: the text of a long run is never all in memory at once
+        for start in range(0, len(result.t), rows_per_write):
+            sl = slice(start, start + rows_per_write)
+            cols = [result.t[sl, None]]
+            for i in range(n):
+                cols += [result.q[sl, i:i + 1], result.qd[sl, i:i + 1], result.yd[sl, i:i + 1],
+                         result.tau_cmd[sl, i:i + 1], result.u[sl, i:i + 1]]
+            writer.writerows(np.hstack(cols).tolist())
+
+
+def _check_writable(path: str, what: str) -> None:
+    """Refuse an output file whose folder does not exist or is not writable (before any work)."""
+    import os
+    target = Path(path)
+    parent = target.parent if str(target.parent) else Path('.')
+    if target.is_dir():
+        raise ValueError(f'{what} {path}: is a directory, expected a file')
+    if not parent.is_dir():
+        raise ValueError(f'{what} {path}: the folder {parent} does not exist')
+    if not os.access(parent, os.W_OK) and not (target.exists() and os.access(target, os.W_OK)):
+        raise ValueError(f'{what} {path}: cannot write in {parent}')
+
+
+def _check_output_dir(path: str, what: str = '--output') -> None:
+    """Refuse an output folder that cannot be created (a file in its path, no permission)."""
+    import os
+    target = Path(path)
+    for parent in [target, *target.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f'{what} {path}: {parent} is not a folder')
+            if not os.access(parent, os.W_OK):
+                raise ValueError(f'{what} {path}: cannot write in {parent}')
+            return
 
 
 def cmd_simulate(args) -> int:
     """Run one offline closed loop and print its metrics."""
     from .core import format_table, simulate
+    if args.csv:
+        _check_writable(args.csv, '--csv')
     cfg = _load(args)
     bound = None
     if getattr(args, 'bound', None):
@@ -113,7 +199,10 @@ def cmd_simulate(args) -> int:
         from .bound.summary import bound_ratio_table
         print(bound_ratio_table(bound, result.t, result.q, result.yd, cfg.joints))
     if args.csv:
-        write_csv(Path(args.csv), result)
+        try:
+            write_csv(Path(args.csv), result)
+        except OSError as err:
+            raise ValueError(f'--csv {args.csv}: {err.strerror or err}') from None
         print(f'wrote {args.csv}')
     return 0
 
@@ -121,7 +210,16 @@ def cmd_simulate(args) -> int:
 def cmd_check_gains(args) -> int:
     """Check Lemma 1 for the configured Mbar; exit 1 when it fails."""
     from .core import build_model, build_reference, check_lemma1, workspace_grid
+    from .core.budget import check_memory
     cfg = _load(args)
+    if args.range is not None and not args.range[0] < args.range[1]:
+        raise ValueError(f'--range: expected LO < HI, got {args.range[0]:g} {args.range[1]:g}')
+    if args.where in ('workspace', 'both'):
+        # the grid, M(q) and I - M(q)^-1 Mbar at each of its points^n points
+        n = cfg.n_joints
+        check_memory(8.0 * float(args.points) ** n * (4 * n * n + 2 * n),
+                     f'--points {args.points}: a grid of {float(args.points) ** n:.3g} points '
+                     f'for {n} joints', 'use fewer --points')
     model = build_model(cfg)
     lo = np.full(cfg.n_joints, -np.pi) if args.range is None else np.full(cfg.n_joints,
                                                                           args.range[0])
@@ -164,8 +262,15 @@ def cmd_layouts(args) -> int:
 def cmd_demo(args) -> int:
     """Run the simulated arm, the controller and the recorder, then analyse the bag."""
     require(('ros', 'bag', 'plot'), 'the demo')
+    from .core.budget import check_memory, run_steps
     from .demo import run_demo
-    return run_demo(_load(args), duration=args.duration, output=args.output,
+    _check_output_dir(args.output)
+    cfg = _load(args)
+    steps = run_steps(args.duration, cfg.control_period, '--duration')
+    # the bag's messages of every step, read back for the analysis
+    check_memory(steps * _DEMO_BYTES_PER_STEP, f'--duration {args.duration:g} s at L = '
+                 f'{cfg.control_period:g} s ({steps:.3g} steps)', 'shorten the duration')
+    return run_demo(cfg, duration=args.duration, output=args.output,
                     realtime=args.realtime, progress=_progress_printer('closed loop'))
 
 
@@ -209,6 +314,7 @@ def cmd_anticipation(args) -> int:
 def cmd_tune(args) -> int:
     """Search the law's gains robustly over perturbed plants (CMA-ES on the batch simulator)."""
     require('tune', 'tdectl tune')
+    _check_writable(args.output, '--output')
     from .tuning.objective import Objective
     from .tuning.tune import run_tune, TuneSettings
     objective = Objective(settle=args.settle, rmse_weight=args.rmse_weight,
@@ -228,6 +334,7 @@ def cmd_tune(args) -> int:
 def cmd_study(args) -> int:
     """Monte-Carlo robustness of one configuration: distribution tables and a figure."""
     from .tuning.study import run_study, StudySettings
+    _check_output_dir(args.output)
     settings = StudySettings(draws=args.draws, vary=args.vary, seed=args.seed,
                              settle=args.settle, bound=args.bound, bound_grid=args.bound_grid,
                              bound_jit=args.bound_jit, chunk_size=args.chunk_size,
@@ -240,14 +347,15 @@ def cmd_study(args) -> int:
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
     from .tuning.chunks import DEFAULT_CHUNK_SIZE
     where = p.add_mutually_exclusive_group()
-    where.add_argument('--workers', type=int, metavar='N',
+    where.add_argument('--workers', type=_number('int', lo=1), metavar='N',
                        help='run the chunks on a local Dask cluster of N worker processes '
                        '(one thread each), started and stopped by the command (needs '
                        'pip install "tdectl_ros[scale]")')
     where.add_argument('--scheduler', metavar='ADDRESS',
                        help='run the chunks on an existing Dask cluster (tcp://host:8786); '
                        'its workers need tdectl_ros installed')
-    p.add_argument('--chunk-size', type=int, default=DEFAULT_CHUNK_SIZE, metavar='B',
+    p.add_argument('--chunk-size', type=_number('int', lo=1), default=DEFAULT_CHUNK_SIZE,
+                   metavar='B',
                    help='closed loops per simulate_batch call (a chunk, the unit of work; '
                    f'default {DEFAULT_CHUNK_SIZE}); results do not depend on it')
 
@@ -264,17 +372,17 @@ def _add_config_args(p: argparse.ArgumentParser, positional: bool = False) -> No
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``tdectl``."""
-    parser = argparse.ArgumentParser(prog='tdectl', description='TDE joint control: offline '
-                                     'simulation, checks, demo, bag analysis, reproduction.')
+    parser = _Parser(prog='tdectl', description='TDE joint control: offline simulation, '
+                     'checks, demo, bag analysis, reproduction.')
     sub = parser.add_subparsers(dest='command', required=True)
 
     p = sub.add_parser('simulate', help='offline closed loop (no ROS), prints metrics')
     _add_config_args(p)
     p.add_argument('--controller', help='control law (overrides `law`)')
-    p.add_argument('--duration', type=float, help='simulated time, s')
-    p.add_argument('--period', type=float, help='control period L, s')
+    p.add_argument('--duration', type=_positive(), help='simulated time, s')
+    p.add_argument('--period', type=_positive(), help='control period L, s')
     p.add_argument('--csv', help='write the time series to this CSV file')
-    p.add_argument('--mape-guard', type=float, default=0.05,
+    p.add_argument('--mape-guard', type=_number(lo=0.0), default=0.05,
                    help='exclude |yd| below this from the MAPE, rad (default 0.05)')
     p.add_argument('--quiet', action='store_true', help='no progress output')
     p.add_argument('--bound', metavar='FILE',
@@ -287,8 +395,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--criterion', choices=('spectral_radius', 'norm'),
                    default='spectral_radius',
                    help="spectral radius (default) or the paper's printed 2-norm form")
-    p.add_argument('--points', type=int, default=73, help='grid points per joint')
-    p.add_argument('--range', type=float, nargs=2, metavar=('LO', 'HI'),
+    p.add_argument('--points', type=_number('int', lo=2), default=73,
+                   help='grid points per joint')
+    p.add_argument('--range', type=_number(), nargs=2, metavar=('LO', 'HI'),
                    help='joint range of the workspace grid, rad (default -pi pi)')
     p.set_defaults(func=cmd_check_gains)
 
@@ -309,7 +418,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser('demo', help='closed loop through the ROS nodes, recorded and analysed')
     _add_config_args(p)
-    p.add_argument('--duration', type=float, default=10.0, help='simulated time, s')
+    p.add_argument('--duration', type=_positive(), default=10.0,
+                   help='simulated time, s')
     p.add_argument('--output', default='runs', help='folder for the bag and the plots')
     p.add_argument('--realtime', action='store_true',
                    help='real-time mode instead of lock-step')
@@ -326,9 +436,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='directory for the figures (default: <BAG>_analysis next to the bag)')
     p.add_argument('--csv', metavar='FILE', default=None,
                    help='write the aligned series of BAG to FILE')
-    p.add_argument('--mape-guard', metavar='RAD', type=float, default=0.05,
+    p.add_argument('--mape-guard', metavar='RAD', type=_number(lo=0.0), default=0.05,
                    help='exclude samples with |yd| < RAD from the MAPE (default 0.05)')
-    p.add_argument('--settle-time', metavar='S', type=float, default=1.0,
+    p.add_argument('--settle-time', metavar='S', type=_number(lo=0.0), default=1.0,
                    help='start of the rmse_settled window after the first sample (default 1.0)')
     p.add_argument('--no-plots', action='store_true', help='skip the figures')
     p.add_argument('--bound', metavar='FILE', default=None,
@@ -350,13 +460,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help='parameter file, or the name of a shipped config')
     p.add_argument('--set', action='append', metavar='NAME=VALUE',
                    help='override a parameter, e.g. --set limits.effort_max=[14.0,14.0]')
-    p.add_argument('--grid', type=float, default=0.01,
+    p.add_argument('--grid', type=_positive(), default=0.01,
                    help='torque grid, s, a whole multiple of the control period (default 0.01)')
-    p.add_argument('--duration', type=float, default=None,
+    p.add_argument('--duration', type=_positive(), default=None,
                    help='horizon, s, a whole multiple of the grid (default simulation.duration)')
     p.add_argument('--output', metavar='DIR', default='bound',
                    help='folder for bound.csv, bound_summary.yaml, bound.png (default bound)')
-    p.add_argument('--max-iter', type=int, default=1000, help='IPOPT iteration limit')
+    p.add_argument('--max-iter', type=_number('int', lo=1), default=1000,
+                   help='IPOPT iteration limit')
     p.add_argument('--jit', action='store_true',
                    help='compile the derivatives with the C compiler: ~80 s build, 6-8x '
                    'faster solve at L = 1 ms; impractical at L = 0.1 ms')
@@ -387,17 +498,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--gains', metavar='LIST',
                    help='comma-separated gains to tune (mbar, k1, k2, j, p1, p2, sigma, mu, '
                    "beta, gamma, kp, kd); default: the law's set")
-    p.add_argument('--budget', type=int, default=2000,
+    p.add_argument('--budget', type=_number('int', lo=1), default=2000,
                    help='candidates to simulate (default 2000)')
-    p.add_argument('--robust', type=int, default=8, metavar='K',
+    p.add_argument('--robust', type=_number('int', lo=1), default=8, metavar='K',
                    help='perturbed plants each candidate is scored on (default 8)')
     p.add_argument('--perturb', default='plant,disturbance', metavar='SPEC',
                    help='how the plants are perturbed, the syntax of `tdectl study --vary` '
                    '(default plant,disturbance: masses and lengths +-20 %%, disturbance '
                    'scale +-50 %%)')
-    p.add_argument('--seed', type=int, default=0,
+    p.add_argument('--seed', type=_number('int', lo=0), default=0,
                    help='seed of the optimiser and of the tuning plants (default 0)')
-    p.add_argument('--holdout-seed', type=int, default=None,
+    p.add_argument('--holdout-seed', type=_number('int', lo=0), default=None,
                    help='seed of the held-out plants the result is also scored on '
                    '(default SEED + 1)')
     p.add_argument('--output', default='tuned.yaml', help='tuned parameter file to write '
@@ -405,25 +516,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--compare', action='append', default=[], metavar='FILE',
                    help='also score this parameter file on the same plants, e.g. '
                    'recommended (repeatable)')
-    p.add_argument('--settle', type=float, default=1.0,
+    p.add_argument('--settle', type=_number(lo=0.0), default=1.0,
                    help='start of the RMSE window, s (default 1.0)')
-    p.add_argument('--rmse-weight', type=float, default=1000.0, metavar='W_E',
+    p.add_argument('--rmse-weight', type=_number(lo=0.0), default=1000.0, metavar='W_E',
                    help='weight of the RMSE, per rad (default 1000: the RMSE in mrad)')
-    p.add_argument('--chatter-weight', type=float, default=10.0, metavar='W_C',
+    p.add_argument('--chatter-weight', type=_number(lo=0.0), default=10.0, metavar='W_C',
                    help='weight of the chattering excess over the ideal torque (default 10)')
     p.add_argument('--aggregate', choices=('mean', 'worst'), default='mean',
                    help='score of a candidate: the mean of the terms of its plants (default) or '
                    'the worst one (trades the median for the tail)')
-    p.add_argument('--rho-max', type=float, default=0.9,
+    p.add_argument('--rho-max', type=_positive(), default=0.9,
                    help='Lemma 1 margin: largest admitted spectral radius (default 0.9)')
-    p.add_argument('--max-rate', type=float, default=0.5,
+    p.add_argument('--max-rate', type=_positive(), default=0.5,
                    help='largest admitted K L for every rate gain (default 0.5; the table '
                    'refuses >= 1)')
-    p.add_argument('--population', type=int, default=16,
+    p.add_argument('--population', type=_number('int', lo=2), default=16,
                    help='CMA-ES candidates per generation (default 16)')
-    p.add_argument('--sigma', type=float, default=0.15,
+    p.add_argument('--sigma', type=_positive(), default=0.15,
                    help='CMA-ES initial step, as a fraction of each range (default 0.15)')
-    p.add_argument('--duration', type=float, default=None,
+    p.add_argument('--duration', type=_positive(), default=None,
                    help='simulated time per run, s (default simulation.duration)')
     _add_backend_args(p)
     p.add_argument('--quiet', action='store_true', help='no progress line')
@@ -446,19 +557,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--config', required=True, help='parameter file, or a shipped config name')
     p.add_argument('--set', action='append', metavar='NAME=VALUE',
                    help='override a parameter, e.g. --set control_period=0.001')
-    p.add_argument('--draws', type=int, required=True, metavar='N', help='number of draws')
+    p.add_argument('--draws', type=_number('int', lo=1), required=True, metavar='N',
+                   help='number of draws')
     p.add_argument('--vary', default='all', metavar='SPEC',
                    help='what varies and by how much (below; default all)')
-    p.add_argument('--seed', type=int, default=0, help='seed of the draws (default 0)')
-    p.add_argument('--settle', type=float, default=1.0,
+    p.add_argument('--seed', type=_number('int', lo=0), default=0,
+                   help='seed of the draws (default 0)')
+    p.add_argument('--settle', type=_number(lo=0.0), default=1.0,
                    help='start of the rmse_settled window, s (default 1.0)')
-    p.add_argument('--duration', type=float, default=None,
+    p.add_argument('--duration', type=_positive(), default=None,
                    help='simulated time per draw, s (default simulation.duration)')
     p.add_argument('--bound', action='store_true',
                    help="also solve each draw's physical-limit bound (one reused solver; "
                    'needs pip install "tdectl_ros[bound]"; ~1 min per 10 s draw at 1 ms) and '
                    'report the RMSE as a ratio to it')
-    p.add_argument('--bound-grid', type=float, default=0.01,
+    p.add_argument('--bound-grid', type=_positive(), default=0.01,
                    help='torque grid of the bound, s (default 0.01)')
     p.add_argument('--bound-jit', action='store_true',
                    help='compile the bound derivatives (~80 s once, then 6-8x faster solves)')
@@ -490,7 +603,7 @@ def build_parser() -> argparse.ArgumentParser:
                    '<output>/anticipation.md with --quick)')
     p.add_argument('--quick', action='store_true',
                    help='short run (2.5 s, two cases, three draws) to check the generator')
-    p.add_argument('--draws', type=int, default=None,
+    p.add_argument('--draws', type=_number('int', lo=1), default=None,
                    help='Monte-Carlo draws (default 200; 3 with --quick)')
     p.add_argument('--jit', action='store_true',
                    help="compile the bound's derivatives with the C compiler: ~1 min build, "
@@ -509,9 +622,20 @@ def main(argv: Optional[List[str]] = None) -> int:
     from .core.errors import CoreError
     try:
         return int(args.func(args) or 0)
-    except (CoreError, ValueError, FileNotFoundError, MissingExtraError) as err:
-        print(f'tdectl {args.command}: error: {err}', file=sys.stderr)
-        return 2
+    except (CoreError, ValueError, MissingExtraError) as err:
+        message = str(err)
+    except OSError as err:          # a file or a folder of the command's arguments
+        where = f'{err.filename}: ' if err.filename else ''
+        message = f'{where}{err.strerror or err}'
+    except MemoryError:
+        message = 'out of memory (the run does not fit: shorten it or use fewer points)'
+    except RecursionError:
+        message = 'input nested too deeply'
+    except KeyboardInterrupt:
+        print(f'tdectl {args.command}: interrupted', file=sys.stderr)
+        return 130
+    print(f'tdectl {args.command}: error: {_one_line(message)}', file=sys.stderr)
+    return 2
 
 
 if __name__ == '__main__':

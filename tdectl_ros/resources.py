@@ -15,7 +15,7 @@ importable.
 
 from pathlib import Path
 
-__all__ = ['PACKAGE', 'config_dirs', 'config_path', 'list_configs']
+__all__ = ['PACKAGE', 'config_dirs', 'config_path', 'list_configs', 'resolve_config']
 
 PACKAGE = 'tdectl_ros'
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -121,3 +121,31 @@ def list_configs() -> list[str]:
             p.name for p in directory.iterdir()
             if p.is_file() and p.suffix in ('.yaml', '.yml'))
     return sorted(names)
+
+
+def resolve_config(name: str) -> Path:
+    """
+    Return the file a ``--config NAME_OR_PATH`` names: an existing file, or a shipped config.
+
+    One rule for every command: a name that exists is that file; a bare name
+    (no directory part) is looked up among the shipped configs; anything else
+    is a missing file.
+
+    Raises
+    ------
+    FileNotFoundError
+        With the path that does not exist, or the shipped configs available.
+    ValueError
+        If ``name`` is empty.
+
+    """
+    if not name:
+        raise ValueError('config: expected a parameter file or the name of a shipped config, '
+                         'got ""')
+    path = Path(name)
+    if path.exists():
+        return path
+    if path.name != name or name in ('.', '..'):
+        raise FileNotFoundError(f'{name}: no such parameter file (shipped configs are named by '
+                                f"their bare file name: {', '.join(list_configs()) or 'none'})")
+    return config_path(name)

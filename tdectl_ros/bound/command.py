@@ -6,7 +6,6 @@ and marked), 2 user error (bad configuration, grid not a multiple of ``L``,
 CasADi missing).
 """
 
-from pathlib import Path
 import sys
 from typing import Any, Mapping, Optional
 
@@ -34,11 +33,9 @@ def run_bound(config: str, *, overrides: Optional[Mapping[str, Any]] = None,
     from ..core.errors import CoreError
     from .solver import bound_layout, compute_bound, SolverOptions
     from ..core import load_config
-    from ..resources import config_path
+    from ..resources import resolve_config
     try:
-        path = Path(config)
-        if not path.exists():
-            path = config_path(config)
+        path = resolve_config(config)
         cfg = load_config(path, overrides)
         lay = bound_layout(cfg, grid=grid, duration=duration)
         options = SolverOptions(max_iter=max_iter, jit=jit, verbose=verbose)

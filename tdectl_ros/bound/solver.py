@@ -157,6 +157,12 @@ def bound_layout(cfg: Config, *, grid: float = DEFAULT_GRID,
     if periods * intervals < 3:
         raise ConfigError(f'duration: expected at least 3 control periods, got {T:g} s at '
                           f'L = {L:g} s')
+    from ..core.budget import check_memory
+    # CasADi's problem and IPOPT's work space grow with the samples (measured: ~3 kB each
+    # for the two-link arm; 10 kB per joint is the estimate)
+    check_memory(periods * intervals * cfg.n_joints * 5e3, f'the bound over {T:g} s '
+                 f'({periods * intervals:.3g} samples at L = {L:g} s)',
+                 'shorten the duration')
     return BoundLayout(cfg.n_joints, L, substeps_for(L, cfg.simulation.substeps), periods,
                        intervals)
 

@@ -965,57 +965,26 @@ def _first_failure(cfg: Config) -> Optional[str]:
 
 # --------------------------------------------------------------------------- files
 
-def _flatten(prefix: str, value: Any, out: Dict[str, Any]) -> None:
-    if isinstance(value, Mapping):
-        for k, v in value.items():
-            _flatten(f'{prefix}.{k}' if prefix else str(k), v, out)
-    else:
-        out[prefix] = value
-
-
 def load_params_file(path: Union[str, Path]) -> Dict[str, Any]:
     """
     Read a ROS 2 parameter file and return its flat parameters.
 
     All ``ros__parameters`` sections (any node key, any namespace depth) are
-    merged in file order.
+    merged in file order.  The file is read by :mod:`tdectl_ros.core.paramfile`:
+    bounded in size, depth and values, scalars typed by ROS's own rule (so
+    ``1.0e300`` is a number here as it is for the nodes).
 
     Raises
     ------
     ConfigError
-        If the file is missing, is not YAML, or holds no ``ros__parameters``.
+        If the file is missing, too large, is not YAML, or holds no ``ros__parameters``.
 
     """
-    import yaml  # PyYAML: the YAML parser every ROS 2 install ships (python3-yaml)
+    from .paramfile import read_params_file
 
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f'{path}: cannot read the parameter file ({err.strerror})') from err
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f'{path}: not valid YAML: {err}') from err
-    sections: List[Mapping[str, Any]] = []
-
-    def find(node: Any) -> None:
-        if isinstance(node, Mapping):
-            for k, v in node.items():
-                if k == 'ros__parameters':
-                    if not isinstance(v, Mapping):
-                        raise ConfigError(f'{path}: ros__parameters must be a mapping')
-                    sections.append(v)
-                else:
-                    find(v)
-
-    find(doc)
-    if not sections:
-        raise ConfigError(f'{path}: expected a ROS 2 parameter file (<node>: ros__parameters: '
-                          '...), found no ros__parameters')
     flat: Dict[str, Any] = {}
-    for sec in sections:
-        _flatten('', sec, flat)
+    for section in read_params_file(path):
+        flat.update(section.params)
     return flat
 
 

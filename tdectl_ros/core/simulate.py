@@ -269,9 +269,15 @@ def _run_kernels(ctrl: Controller, plant: Plant, q0: np.ndarray, qd0: np.ndarray
     return _kernel_outputs(out_q, out_qd, out_o, out_sat, (steps,), n)
 
 
-def _steps(cfg: Config, duration: Optional[float]) -> int:
+def _steps(cfg: Config, duration: Optional[float], lanes: int = 1) -> int:
+    from .budget import check_memory, run_steps, SIM_BYTES_PER_JOINT_STEP
     T = cfg.simulation.duration if duration is None else float(duration)
-    steps = int(round(T / cfg.control_period))
+    steps = run_steps(T, cfg.control_period, 'simulation.duration')
+    # Every step of every lane is kept: refuse what cannot fit before allocating it.
+    check_memory(steps * lanes * (cfg.n_joints * SIM_BYTES_PER_JOINT_STEP + 8),
+                 f'simulating {T:g} s at L = {cfg.control_period:g} s ({steps:.3g} steps'
+                 f'{f" x {lanes} runs" if lanes > 1 else ""})',
+                 'shorten the duration or lengthen the control period')
     if steps < 3:
         raise ConfigError(f'simulation.duration: expected at least 3 control periods, got '
                           f'{T} s at L = {cfg.control_period} s')
@@ -410,7 +416,7 @@ def simulate_batch(configs: Sequence[Config], *, duration: Optional[float] = Non
             raise ConfigError('simulation.substeps: must be equal across a batch')
     if duration is None and len({c.simulation.duration for c in configs}) != 1:
         raise ConfigError('simulation.duration: must be equal across a batch')
-    steps = _steps(cfg, duration)
+    steps = _steps(cfg, duration, len(configs))
     model = _batched_model(configs)
     t = np.arange(steps) * cfg.control_period
     refs = [build_reference(c) for c in configs]

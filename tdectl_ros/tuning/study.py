@@ -321,12 +321,10 @@ def run_study(config: str, *, overrides: Optional[Mapping[str, Any]] = None,
     """
     from ..core import load_config
     from ..extras import MissingExtraError, require
-    from ..resources import config_path
+    from ..resources import resolve_config
     out = sys.stdout if out is None else out
     err = sys.stderr if err is None else err
-    path = Path(config)
-    if not path.exists():
-        path = config_path(config)
+    path = resolve_config(config)
     base = load_config(path, overrides)
     if settings.bound:
         require('bound', 'tdectl study --bound')

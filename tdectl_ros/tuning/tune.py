@@ -424,18 +424,14 @@ def run_tune(config: str, *, overrides: Optional[Mapping[str, Any]] = None,
     found), or 1 when no admissible candidate was simulated (nothing written).
     """
     from ..core import load_config
-    from ..resources import config_path
+    from ..resources import resolve_config
     from .output import summary_text, write_tuned
     out = sys.stdout if out is None else out
     err = sys.stderr if err is None else err
 
-    def resolve(name: str) -> Path:
-        path = Path(name)
-        return path if path.exists() else config_path(name)
-
-    path = resolve(config)
+    path = resolve_config(config)
     base = load_config(path, overrides)
-    others = {str(c): load_config(resolve(c)) for c in compare}
+    others = {str(c): load_config(resolve_config(c)) for c in compare}
     hook = progress if progress is not None else (None if quiet else _progress_line(err))
     try:
         with open_runner(workers=workers, scheduler=scheduler) as runner:

@@ -8,6 +8,7 @@ other checkouts do not see each other's topics.
 
 import gc
 import os
+import time
 
 import pytest
 
@@ -41,20 +42,52 @@ def ctx():
         gc.unfreeze()
 
 
+#: Default bound of a wait for something that must happen, in wall-clock seconds.  Generous:
+#: a wait returns as soon as its condition holds, so the bound only matters when the
+#: test is about to fail, and a loaded machine (the other core busy, a child process
+#: still importing or compiling) must not make a correct node fail.
+WAIT = 60.0
+
+
 @pytest.fixture
 def spin_until():
     """Return :func:`_spin_until`."""
     return _spin_until
 
 
-def _spin_until(executor, predicate, *, max_iterations=2000, timeout_sec=0.01):
+@pytest.fixture
+def spin_for():
+    """Return :func:`_spin_for`."""
+    return _spin_for
+
+
+def _spin_until(executor, predicate, *, timeout=WAIT, poll=0.01):
     """
     Spin ``executor`` until ``predicate()`` holds; return whether it did.
 
-    Bounded: at most ``max_iterations`` waits of ``timeout_sec`` each.
+    Bounded by ``timeout`` seconds of wall-clock time (``time.monotonic``), never
+    by a number of spins: one spin returns early on every callback, so a count
+    bounds nothing in time.  ``poll`` is the longest single wait.
     """
-    for _ in range(max_iterations):
-        if predicate():
-            return True
-        executor.spin_once(timeout_sec=timeout_sec)
-    return predicate()
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return bool(predicate())
+        executor.spin_once(timeout_sec=min(poll, left))
+    return True
+
+
+def _spin_for(executor, seconds, *, poll=0.01):
+    """
+    Spin ``executor`` for ``seconds`` of wall-clock time (a window in which nothing may happen).
+
+    For the negative checks (``nothing is published while inactive``): the window is
+    a duration, however many callbacks run in it.
+    """
+    deadline = time.monotonic() + seconds
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return
+        executor.spin_once(timeout_sec=min(poll, left))
