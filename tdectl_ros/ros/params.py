@@ -82,7 +82,7 @@ def declare_node_parameters(node: Any, node_kind: str, *, all_read_only: bool = 
         For an override of the wrong type or a key the table does not know.
 
     """
-    from rclpy.exceptions import InvalidParameterTypeException
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
     specs = node_params(node_kind)
     params = [(s.name, s.plain(s.default), descriptor_for(s, read_only=True if all_read_only
@@ -93,8 +93,19 @@ def declare_node_parameters(node: Any, node_kind: str, *, all_read_only: bool = 
         if key not in known and key not in ROS_OWNED_KEYS and not key.startswith(
                 'qos_overrides.'):
             raise unknown_key_error(key, f'{node.get_name()}: ')
+    # The table's bounds and choices first: a value outside a ROS range would
+    # otherwise fail inside declare_parameters with rclpy's own exception.
+    by_name = {s.name: s for s in specs}
+    for key, override in overrides.items():
+        spec = by_name.get(key)
+        value = _plain(getattr(override, 'value', override))
+        if spec is not None and value is not None and not (
+                spec.kind.startswith('float') and _ints_only(value)):
+            spec.coerce(value, f'{node.get_name()}: ')
     try:
         node.declare_parameters('', params)
+    except InvalidParameterValueException as err:     # pragma: no cover - checked above
+        raise ConfigError(f'{node.get_name()}: {err}') from None
     except InvalidParameterTypeException as err:
         # An override of the wrong type, typically `k1: [1, 2]` for a float list.
         name = str(err).rsplit(':', 1)[-1].strip()
@@ -102,6 +113,12 @@ def declare_node_parameters(node: Any, node_kind: str, *, all_read_only: bool = 
         kind = spec.kind if spec is not None else '?'
         hint = ' (write 2.0, not 2)' if kind.startswith('float') else ''
         raise ConfigError(f'{name}: expected a {kind} value{hint}; {err}') from None
+
+
+def _ints_only(value: Any) -> bool:
+    """Whether ``value`` is an int or a list of ints (ROS refuses it for a float: its message)."""
+    items = value if isinstance(value, list) else [value]
+    return bool(items) and all(isinstance(v, int) and not isinstance(v, bool) for v in items)
 
 
 def _plain(value: Any) -> Any:

@@ -212,7 +212,11 @@ class RecorderNode(Node):
                                    for t in rc.topics if t]
         self._depth = int(rc.qos_depth)
         path = unique_bag_path(rc.output_dir, rc.bag_name)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise ConfigError(f'recorder.output_dir: cannot create {rc.output_dir!r} '
+                              f'({err.strerror or err})') from None
         self._bag = BagWriter(path, chunk_size=int(rc.chunk_size))
         if not self._bag.chunk_control:
             self.get_logger().warning('rosbags MCAP writer without chunk control: chunks '

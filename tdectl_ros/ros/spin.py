@@ -9,9 +9,12 @@ the last command forever, so the safe one is published before the node goes
 away.
 """
 
+import contextlib
 import io
+import os
 import sys
-from typing import Any, Callable, List, Optional, Tuple, Type
+import tempfile
+from typing import Any, Callable, Iterator, List, Optional, Tuple, Type
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -83,40 +86,115 @@ def spin_executor(node: Any) -> None:
     spin_until_signal(node, executor)
 
 
+def _one_line(text: str, limit: int = 600) -> str:
+    text = ' '.join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+def _rcl_message(err: BaseException) -> str:
+    """Return the first part of an rcl error (without its source locations)."""
+    text = str(err).split(', at /')[0]
+    return text.replace('failed to initialize rcl: ', '')
+
+
+class _Held:
+    text = ''
+
+
+@contextlib.contextmanager
+def _c_stderr_held() -> Iterator[_Held]:
+    """Hold what C code writes to file descriptor 2 in the block (given back as ``.text``)."""
+    held = _Held()
+    try:
+        fd = sys.__stderr__.fileno() if sys.__stderr__ is not None else 2
+        saved = os.dup(fd)
+    except (OSError, ValueError, io.UnsupportedOperation):
+        yield held                       # no descriptor to hold (an embedded interpreter)
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), fd)
+        try:
+            yield held
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
+            tmp.seek(0)
+            held.text = tmp.read(65536).decode('utf-8', 'replace')
+
+
+def _default_name(factory: Callable[..., Any]) -> str:
+    import inspect
+    try:
+        param = inspect.signature(factory).parameters.get('node_name')
+    except (TypeError, ValueError):
+        param = None
+    return str(param.default) if param is not None and isinstance(param.default, str) else ''
+
+
 def run_node(args: Optional[List[str]], *, executable: str, table: Any, summary: str,
              factory: Callable[[], Any], run: Callable[[Any], None],
              errors: Tuple[Type[BaseException], ...], error_label: str = 'invalid configuration',
-             own_signals: bool = False) -> int:
+             own_signals: bool = False, node_name: Optional[str] = None) -> int:
     """
     Run one node as an executable; return its exit code.
 
-    ``--help`` prints the parameters of ``table`` (exit 0).  Otherwise rclpy is
+    ``--help`` prints the parameters of ``table`` (exit 0).  Otherwise every
+    ``--params-file`` is read and must configure the node
+    (:func:`tdectl_ros.ros.rosargs.check_params_files`; ``node_name``
+    defaults to the factory's ``node_name`` default), then rclpy is
     initialised (without its signal handlers when ``own_signals``: the node's
     ``run`` installs its own, see :func:`spin_until_signal`), ``factory()``
-    builds the node and ``run(node)`` runs it; Ctrl-C ends it quietly, one of
-    ``errors`` ends it with ``<executable>: <error_label>: <message>`` on stderr
-    and exit code 2.  The node is destroyed and rclpy shut down in every case.
+    builds the node and ``run(node)`` runs it; Ctrl-C ends it quietly.  A
+    parameter file that does not configure the node, arguments rcl refuses,
+    one of ``errors`` or an ``OSError`` end it with
+    ``<executable>: <error_label>: <message>`` on one line of stderr and exit
+    code 2.  The node is destroyed and rclpy shut down in every case.
     """
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    from tdectl_ros.core.errors import ConfigError
     from tdectl_ros.ros.params import usage, wants_help
+    from tdectl_ros.ros.rosargs import check_params_files, check_sections
+
+    def fail(label: str, message: str) -> int:
+        sys.stderr.write(f'{executable}: {label}: {_one_line(message)}\n')
+        return 2
 
     if wants_help(args):
         print(usage(table, executable, summary))
         return 0
-    if own_signals:
-        from rclpy.signals import SignalHandlerOptions
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    else:
-        rclpy.init(args=args)      # rclpy's SIGINT/SIGTERM handlers
+    name = node_name or _default_name(factory)
+    try:
+        ros_args, files = check_params_files(sys.argv if args is None else args, name)
+    except ConfigError as err:
+        return fail('invalid configuration', str(err))
+    try:
+        with _c_stderr_held() as held:
+            if own_signals:
+                from rclpy.signals import SignalHandlerOptions
+                rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            else:
+                rclpy.init(args=args)      # rclpy's SIGINT/SIGTERM handlers
+    except _rclpy.RCLError as err:       # rcl's own log line of it is dropped: one line here
+        return fail('invalid arguments', _rcl_message(err))
+    sys.stderr.write(held.text)
     node = None
     code = 0
     try:
         node = factory()
+        fqn = node.get_fully_qualified_name()
+        if files and fqn != ros_args.fqn(name):
+            check_sections(files, fqn)    # a remap this module does not read
         run(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ConfigError as err:
+        code = fail('invalid configuration', str(err))
     except errors as err:
-        sys.stderr.write(f'{executable}: {error_label}: {err}\n')
-        code = 2
+        code = fail(error_label, str(err))
+    except OSError as err:
+        where = f'{err.filename}: ' if err.filename else ''
+        code = fail(error_label, f'{where}{err.strerror or err}')
     finally:
         if node is not None:
             node.destroy_node()
