@@ -145,6 +145,8 @@ class ControllerNode(LifecycleNode):
         self._force_info: Any = None
         self._last_sample_extra: Any = None
         self.command_pub: Any = None
+        if enable_communication_interface:
+            self._refuse_unavailable_transitions()
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/set_enabled', self._on_set_enabled)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -160,6 +162,40 @@ class ControllerNode(LifecycleNode):
     def lifecycle_state(self) -> str:
         """Label of the current lifecycle state (``unconfigured``, ``inactive``, ``active``...)."""
         return str(self._state_machine.current_state[1])
+
+    def _refuse_unavailable_transitions(self) -> None:
+        """
+        Answer ``~/change_state`` for a transition the current state does not offer with false.
+
+        rclpy's own handler passes a transition id straight to the state
+        machine, which raises for an unavailable one (activate while
+        unconfigured, configure or cleanup while active: rclpy issue 1209);
+        the exception left the executor and ended the controller with exit
+        code 1.  The request is now refused (``success = false``, a warning)
+        and the node stays in its state.
+        """
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        service = self._service_change_state
+        handle = service.callback
+
+        def checked(request, response):
+            wanted = request.transition
+            offered = self._state_machine.available_transitions
+            ok = any(t[1] == wanted.label for t in offered) if wanted.label else \
+                any(t[0] == wanted.id for t in offered)
+            if ok:
+                try:
+                    return handle(request, response)
+                except _rclpy.RCLError as err:    # not expected once checked: refuse all the same
+                    self.last_error = f'transition refused: {err}'
+            response.success = False
+            self.get_logger().warning(
+                f"change_state: transition {wanted.label or wanted.id} is not available from "
+                f"'{self.lifecycle_state}' (available: {[t[1] for t in offered]}): refused")
+            return response
+
+        service.callback = checked
 
     @property
     def active(self) -> bool:
