@@ -191,7 +191,7 @@ class ControllerNode(LifecycleNode):
                     self.last_error = f'transition refused: {err}'
             response.success = False
             self.get_logger().warning(
-                f"change_state: transition {wanted.label or wanted.id} is not available from "
+                f'change_state: transition {wanted.label or wanted.id} is not available from '
                 f"'{self.lifecycle_state}' (available: {[t[1] for t in offered]}): refused")
             return response
 
