@@ -38,7 +38,8 @@ from typing import (Any, Callable, Dict, FrozenSet, List, Mapping, Optional, Tup
 
 from .errors import ConfigError
 from .laws import get_law, LAW_NAMES
-from .modes import (AuxSystem, choices, Compensation, DisturbanceType, FakeDriver,
+from .modes import (AuxSystem, choices, Compensation, DeadmanMessage, DisturbanceType,
+                    FakeDriver,
                     ForceMessage, Friction, Gravity, GuardMessage, Integration, Mode,
                     OmniParameterSet,
                     OutputKind, parse_mode, PlantModel, ReferenceType, StampSource, Trigger,
@@ -458,6 +459,23 @@ class GuardConfig:
                           lo=0.0, lo_open=True, nodes=(GUARD,))
     check_period: float = _p(0.001, 'period of the staleness check (steady clock)', 's',
                              lo=1e-4, hi=1.0, nodes=(GUARD,))
+    allow_multiple_publishers: bool = _p(False, 'forward commands while more than one node '
+                                         'publishes on guard.input_topic (else: the safe '
+                                         'command and an error, as the controller does for '
+                                         'joint states)', nodes=(GUARD,))
+    deadman_topic: str = _p('', "deadman: force only while this topic's button is pressed and "
+                            "fresh ('' = off; e.g. the stylus button of an Omni driver)",
+                            nodes=(GUARD,))
+    deadman_message: DeadmanMessage = _p(DeadmanMessage.BOOL, 'deadman: message type: '
+                                         'std_msgs/Bool, sensor_msgs/Joy, or '
+                                         'omni_msgs/OmniButtonEvent (omni_common drivers)',
+                                         mode=DeadmanMessage, nodes=(GUARD,))
+    deadman_button: int = _p(0, 'deadman: joy: index in buttons; omni_button: 0 grey, 1 white',
+                             lo=0, hi=63, nodes=(GUARD,))
+    deadman_timeout: float = _p(0.1, 'deadman: a press older than this (steady clock) is '
+                                'released; 0 = no age limit, for drivers that publish buttons '
+                                'only when they change (the deadman publisher must still be '
+                                'there)', 's', lo=0.0, hi=10.0, nodes=(GUARD,))
 
 
 _SECTIONS: Dict[str, type] = {

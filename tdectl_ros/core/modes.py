@@ -12,7 +12,8 @@ from enum import Enum
 from typing import Tuple, Type, TypeVar
 
 __all__ = [
-    'AuxSystem', 'Compensation', 'DisturbanceType', 'FakeDriver', 'ForceMessage', 'Friction',
+    'AuxSystem', 'Compensation', 'DeadmanMessage', 'DisturbanceType', 'FakeDriver',
+    'ForceMessage', 'Friction',
     'GuardMessage',
     'Gravity', 'Integration', 'OmniParameterSet', 'OutputKind', 'PlantModel', 'ReferenceType',
     'StampSource', 'Trigger', 'UPrevSource', 'VelocitySource', 'choices', 'parse_mode',
@@ -150,6 +151,14 @@ class GuardMessage(Mode):
     VECTOR3 = 'vector3'                 # a Cartesian force, forwarded as it comes
     WRENCH_STAMPED = 'wrench_stamped'
     OMNI_FEEDBACK = 'omni_feedback'     # a Vector3 in, relayed into omni_msgs/OmniFeedback
+
+
+class DeadmanMessage(Mode):
+    """Message type of the command guard's deadman topic."""
+
+    BOOL = 'bool'                       # std_msgs/Bool: data
+    JOY = 'joy'                         # sensor_msgs/Joy: buttons[guard.deadman_button]
+    OMNI_BUTTON = 'omni_button'         # omni_msgs/OmniButtonEvent: grey (0) / white (1)
 
 
 class FakeDriver(Mode):
