@@ -20,8 +20,11 @@ is listed in ``topics``.
 
 Parameters (``player.*`` of the parameter table): ``player.bag`` (path),
 ``player.rate`` (1.0), ``player.start_offset`` (s after the first message),
-``player.loop``, ``player.topics`` (filter, empty = all), ``player.remap``
-(``from:=to`` strings), ``player.publish_clock`` (true), ``player.qos_depth`` (1000).
+``player.loop`` (each pass lasts the recorded span plus one mean interval
+between messages, so a periodic recording keeps its rhythm across the wrap;
+a one-message bag repeats once per second of log time), ``player.topics``
+(filter, empty = all), ``player.remap`` (``from:=to`` strings),
+``player.publish_clock`` (true), ``player.qos_depth`` (1000).
 Publishers are reliable and volatile, which matches reliable and best-effort
 subscribers alike.
 
@@ -47,6 +50,8 @@ from tdectl_ros.ros.spin import run_node
 __all__ = ['Player', 'PlayerError', 'PlayerNode', 'main', 'parse_remaps']
 
 CLOCK_TOPIC = wire.CLOCK_TOPIC
+#: Log time between loop passes of a bag with no span (one message), s.
+_LOOP_PERIOD = 1.0
 _SUMMARY = 'Replays a bag with its recorded timing (and /clock), publishing the raw CDR bytes.'
 
 
@@ -154,6 +159,15 @@ class Player:
                 continue
             self._pubs[topic] = node.create_publisher(cls, remap.get(topic, topic), qos)
         self._msgs = [m for m in msgs if m[1] in self._pubs]
+        if not self._msgs:
+            raise PlayerError(f'bag: {path}: none of its topics can be played (no message type '
+                              f'importable: {", ".join(f"{t} {types[t]}" for t in sorted(play))})')
+        # A loop pass lasts the recorded span plus one mean interval, so a periodic
+        # recording loops at its own rhythm; a bag with no span (one message, or all at
+        # one time) loops once per _LOOP_PERIOD of log time, never as fast as it can.
+        span = self._msgs[-1][0] - self._msgs[0][0]
+        gap = span // (len(self._msgs) - 1) if span > 0 else int(_LOOP_PERIOD * 1e9)
+        self._pass_ns = span + gap
         self._clock_pub = None
         if publish_clock and not recorded_clock:
             from rosgraph_msgs.msg import Clock
@@ -209,7 +223,7 @@ class Player:
                     return None
                 self.loops += 1
                 assert self._start is not None
-                self._start = self._start + (msgs[-1][0] - t0) * scale
+                self._start = self._start + self._pass_ns * scale
                 self._i = 0
             t, topic, raw = msgs[self._i]
             assert self._start is not None
