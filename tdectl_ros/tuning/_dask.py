@@ -18,10 +18,57 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from .backends import _take, OnResult, Runner
 from .chunks import Chunk, ChunkResult, evaluate_chunk
 
-__all__ = ['DaskRunner', 'WarmUp', 'PLUGIN_NAME']
+__all__ = ['DaskRunner', 'SchedulerError', 'WarmUp', 'PLUGIN_NAME']
 
 #: Name under which :class:`WarmUp` is registered on the workers.
 PLUGIN_NAME = 'tdectl-warm-up'
+
+
+#: Seconds to wait for the scheduler's TCP port to accept a connection.
+PROBE_TIMEOUT = 3.0
+#: Seconds for the Dask handshake once the port answers.
+CONNECT_TIMEOUT = 10.0
+
+
+class SchedulerError(ValueError):
+    """The Dask scheduler of ``--scheduler`` cannot be reached (one line, with the address)."""
+
+
+def _reason(err: BaseException) -> str:
+    text = ' '.join(str(err).split()) or type(err).__name__
+    return text if len(text) <= 200 else text[:197] + '...'
+
+
+def _probe(address: str, timeout: float) -> None:
+    """
+    Raise :class:`SchedulerError` unless the scheduler's port accepts a TCP connection.
+
+    Dask's own client retries a refused connection until its timeout (120 s by
+    default) and then raises a long chained traceback; this answers in at most
+    ``timeout`` seconds, naming the address.  Addresses that are not
+    ``tcp://`` or ``tls://`` (``inproc://``, a scheduler file) are left to Dask.
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    scheme, sep, _ = address.partition('://')
+    if sep and scheme not in ('tcp', 'tls'):
+        return
+    parts = urlsplit(address if sep else f'tcp://{address}')
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError as err:
+        raise SchedulerError(f'--scheduler {address}: expected tcp://HOST:PORT ({err})') from None
+    if not host or port is None:
+        raise SchedulerError(f'--scheduler {address}: expected tcp://HOST:PORT')
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except socket.timeout:
+        raise SchedulerError(f'--scheduler {address}: no answer within {timeout:g} s') from None
+    except OSError as err:
+        raise SchedulerError(f'--scheduler {address}: cannot connect '
+                             f'({err.strerror or _reason(err)})') from None
 
 
 class WarmUp(WorkerPlugin):
@@ -53,7 +100,12 @@ class DaskRunner(Runner):
         start = time.perf_counter()
         self.cluster: Optional[LocalCluster] = None
         if scheduler is not None:
-            self.client = Client(scheduler, timeout=timeout)
+            _probe(scheduler, min(timeout, PROBE_TIMEOUT))
+            try:
+                self.client = Client(scheduler, timeout=min(timeout, CONNECT_TIMEOUT))
+            except (OSError, TimeoutError, ValueError, TypeError) as err:
+                raise SchedulerError(f'--scheduler {scheduler}: cannot connect to a Dask '
+                                     f'scheduler there ({_reason(err)})') from None
             self.name = f'Dask scheduler {scheduler}'
         else:
             assert workers is not None
