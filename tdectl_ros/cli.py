@@ -277,6 +277,10 @@ def cmd_demo(args) -> int:
 def cmd_analyze(args) -> int:
     """Print the metrics, write the figures and CSV of recorded bags."""
     from .analysis.report import run_analyze
+    if args.output:
+        _check_output_dir(args.output)
+    if args.csv:
+        _check_writable(args.csv, '--csv')
     return run_analyze(args.bag, compare=args.compare, output=args.output, csv=args.csv,
                        mape_guard=args.mape_guard, settle_time=args.settle_time,
                        plots=not args.no_plots, bound_file=args.bound, recover=args.recover)
@@ -285,6 +289,7 @@ def cmd_analyze(args) -> int:
 def cmd_bound(args) -> int:
     """Compute the physical-limit bound of a configuration (CasADi + IPOPT)."""
     from .bound.command import run_bound
+    _check_output_dir(args.output)
     return run_bound(args.config, overrides=_parse_overrides(args.set or []), grid=args.grid,
                      duration=args.duration, output=args.output, max_iter=args.max_iter,
                      jit=args.jit, figure=not args.no_figure, verbose=args.verbose)
@@ -294,6 +299,9 @@ def cmd_reproduce(args) -> int:
     """Reproduce the paper's simulation study."""
     if not args.no_figures:
         require('plot', 'the figures (skip them with --no-figures)')
+    _check_output_dir(args.output)
+    if args.doc:
+        _check_writable(args.doc, '--doc')
     from .reproduce import run_reproduction
     run_reproduction(args.output, quick=args.quick, doc=args.doc,
                      ablations=not args.no_ablations, figures=not args.no_figures)
@@ -305,6 +313,9 @@ def cmd_anticipation(args) -> int:
     require('bound', 'the bound of every case and draw')
     if not args.no_figures:
         require('plot', 'the figures (skip them with --no-figures)')
+    _check_output_dir(args.output)
+    if args.doc:
+        _check_writable(args.doc, '--doc')
     from .anticipation_doc import run_anticipation
     run_anticipation(args.output, doc=args.doc, quick=args.quick, draws=args.draws,
                      jit=args.jit, figures=not args.no_figures)
