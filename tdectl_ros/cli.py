@@ -625,7 +625,36 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """Entry point of ``tdectl``; returns the exit code (2: usage or input error)."""
+    """Entry point of ``tdectl``; returns the exit code (2: usage or input error, 130: Ctrl-C)."""
+    previous = sys.unraisablehook
+    sys.unraisablehook = _redeliver_interrupt(previous)
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:       # anywhere, even while an error is being printed
+        print('tdectl: interrupted', file=sys.stderr)
+        return 130
+    finally:
+        sys.unraisablehook = previous
+
+
+def _redeliver_interrupt(previous: Any) -> Any:
+    """
+    Return an unraisable hook that hands a swallowed Ctrl-C back to the main thread.
+
+    A KeyboardInterrupt raised inside a C callback (LLVM calling back into
+    numba while it compiles, CasADi) cannot propagate: Python prints it as
+    "Exception ignored" and the run goes on as if Ctrl-C had not been pressed.
+    """
+    def hook(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            import _thread
+            _thread.interrupt_main()
+            return
+        previous(unraisable)
+    return hook
+
+
+def _main(argv: Optional[List[str]]) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:       # argparse printed the usage error (or --help)

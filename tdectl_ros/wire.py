@@ -15,7 +15,9 @@ number that increases by one per published command of one controller run.
 ``size`` and ``stride`` of that dimension are the number of joints, so the
 message is still the flat vector ``JointGroupEffortController`` takes (it
 ignores the layout).  The simulator pairs lock-step commands with its states by
-``S``; the command guard drops repeated or old sequence numbers.
+``S``; the command guard drops repeated or old sequence numbers, and times
+out a command without this label (or without ``seq``) by its content: the
+same values are fresh for ``guard.timeout`` from their first arrival.
 
 The ``~/state`` message is a matrix of ``len(STATE_SIGNALS)`` rows by ``n``
 joints, row-major: ``data[i * n + j]`` is signal ``i`` of joint ``j``.

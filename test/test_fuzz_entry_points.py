@@ -18,7 +18,8 @@ is not 0, 1 (a check that fails, by design), 2 (bad input) or 130
 Short by default (``SHORT_CASES``, a pass over every entry point, ~1 min);
 ``TDECTL_FUZZ=long`` runs ``LONG_CASES`` (``TDECTL_FUZZ_CASES=N`` to choose)
 and prints the numbers: cases, tracebacks, the longest run, the peak memory.
-``TDECTL_FUZZ_SEED`` changes the seed (default 20).
+``TDECTL_FUZZ_SEED`` changes the seed (default 20), ``TDECTL_FUZZ_ONLY=29,80``
+runs only those cases of the sequence.
 """
 
 from concurrent.futures import ThreadPoolExecutor
@@ -255,6 +256,7 @@ def run_case(argv, cwd):
 
 
 def _cases(rng, files, tmp):
+    """Yield ``(entry point, argv)`` for every case, drawn in order from ``rng``."""
     for k in range(CASES):
         entry = ENTRY_POINTS[k % len(ENTRY_POINTS)] if k < len(ENTRY_POINTS) else \
             rng.choice(ENTRY_POINTS)
@@ -272,6 +274,10 @@ def test_fuzz_every_entry_point(tmp_path, monkeypatch):
     failures, longest, peak = [], (0.0, None), (0, None)
     counts = {}
     cases = list(enumerate(_cases(rng, files, tmp_path)))   # drawn first: seeded, in order
+    only = os.environ.get('TDECTL_FUZZ_ONLY')                 # e.g. "29,80": re-run those
+    if only:
+        keep = {int(k) for k in only.split(',')}
+        cases = [c for c in cases if c[0] in keep]
 
     def run(item):
         k, (entry, argv) = item
@@ -291,17 +297,20 @@ def test_fuzz_every_entry_point(tmp_path, monkeypatch):
         bad = []
         if 'Traceback (most recent call last)' in text:
             bad.append('traceback')
-        if code not in EXIT_CODES:
-            bad.append(f'exit {code}')
+        interrupted = seconds > RUN_SECONDS
+        if code not in EXIT_CODES and not (interrupted and code == -signal.SIGINT):
+            bad.append(f'exit {code}')     # (a SIGINT as the run ended is its exit status)
         if '[fuzz: no exit' in text:
             bad.append('hang')
         if bad:
             failures.append((k, entry, argv, bad, text[-1500:]))
-    print(f'\nfuzz (seed {SEED}): {CASES} cases over {len(ENTRY_POINTS)} entry points, '
+    print(f'\nfuzz (seed {SEED}): {len(cases)} cases over {len(ENTRY_POINTS)} entry points, '
           f'{len(failures)} failing, '
           f'{sum("traceback" in f[3] for f in failures)} with a traceback; exit codes {counts}; '
           f'longest {longest[0]:.1f} s ({" ".join(longest[1] or [])[:200]}); peak RSS '
           f'{peak[0] / 1e6:.0f} MB ({" ".join(peak[1] or [])[:200]})')
-    report = '\n\n'.join(f'case {k} [{entry}] {bad}: {argv!r}\n{tail}'
-                         for k, entry, argv, bad, tail in failures[:5])
+    listing = '\n'.join(f'case {k} [{entry}] {bad}: {" ".join(argv)[:300]}'
+                        for k, entry, argv, bad, _ in failures)
+    tails = '\n\n'.join(f'case {k}:\n{tail}' for k, _, _, _, tail in failures[:5])
+    report = f'{listing}\n\n{tails}'
     assert not failures, f'{len(failures)} failing case(s):\n{report}'

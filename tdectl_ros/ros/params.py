@@ -234,8 +234,11 @@ def run_params(*, write: Optional[str] = None) -> int:
     from pathlib import Path
 
     if write:
+        from tdectl_ros.core.paramfile import read_text
         path = Path(write)
-        path.write_text(readme_with_table(path.read_text()))
+        if not path.is_file():
+            raise ConfigError(f'--write {write}: expected the README file to update')
+        path.write_text(readme_with_table(read_text(path, 'README')))
         print(f'wrote {path}')
     else:
         print(render_markdown_table())

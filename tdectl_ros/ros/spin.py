@@ -175,6 +175,8 @@ def run_node(args: Optional[List[str]], *, executable: str, table: Any, summary:
                 rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
             else:
                 rclpy.init(args=args)      # rclpy's SIGINT/SIGTERM handlers
+    except _rclpy.UnknownROSArgsError as err:
+        return fail('invalid arguments', f'unknown ROS arguments {err} after --ros-args')
     except _rclpy.RCLError as err:       # rcl's own log line of it is dropped: one line here
         return fail('invalid arguments', _rcl_message(err))
     sys.stderr.write(held.text)
