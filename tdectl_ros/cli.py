@@ -626,32 +626,79 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Entry point of ``tdectl``; returns the exit code (2: usage or input error, 130: Ctrl-C)."""
-    previous = sys.unraisablehook
-    sys.unraisablehook = _redeliver_interrupt(previous)
-    try:
-        return _main(argv)
-    except KeyboardInterrupt:       # anywhere, even while an error is being printed
-        print('tdectl: interrupted', file=sys.stderr)
-        return 130
-    finally:
-        sys.unraisablehook = previous
+    with _CtrlC():
+        try:
+            return _main(argv)
+        except KeyboardInterrupt:       # anywhere, even while an error is being printed
+            print('tdectl: interrupted', file=sys.stderr)
+            return 130
 
 
-def _redeliver_interrupt(previous: Any) -> Any:
+class _CtrlC:
     """
-    Return an unraisable hook that hands a swallowed Ctrl-C back to the main thread.
+    Ctrl-C that reaches the command even where C code swallows it.
 
     A KeyboardInterrupt raised inside a C callback (LLVM calling back into
-    numba while it compiles, CasADi) cannot propagate: Python prints it as
-    "Exception ignored" and the run goes on as if Ctrl-C had not been pressed.
+    numba while it compiles) cannot propagate: Python reports it as
+    "Exception ignored" and the run goes on; CasADi turns it into a solver
+    status (``NonIpopt_Exception_Thrown``) and the study goes on to the next
+    solve.  Here a swallowed interrupt is recorded (quietly) and, like an
+    interrupt the command has not acted on within :attr:`PATIENCE` seconds,
+    delivered again to the main thread every half second until the command
+    returns.  A command that catches Ctrl-C to save its work (``tune``) has
+    that long to do it.
     """
-    def hook(unraisable: Any) -> None:
+
+    PATIENCE = 5.0
+
+    def __enter__(self) -> '_CtrlC':
+        import signal
+        import threading
+        self._signal = signal
+        self._since: Optional[float] = None
+        self._swallowed = threading.Event()
+        self._done = threading.Event()
+        self._watcher: Optional[threading.Thread] = None
+        self._threading = threading
+        self._previous_hook = sys.unraisablehook
+        sys.unraisablehook = self._hook
+        try:
+            self._previous_handler = signal.signal(signal.SIGINT, self._handler)
+        except ValueError:          # not the main thread (an embedding): leave Ctrl-C alone
+            self._previous_handler = None
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._done.set()
+        if self._watcher is not None:
+            self._watcher.join(timeout=2.0)
+        if self._previous_handler is not None:
+            self._signal.signal(self._signal.SIGINT, self._previous_handler)
+        sys.unraisablehook = self._previous_hook
+
+    def _hook(self, unraisable: Any) -> None:
         if isinstance(unraisable.exc_value, KeyboardInterrupt):
-            import _thread
-            _thread.interrupt_main()
+            self._swallowed.set()
             return
-        previous(unraisable)
-    return hook
+        self._previous_hook(unraisable)
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        import time
+        if self._since is None:
+            self._since = time.monotonic()
+            self._watcher = self._threading.Thread(target=self._watch, daemon=True,
+                                                   name='tdectl-ctrl-c')
+            self._watcher.start()
+        raise KeyboardInterrupt
+
+    def _watch(self) -> None:
+        import _thread
+        import time
+        while not self._done.wait(0.5):
+            late = self._since is not None and time.monotonic() - self._since > self.PATIENCE
+            if self._swallowed.is_set() or late:
+                self._swallowed.clear()
+                _thread.interrupt_main()
 
 
 def _main(argv: Optional[List[str]]) -> int:
