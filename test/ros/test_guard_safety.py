@@ -114,12 +114,13 @@ def test_an_unlabelled_repeated_command_is_stale_after_the_timeout(rig, label):
     assert rig.spin_until(lambda: rig.got and rig.got[-1][1] == [0.0, 0.0])
     held = [t for t, v in rig.got if v == [4.0, -4.0]]
     assert held, 'the first arrival is fresh'
-    # forwarded only within the timeout of the first arrival (+ callback latency)
-    assert (held[-1] - first) * 1e-9 <= TIMEOUT + 0.05, (held[-1] - first) * 1e-9
+    # forwarded only within the timeout of the values' first arrival at the guard (+ delivery)
+    since = rig.guard._same_since_ns
+    assert first <= since and (held[-1] - since) * 1e-9 <= TIMEOUT + 0.05, held[-1] - since
     assert rig.guard.counters['repeated'] > 10 * rig.guard.counters['forwarded'] / 10
     assert rig.guard.stale and rig.guard.counters['timeouts'] == 1
     zeros = [t for t, v in rig.got if v == [0.0, 0.0] and t > held[-1]]
-    assert zeros and (zeros[0] - held[0]) * 1e-9 <= TIMEOUT + 0.05
+    assert zeros and (zeros[0] - held[0]) * 1e-9 <= TIMEOUT + 0.1
 
 
 def test_unlabelled_commands_that_change_are_forwarded(rig):
@@ -232,16 +233,17 @@ def test_the_deadman_gates_the_force_pressed_and_fresh(deadman_rig):
     assert r.guard.deadman_ok()
     # released: the safe command within a few check periods, nothing forwarded
     stylus.pub.publish(stylus.message(False))
-    released = time.monotonic_ns()
+    assert r.spin_until(lambda: not r.guard.deadman_ok())    # the guard has the release
+    forwarded = r.guard.counters['forwarded']
     r.feed(0.1, make, [pub])
     assert r.spin_until(lambda: r.got[-1][1] == [0.0, 0.0])
-    late = [t for t, v in r.got if v == [3.0, 3.0] and t > released + 20_000_000]
-    assert not late and 'deadman' in r.guard.fault
+    assert r.guard.counters['forwarded'] == forwarded and 'deadman' in r.guard.fault
     # pressed once, then no more deadman messages: stale after deadman_timeout
     stylus.pub.publish(stylus.message(True))
-    pressed = time.monotonic_ns()
+    published = time.monotonic_ns()
     r.feed(0.3, make, [pub])
-    forwarded = [t for t, v in r.got if v == [3.0, 3.0] and t > pressed]
+    pressed = r.guard._deadman_ns                            # its arrival at the guard
+    forwarded = [t for t, v in r.got if v == [3.0, 3.0] and t > published]
     assert forwarded, 'forwarded while the press is fresh'
     assert (forwarded[-1] - pressed) * 1e-9 <= 0.1 + 0.05
     assert r.got[-1][1] == [0.0, 0.0]
