@@ -38,7 +38,8 @@ from typing import (Any, Callable, Dict, FrozenSet, List, Mapping, Optional, Tup
 
 from .errors import ConfigError
 from .laws import DEFAULT_LAW, get_law, law_names
-from .modes import (AuxSystem, choices, Compensation, DisturbanceType, FakeDriver,
+from .modes import (AuxSystem, choices, Compensation, DeadmanMessage, DisturbanceType,
+                    FakeDriver,
                     ForceMessage, Friction, Gravity, GuardMessage, Integration, Mode,
                     OmniParameterSet,
                     OutputKind, parse_mode, PlantModel, ReferenceType, StampSource, Trigger,
@@ -483,6 +484,23 @@ class GuardConfig:
                           lo=0.0, lo_open=True, nodes=(GUARD,))
     check_period: float = _p(0.001, 'period of the staleness check (steady clock)', 's',
                              lo=1e-4, hi=1.0, nodes=(GUARD,))
+    allow_multiple_publishers: bool = _p(False, 'forward commands while more than one node '
+                                         'publishes on guard.input_topic (else: the safe '
+                                         'command and an error, as the controller does for '
+                                         'joint states)', nodes=(GUARD,))
+    deadman_topic: str = _p('', "deadman: force only while this topic's button is pressed and "
+                            "fresh ('' = off; e.g. the stylus button of an Omni driver)",
+                            nodes=(GUARD,))
+    deadman_message: DeadmanMessage = _p(DeadmanMessage.BOOL, 'deadman: message type: '
+                                         'std_msgs/Bool, sensor_msgs/Joy, or '
+                                         'omni_msgs/OmniButtonEvent (omni_common drivers)',
+                                         mode=DeadmanMessage, nodes=(GUARD,))
+    deadman_button: int = _p(0, 'deadman: joy: index in buttons; omni_button: 0 grey, 1 white',
+                             lo=0, hi=63, nodes=(GUARD,))
+    deadman_timeout: float = _p(0.1, 'deadman: a press older than this (steady clock) is '
+                                'released; 0 = no age limit, for drivers that publish buttons '
+                                'only when they change (the deadman publisher must still be '
+                                'there)', 's', lo=0.0, hi=10.0, nodes=(GUARD,))
 
 
 _SECTIONS: Dict[str, type] = {
@@ -996,57 +1014,26 @@ def _first_failure(cfg: Config) -> Optional[str]:
 
 # --------------------------------------------------------------------------- files
 
-def _flatten(prefix: str, value: Any, out: Dict[str, Any]) -> None:
-    if isinstance(value, Mapping):
-        for k, v in value.items():
-            _flatten(f'{prefix}.{k}' if prefix else str(k), v, out)
-    else:
-        out[prefix] = value
-
-
 def load_params_file(path: Union[str, Path]) -> Dict[str, Any]:
     """
     Read a ROS 2 parameter file and return its flat parameters.
 
     All ``ros__parameters`` sections (any node key, any namespace depth) are
-    merged in file order.
+    merged in file order.  The file is read by :mod:`tdectl_ros.core.paramfile`:
+    bounded in size, depth and values, scalars typed by ROS's own rule (so
+    ``1.0e300`` is a number here as it is for the nodes).
 
     Raises
     ------
     ConfigError
-        If the file is missing, is not YAML, or holds no ``ros__parameters``.
+        If the file is missing, too large, is not YAML, or holds no ``ros__parameters``.
 
     """
-    import yaml  # PyYAML: the YAML parser every ROS 2 install ships (python3-yaml)
+    from .paramfile import read_params_file
 
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f'{path}: cannot read the parameter file ({err.strerror})') from err
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f'{path}: not valid YAML: {err}') from err
-    sections: List[Mapping[str, Any]] = []
-
-    def find(node: Any) -> None:
-        if isinstance(node, Mapping):
-            for k, v in node.items():
-                if k == 'ros__parameters':
-                    if not isinstance(v, Mapping):
-                        raise ConfigError(f'{path}: ros__parameters must be a mapping')
-                    sections.append(v)
-                else:
-                    find(v)
-
-    find(doc)
-    if not sections:
-        raise ConfigError(f'{path}: expected a ROS 2 parameter file (<node>: ros__parameters: '
-                          '...), found no ros__parameters')
     flat: Dict[str, Any] = {}
-    for sec in sections:
-        _flatten('', sec, flat)
+    for section in read_params_file(path):
+        flat.update(section.params)
     return flat
 
 
