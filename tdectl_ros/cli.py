@@ -151,13 +151,21 @@ def write_csv(path: Path, result, *, rows_per_write: int = 10_000) -> None:
             writer.writerows(np.hstack(cols).tolist())
 
 
-def _check_writable(path: str, what: str) -> None:
-    """Refuse an output file whose folder does not exist or is not writable (before any work)."""
+def _check_writable(path: str, what: str, *, creates_folder: bool = False) -> None:
+    """
+    Refuse an output file whose folder does not exist or is not writable (before any work).
+
+    ``creates_folder``: the command makes the missing folders of the file (the
+    documents), so a folder that can be created is accepted.
+    """
     import os
     target = Path(path)
     parent = target.parent if str(target.parent) else Path('.')
     if target.is_dir():
         raise ValueError(f'{what} {path}: is a directory, expected a file')
+    if not parent.is_dir() and creates_folder:
+        _check_output_dir(str(parent), what)
+        return
     if not parent.is_dir():
         raise ValueError(f'{what} {path}: the folder {parent} does not exist')
     if not os.access(parent, os.W_OK) and not (target.exists() and os.access(target, os.W_OK)):
@@ -301,7 +309,7 @@ def cmd_reproduce(args) -> int:
         require('plot', 'the figures (skip them with --no-figures)')
     _check_output_dir(args.output)
     if args.doc:
-        _check_writable(args.doc, '--doc')
+        _check_writable(args.doc, '--doc', creates_folder=True)
     from .reproduce import run_reproduction
     run_reproduction(args.output, quick=args.quick, doc=args.doc,
                      ablations=not args.no_ablations, figures=not args.no_figures)
@@ -315,7 +323,7 @@ def cmd_anticipation(args) -> int:
         require('plot', 'the figures (skip them with --no-figures)')
     _check_output_dir(args.output)
     if args.doc:
-        _check_writable(args.doc, '--doc')
+        _check_writable(args.doc, '--doc', creates_folder=True)
     from .anticipation_doc import run_anticipation
     run_anticipation(args.output, doc=args.doc, quick=args.quick, draws=args.draws,
                      jit=args.jit, figures=not args.no_figures)

@@ -57,7 +57,7 @@ def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
 def test_params_table_lists_every_parameter(capsys):
     assert main(['params']) == 0
     text = capsys.readouterr().out
-    assert '| `gains.mbar` | ctrl, sim | `[0.25, 0.035]` | kg m^2 | > 0.0 |' in text
+    assert '| `gains.mbar` | ctrl, sim | `[0.25, 0.035]` | kg m^2 | > 0.0, <= 1000.0 |' in text
     assert '| `limits.effort_max` | ctrl, sim | `[15.0, 15.0]` | N m |  | yes |' in text
     assert '| `guard.timeout` | guard | `0.01` | s |' in text
 
@@ -140,8 +140,9 @@ def test_bound_refuses_a_duration_that_cannot_fit(capsys):
 
 
 def test_numbers_follow_one_rule_for_files_set_and_arguments(capsys):
-    # 1.0e300 is a number (YAML 1.1 would make it a string): refused by the gain rule
+    # 1.0e300 is a number (YAML 1.1 would make it a string): refused by the gain's range
     assert main(['simulate', '--quiet', '--set', 'gains.k2=[1.0e300, 20.0]']) == 2
-    assert 'gains.k2[0]: expected a value below 1/L = 1000' in capsys.readouterr().err
+    assert ('gains.k2: expected values > 0.0 and <= 100000.0, got [1e+300, 20.0]'
+            in capsys.readouterr().err)
     assert main(['simulate', '--quiet', '--duration', '1e-1', '--period', '2e-3']) == 0
     assert 'L = 2 ms, T = 0.1 s, 50 steps' in capsys.readouterr().out

@@ -147,7 +147,14 @@ class Options:
     u_prev: UPrevSource = _p(UPrevSource.MEASURED, 'TDE delayed torque u(t-L): the applied '
                              '(saturated) command, the commanded one (winds up; for '
                              'demonstration), or the effort the robot reports (JointState '
-                             "effort; else 'applied')", mode=UPrevSource)
+                             "effort; else 'applied', see effort_fallback_hz)",
+                             mode=UPrevSource)
+    effort_fallback_hz: float = _p(50.0, "u_prev 'measured', a sample without a usable "
+                                   'effort (none, NaN, implausible): the applied command is '
+                                   'low-passed with the acceleration estimate at this cutoff '
+                                   '(unless accel_filter_hz is set); 0 = unfiltered, which '
+                                   'chatters when commands reach the robot late', 'Hz',
+                                   lo=0.0, hi=1e6)
     gravity_compensation: bool = _p(False, 'pd: add the model gravity torque')
 
 

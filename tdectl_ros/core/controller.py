@@ -269,6 +269,11 @@ class Controller(ABC):
         """Whether the law takes the measured velocity (a reset then uses it too)."""
         return False
 
+    @property
+    def reported_effort(self) -> bool:
+        """Whether the law takes ``u(t - L)`` from the effort the robot reports."""
+        return False
+
     def change(self, old: Any, new: Any) -> ChangeKind:
         """
         Return how this controller goes from parameters ``old`` to ``new`` at run time.
@@ -395,6 +400,11 @@ class KernelController(Controller):
     def measured_velocity(self) -> bool:
         """Whether the law takes the measured velocity (the law says)."""
         return bool(self.spec.measured_velocity(self.params))
+
+    @property
+    def reported_effort(self) -> bool:
+        """Whether the law takes ``u(t - L)`` from the reported effort (the law says)."""
+        return bool(self.spec.reported_effort(self.params))
 
     @property
     def engine(self) -> Engine:

@@ -81,7 +81,7 @@ hold this process's interpreter lock).
 
 from dataclasses import dataclass, field, fields
 from enum import Enum
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Set, Tuple
 
 import numpy as np
 
@@ -278,6 +278,9 @@ class LoopState:
     mailbox: Optional[Sample] = None           # lock-step: the state to answer
     last_error: str = ''
     last_effort_issue: str = ''
+    effort_source: str = ''                    # of the newest sample: see ControlLoop.status
+    notices: List[Tuple[str, str]] = field(default_factory=list)   # (level, text), once each
+    announced: Set[str] = field(default_factory=set)                # kinds of notice given
     counters: Counters = field(default_factory=Counters)
 
 
@@ -455,6 +458,29 @@ class ControlLoop:
             return sample.received_ns
         return sample.stamp_ns if sample.stamp_ns != 0 else None
 
+    def prefilter(self, stamp_ns: int) -> Optional[SampleVerdict]:
+        """
+        Return the verdict on a sample from its stamp alone, or ``None`` to look further.
+
+        What a node asks before it converts a message, so that a flood of
+        samples the loop would refuse anyway (a driver that publishes each
+        state twice, zero stamps on the header clock, an inactive loop) costs
+        a comparison each: counted as :meth:`on_sample` would count them.
+        """
+        s = self.state
+        if self.settings.lockstep:
+            return None
+        if not s.active:
+            return SampleVerdict.INACTIVE
+        if s.stamp_mode is StampSource.HEADER:
+            if stamp_ns == 0:
+                s.counters.zero_stamps += 1
+                return SampleVerdict.ZERO_STAMP
+            if s.latest_time_ns is not None and stamp_ns == s.latest_time_ns:
+                s.counters.duplicates += 1
+                return SampleVerdict.DUPLICATE
+        return None
+
     def on_sample(self, sample: Sample) -> SampleVerdict:
         """Check a new sample and keep it for the next tick (or reject it, counted)."""
         s = self.state
@@ -509,21 +535,64 @@ class ControlLoop:
         return SampleVerdict.ACCEPTED
 
     def _checked_effort(self, sample: Sample) -> Sample:
-        """Drop a reported effort outside the limits by more than the margin (counted)."""
+        """
+        Drop a reported effort outside the limits by more than the margin (counted).
+
+        A law that takes ``u(t - L)`` from the reported effort falls back on a
+        sample without a usable one (see ``options.effort_fallback_hz``); each
+        kind of fallback is announced once (:meth:`take_notices`) and the
+        source of the newest sample is in :meth:`status`.
+        """
+        s = self.state
         effort = sample.effort
+        wants = self.controller.reported_effort
         if effort is None:
-            self.state.counters.missing_efforts += 1
+            s.counters.missing_efforts += 1
+            s.effort_source = 'fallback: none reported' if wants else 'not used'
+            if wants:
+                self._announce('missing_effort', 'WARN', (
+                    'the joint states carry no effort (or a NaN) but the law takes u(t-L) '
+                    'from it (options.u_prev: measured): it takes the applied command, '
+                    f'low-passed {self._fallback_text()}; options.u_prev: applied says so '
+                    'and silences this'))
             return sample
         st = self.settings
         if np.all(effort >= st.effort_low) and np.all(effort <= st.effort_high):
+            s.effort_source = 'reported' if wants else 'not used'
             return sample
-        self.state.counters.implausible_efforts += 1
-        self.state.last_effort_issue = (
+        s.counters.implausible_efforts += 1
+        s.last_effort_issue = (
             f'reported effort {np.round(effort, 3).tolist()} N m outside the limits by more '
             'than safety.effort_margin (units? a glitch?): the law takes the torque it '
             'commanded instead')
+        s.effort_source = 'fallback: implausible' if wants else 'not used'
+        if wants:
+            self._announce('implausible_effort', 'WARN', (
+                f'{s.last_effort_issue}, low-passed {self._fallback_text()} (counted in '
+                'implausible_efforts)'))
         return Sample(sample.q, sample.qd, None, sample.stamp_ns, sample.received_ns,
                       sample.extra)
+
+    def _fallback_text(self) -> str:
+        o = self.config.options
+        if np.any(np.asarray(o.accel_filter_hz)):
+            return f'at options.accel_filter_hz = {o.accel_filter_hz} Hz'
+        if np.any(np.asarray(o.effort_fallback_hz)):
+            return f'at options.effort_fallback_hz = {o.effort_fallback_hz} Hz'
+        return 'not at all (options.effort_fallback_hz = 0: expect chatter in real time)'
+
+    def _announce(self, kind: str, level: str, text: str) -> None:
+        """Queue a notice of ``kind`` unless one was given since the loop was built."""
+        s = self.state
+        if kind not in s.announced:
+            s.announced.add(kind)
+            s.notices.append((level, text))
+
+    def take_notices(self) -> List[Tuple[str, str]]:
+        """Return the one-time notices queued since the last call, ``(level, text)`` each."""
+        s = self.state
+        out, s.notices = s.notices, []
+        return out
 
     def _plausible(self, sample: Sample, time_ns: int) -> bool:
         """
@@ -866,7 +935,8 @@ class ControlLoop:
             'stamp_source': '' if s.stamp_mode is None else s.stamp_mode.value,
             'rate_hz': rate, 'nominal_rate_hz': 1.0 / self.period,
             'saturated_fraction': frac, 'ramping_gains': self.ramping,
-            'last_error': s.last_error, **c.as_dict()}
+            'last_error': s.last_error, 'effort_source': s.effort_source,
+            'last_effort_issue': s.last_effort_issue, **c.as_dict()}
         if self.planning is not None:
             stats = self.planning.stats
             values.update({'planner': 'inline', 'plans_requested': stats.requests,

@@ -77,6 +77,7 @@ from tdectl_ros.ros.adapters import (base_angles_from_joint_state, CartesianForc
 from tdectl_ros.ros.convert import ConversionError, from_joint_state_msg, JointMap
 from tdectl_ros.ros.params import declare_node_parameters, read_config, updates_from
 from tdectl_ros.ros.qos import profile
+from tdectl_ros.ros.rarelog import RareLog
 from tdectl_ros.ros.spin import run_node, spin_executor
 
 __all__ = ['ControllerNode', 'main']
@@ -90,6 +91,10 @@ _SUMMARY = ('Runs the configured control law on sensor_msgs/JointState input and
 
 def _stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _unused(verdict: SampleVerdict) -> str:
+    return f'joint state not used: {verdict.value}'
 
 
 class ControllerNode(LifecycleNode):
@@ -147,6 +152,7 @@ class ControllerNode(LifecycleNode):
         self._force_info: Any = None
         self._last_sample_extra: Any = None
         self._planner_seen = (0, 0)
+        self._rare = RareLog(self.get_logger(), _THROTTLE)
         self.command_pub: Any = None
         if enable_communication_interface:
             self._refuse_unavailable_transitions()
@@ -356,6 +362,12 @@ class ControllerNode(LifecycleNode):
         if loop is None:
             return
         received = time.monotonic_ns()
+        stamp_ns = _stamp_ns(msg.header.stamp)
+        early = loop.prefilter(stamp_ns)
+        if early is not None:
+            if early is not SampleVerdict.INACTIVE:
+                self._rare.warning(early.value, _unused(early))
+            return
         try:
             js = from_joint_state_msg(msg, self.jmap)
             q_base = (base_angles_from_joint_state(msg.name, msg.position, self.adapter.mapping)
@@ -363,15 +375,14 @@ class ControllerNode(LifecycleNode):
         except ConversionError as err:
             self.counters['rejected'] += 1
             self.last_error = str(err)
-            self.get_logger().warning(f'rejected JointState ({self.counters["rejected"]} so '
-                                      f'far): {err}', throttle_duration_sec=_THROTTLE)
+            self._rare.warning('rejected', f'rejected JointState '
+                               f'({self.counters["rejected"]} so far): {err}')
             return
-        sample = Sample(js.q, js.qd, js.effort, _stamp_ns(msg.header.stamp), received, q_base)
+        sample = Sample(js.q, js.qd, js.effort, stamp_ns, received, q_base)
         verdict = loop.on_sample(sample)
         if verdict is not SampleVerdict.ACCEPTED:
             if verdict is not SampleVerdict.INACTIVE:
-                self.get_logger().warning(f'joint state not used: {verdict.value}',
-                                          throttle_duration_sec=_THROTTLE)
+                self._rare.warning(verdict.value, _unused(verdict))
             return
         if loop.settings.lockstep or loop.settings.trigger is LoopTrigger.SAMPLE:
             self._run_tick(received, from_sample=not loop.settings.lockstep)
@@ -390,7 +401,11 @@ class ControllerNode(LifecycleNode):
 
     def _check_publishers(self) -> None:
         loop = self.loop
-        if loop is None or loop.settings.lockstep:
+        if loop is None:
+            return
+        for level, text in loop.take_notices():
+            (self.get_logger().error if level == 'ERROR' else self.get_logger().warning)(text)
+        if loop.settings.lockstep:
             return
         self._check_planner(loop)
         n = self.js_sub.get_publisher_count()
@@ -444,7 +459,7 @@ class ControllerNode(LifecycleNode):
                                                 stamp_ns=stamp_ns, q_base=q_base)
             except ConversionError as err:     # not expected: inputs are validated
                 self.last_error = f'output adapter failed, publishing the safe command: {err}'
-                self.get_logger().error(self.last_error, throttle_duration_sec=_THROTTLE)
+                self._rare.error('adapter', self.last_error)
                 msg, info = adapter.zero_message(answer_ns=action.stamp_ns, seq=seq,
                                                  stamp_ns=stamp_ns), None
             self.command_pub.publish(msg)
@@ -456,16 +471,14 @@ class ControllerNode(LifecycleNode):
             self._force_info = info
             if info.limited:
                 self.counters['force_limited'] += 1
-                self.get_logger().warning(
+                self._rare.warning('force_limited', lambda: (
                     f'force limited near a singularity or at output.max_force (sigma_min '
                     f'{info.sigma_min:.4f} m/rad, {self.counters["force_limited"]} commands so '
-                    'far): the applied torque differs from the command',
-                    throttle_duration_sec=_THROTTLE)
+                    'far): the applied torque differs from the command'))
         elif safe:
             self._force_info = None
         if action.kind is ActionKind.SAFE and action.reason not in _DELIBERATE:
-            self.get_logger().warning(f'safe effort: {action.reason}',
-                                      throttle_duration_sec=_THROTTLE)
+            self._rare.warning('safe', f'safe effort: {action.reason}')
         if self.command_js_pub is not None:
             msg, _ = self._command_js.message(u, stamp_ns=self.get_clock().now().nanoseconds)
             self.command_js_pub.publish(msg)

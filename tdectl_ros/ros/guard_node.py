@@ -70,6 +70,7 @@ from tdectl_ros.core.errors import ConfigError
 from tdectl_ros.core.modes import DeadmanMessage, GuardMessage
 from tdectl_ros.ros.params import declare_node_parameters, read_config
 from tdectl_ros.ros.qos import profile
+from tdectl_ros.ros.rarelog import RareLog
 from tdectl_ros.ros.spin import run_node, spin_executor
 
 __all__ = ['CommandGuardNode', 'deadman_pressed', 'main']
@@ -158,6 +159,7 @@ class CommandGuardNode(Node):
                                          'repeated': 0, 'rejected': 0, 'refused': 0,
                                          'deadman': 0, 'timeouts': 0, 'safe': 0}
         self.stale = False
+        self._rare = RareLog(self.get_logger(), _THROTTLE)
         self.fault = ''
         self.upstreams = 0
         self._last_ns: Optional[int] = None       # steady time of the last fresh command
@@ -203,7 +205,7 @@ class CommandGuardNode(Node):
     # ------------------------------------------------------------------ commands
     def _reject(self, why: str) -> None:
         self.counters['rejected'] += 1
-        self.get_logger().warning(f'rejected command: {why}', throttle_duration_sec=_THROTTLE)
+        self._rare.warning('rejected', f'rejected command: {why}')
 
     def _on_command(self, msg: Any) -> None:
         now = time.monotonic_ns()

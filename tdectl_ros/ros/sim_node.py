@@ -85,6 +85,7 @@ from tdectl_ros.ros.adapters import (fake_omni_common_joint_state, ForceMapping,
                                      joint_torque_from_driver_force)
 from tdectl_ros.ros.params import declare_node_parameters, read_config
 from tdectl_ros.ros.qos import profile
+from tdectl_ros.ros.rarelog import RareLog
 from tdectl_ros.ros.spin import make_executor, run_node
 
 __all__ = ['SimRobotNode', 'main']
@@ -154,6 +155,7 @@ class SimRobotNode(Node):
         self.applied = np.zeros(cfg.n_joints)
         self.done = False
         self.rejected = 0
+        self._rare = RareLog(self.get_logger(), _THROTTLE)
         self.command_timeouts = 0          # episodes of commands older than the timeout
         self.late_commands = 0             # commands answering a state older than the timeout
         self.timed_out = False             # currently applying zero for lack of commands
@@ -287,9 +289,9 @@ class SimRobotNode(Node):
         u = np.asarray(msg.data, dtype=float)
         if u.shape != (self.config.n_joints,) or not np.all(np.isfinite(u)):
             self.rejected += 1
-            self.get_logger().warning(
+            self._rare.warning('rejected', lambda: (
                 f'rejected effort command {u.tolist()}: expected {self.config.n_joints} '
-                'finite values', throttle_duration_sec=_THROTTLE)
+                'finite values'))
             return None
         return u
 
@@ -354,8 +356,8 @@ class SimRobotNode(Node):
         force = np.array([vec.x, vec.y, vec.z], dtype=float)
         if not np.all(np.isfinite(force)):
             self.rejected += 1
-            self.get_logger().warning(f'rejected force command {force.tolist()}: not finite',
-                                      throttle_duration_sec=_THROTTLE)
+            self._rare.warning('rejected_force',
+                               lambda: f'rejected force command {force.tolist()}: not finite')
             return
         if self.lockstep and self.mapping.message is ForceMessage.WRENCH_STAMPED:
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec

@@ -187,7 +187,7 @@ def test_unreadable_input_is_a_clear_error(sim, sim_bag, tmp_path, capsys, make,
 
 def test_bad_argument_is_exit_2(capsys):
     assert tdectl(['analyze', 'x', '--mape-guard', 'abc']) == 2
-    assert 'invalid float value' in capsys.readouterr().err
+    assert 'expected a finite number >= 0' in capsys.readouterr().err
 
 
 def test_recover_truncated_bag(sim, sim_bag, tmp_path):

@@ -55,8 +55,9 @@ def test_bad_values(text, match):
 def test_a_file_number_is_a_number_for_tdectl_as_for_the_nodes(tmp_path):
     path = tmp_path / 'p.yaml'
     path.write_text('/**:\n  ros__parameters:\n    gains:\n      k2: [1.0e300, 20.0]\n')
-    # a number (refused by the gain rule with the reason), not "expected a list of numbers"
-    with pytest.raises(ConfigError, match=r'gains.k2\[0\]: expected a value below'):
+    # a number (refused by the gain's range), not "expected a list of numbers"
+    with pytest.raises(ConfigError, match=r'gains.k2: expected values > 0.0 and <= 100000.0, '
+                                          r'got \[1e\+300, 20.0\]'):
         load_config(path)
 
 

@@ -206,10 +206,14 @@ def test_zero_stamps_after_stamped_states_are_rejected(harness):
 
 def test_invalid_parameter_update_refused_with_reason(harness):
     ctrl = harness.ctrl
-    # a gain that would make the law bang-bang within one period (issue: k2 := 1e300)
-    result = ctrl.set_parameters([Parameter('gains.kd', value=[1e300, 1e300])])[0]
+    # a gain that would make the law bang-bang within one period
+    result = ctrl.set_parameters([Parameter('gains.kd', value=[1000.0, 1.0])])[0]
     assert not result.successful
     assert 'gains.kd[0]: expected a value below Mbar/L = 250' in result.reason
+    # a gain outside its absolute range, whatever the other gains (issue: kd := 1e300)
+    result = ctrl.set_parameters([Parameter('gains.kd', value=[1e300, 1e300])])[0]
+    assert not result.successful
+    assert 'gains.kd: expected values >= 0.0 and <= 100000.0' in result.reason
     result = ctrl.set_parameters([Parameter('gains.k1', value=[-1.0, 2.0])])[0]
     assert not result.successful
     assert 'gains.k1' in result.reason and '> 0.0' in result.reason
@@ -396,7 +400,12 @@ def test_two_joint_state_publishers_are_refused(harness):
 
 
 class PlantDriver:
-    """Stamped joint states of the core Plant, fed to the node's callbacks by hand."""
+    """
+    Stamped joint states of the core Plant, fed to the node's callbacks by hand.
+
+    The states carry the torque applied over the last period as their effort,
+    as the simulator's do (``options.u_prev: measured`` then takes it).
+    """
 
     def __init__(self, cfg):
         self.cfg = cfg
@@ -404,13 +413,16 @@ class PlantDriver:
                            cfg.control_period)
         self.q = np.array(cfg.simulation.q0)
         self.qd = np.zeros(2)
+        self.applied = np.zeros(2)
         self.k = 0
 
     def message(self):
         msg = _stamped(10 ** 12 + self.k * 1_000_000, self.q)
+        msg.effort = [float(v) for v in self.applied]
         return msg
 
     def apply(self, u):
+        self.applied = self.plant.limits.clip(np.asarray(u))
         self.q, self.qd = self.plant.step(self.k * 1e-3, self.q, self.qd, np.asarray(u))
         self.k += 1
 

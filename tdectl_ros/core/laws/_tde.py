@@ -24,6 +24,15 @@ An optional first-order low-pass (cutoff ``fc`` Hz, ``y <- y + a (x - y)``,
 so the two stay time-aligned in Eq. (5); ``fc = 0`` for a member or a joint
 means no filter there.  The filter's state follows the unfiltered estimates
 while it is off, so a filter switched on at run time starts from them.
+
+A law that takes ``u_{k-1}`` from the reported effort and gets a sample
+without one (none reported, NaN, or dropped as implausible) uses the applied
+command instead, low-passed with ``acc`` at the fallback cutoff (slot
+``ffilt``, from ``options.effort_fallback_hz``) unless the filter above is on:
+in real time a command reaches the robot zero, one or two periods after it was
+computed, so the last command is often not the torque behind the measured
+acceleration, and the unfiltered estimate then chatters at the Nyquist
+frequency (``test/core/test_delayed_loop.py`` measures both).
 Intervals within 1 ns of ``L`` count as ``L`` (stamps are integer
 nanoseconds on the wire).
 """
@@ -38,19 +47,21 @@ from ..kernels import R_ACC_EST, R_QD_EST, R_TAU, R_U, snap
 from ..modes import UPrevSource, VelocitySource
 
 __all__ = ['TDE_PARAMS', 'TDE_STATE', 'tde_front', 'tde_advance',
-           'pack_base', 'pack_tde', 'tde_initial_state', 'filter_coefficient']
+           'pack_base', 'pack_tde', 'tde_initial_state', 'filter_coefficient',
+           'reads_reported_effort']
 
 #: The backend may compile the functions of this module.
 KERNEL_MODULE = True
 
-#: The TDE laws' slots: the velocity and u(t - L) sources, the filter.
-TDE_PARAMS = BASE_PARAMS.extend(header=('vel', 'uprev', 'filter_on'), joint=('filt',))
+#: The TDE laws' slots: the velocity and u(t - L) sources, the filter, the filter of
+#: the effort fallback.
+TDE_PARAMS = BASE_PARAMS.extend(header=('vel', 'uprev', 'filter_on'), joint=('filt', 'ffilt'))
 #: The TDE delay line: times and positions of the two previous samples, the torque
 #: applied over the last period, the filtered acceleration and torque.
 TDE_STATE = Layout(header=('t', 't2'), joint=('q1', 'q2', 'uprev', 'accf', 'uf'))
 
 H_VEL, H_UPREV, H_FILT = TDE_PARAMS.h_of('vel', 'uprev', 'filter_on')
-J_FILT = TDE_PARAMS.j('filt')
+J_FILT, J_FFILT = TDE_PARAMS.j_of('filt', 'ffilt')
 S_T, S_T2 = TDE_STATE.h_of('t', 't2')
 S_Q1, S_Q2, S_UPREV, S_ACCF, S_UF = TDE_STATE.j_of('q1', 'q2', 'uprev', 'accf', 'uf')
 
@@ -74,6 +85,7 @@ def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W, hdr, pw, shdr, 
     h2 = snap(S[S_T] - S[S_T2], period)
     meas_v = P[H_VEL] != 0.0 and has_qd != 0
     meas_u = P[H_UPREV] == 2.0 and has_um != 0
+    fallback = P[H_UPREV] == 2.0 and has_um == 0
     filt_on = P[H_FILT] != 0.0
     uniform = h1 == period and h2 == period
     for i in range(n):
@@ -90,11 +102,12 @@ def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W, hdr, pw, shdr, 
         else:
             acc = 2.0 * ((qi - q1) / h1 - (q1 - q2) / h2) / (h1 + h2)
         up = um[i] if meas_u else S[s + S_UPREV]
-        if filt_on:
-            a = P[hdr + pw * i + J_FILT]
-            if a != 0.0:            # fc = 0 for this member or joint: no filter
-                acc = S[s + S_ACCF] + a * (acc - S[s + S_ACCF])
-                up = S[s + S_UF] + a * (up - S[s + S_UF])
+        a = P[hdr + pw * i + J_FILT] if filt_on else 0.0
+        if a == 0.0 and fallback:   # no reported effort: the applied command, low-passed
+            a = P[hdr + pw * i + J_FFILT]
+        if a != 0.0:                # fc = 0 for this member or joint: no filter
+            acc = S[s + S_ACCF] + a * (acc - S[s + S_ACCF])
+            up = S[s + S_UF] + a * (up - S[s + S_UF])
         # the filter's state follows the estimates even while it is off, so that a
         # filter switched on at run time starts from them (bumpless)
         S[s + S_ACCF] = acc
@@ -122,6 +135,11 @@ def reads_measured_velocity(params: Any) -> bool:
     return params.velocity_source is VelocitySource.MEASURED
 
 
+def reads_reported_effort(params: Any) -> bool:
+    """Return True when the law's ``u_prev_source`` is ``measured`` (a law's declaration)."""
+    return params.u_prev_source is UPrevSource.MEASURED
+
+
 # ------------------------------------------------------------------------------- packing
 def filter_coefficient(cutoff_hz: Any, period: float) -> Optional[np.ndarray]:
     """
@@ -137,10 +155,12 @@ def filter_coefficient(cutoff_hz: Any, period: float) -> Optional[np.ndarray]:
 
 
 def pack_tde(layout: Layout, ctx: KernelContext, velocity_source: VelocitySource,
-             u_prev_source: UPrevSource, cutoff_hz: Any) -> np.ndarray:
+             u_prev_source: UPrevSource, cutoff_hz: Any, fallback_hz: Any) -> np.ndarray:
     """Return a parameter vector with the base and the TDE slots written."""
     P = pack_base(layout, ctx)
     filt = filter_coefficient(cutoff_hz, ctx.period)
+    ffilt = filter_coefficient(fallback_hz, ctx.period)
+    layout.put(P, ctx.n, 'ffilt', 0.0 if ffilt is None else ffilt)
     layout.put(P, ctx.n, 'vel', float(velocity_source is VelocitySource.MEASURED))
     layout.put(P, ctx.n, 'uprev', UPREV_CODE[u_prev_source])
     layout.put(P, ctx.n, 'filter_on', float(filt is not None))

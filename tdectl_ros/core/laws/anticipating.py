@@ -338,6 +338,11 @@ class AnticipatingController(Controller):
         """Whether the tracker takes the measured velocity."""
         return self.tracker.measured_velocity
 
+    @property
+    def reported_effort(self) -> bool:
+        """Whether the tracker takes u(t - L) from the reported effort."""
+        return self.tracker.reported_effort
+
     def warm_up(self) -> float:
         """Compile or load the tracker's kernels now; return the seconds it took."""
         return self.tracker.warm_up()
@@ -702,5 +707,6 @@ LAWS: Tuple[LawSpec, ...] = (
             rules=TRACKER.rules + (planner_fits_the_period,), rate_gains=TRACKER.rate_gains,
             tunable=TRACKER.tunable, uses_mbar=True, options=TRACKER.options,
             measured_velocity=TRACKER.measured_velocity,
-            controller=_controller, plans=True, member_references=True, stack=stack),
+            reported_effort=TRACKER.reported_effort, controller=_controller, plans=True,
+            member_references=True, stack=stack),
 )

@@ -115,8 +115,10 @@ class BacksteppingParams(RampFields['BacksteppingParams']):
     accel_filter_hz: np.ndarray = field(default_factory=lambda: np.zeros(()))
     integration: Integration = Integration.EXACT
     u_prev_source: UPrevSource = UPrevSource.APPLIED
+    effort_fallback_hz: np.ndarray = field(default_factory=lambda: np.asarray(50.0))
 
-    RAMPED = ('mbar', 'k1', 'k2', 'p1', 'p2', 'j', 'beta', 'mu', 'sigma', 'accel_filter_hz')
+    RAMPED = ('mbar', 'k1', 'k2', 'p1', 'p2', 'j', 'beta', 'mu', 'sigma', 'accel_filter_hz',
+              'effort_fallback_hz')
     DISCRETE = ('compensation', 'observer', 'aux_system', 'adaptive', 'velocity_source',
                 'integration', 'u_prev_source')
     FIXED = ('theta0',)
@@ -124,7 +126,8 @@ class BacksteppingParams(RampFields['BacksteppingParams']):
     def __post_init__(self) -> None:
         gain_arrays(self, ('mbar', 'k1', 'k2', 'p1', 'p2', 'sigma'))
         gain_arrays(self, ('j', 'beta'), strict=False)
-        gain_arrays(self, ('accel_filter_hz',), strict=False, section='options')
+        gain_arrays(self, ('accel_filter_hz', 'effort_fallback_hz'), strict=False,
+                    section='options')
         gain_arrays(self, ('mu', 'theta0'), strict=None)
         if np.any(self.mu <= 0) or np.any(self.mu >= 1):
             raise ConfigError(f'gains.mu: expected 0 < mu < 1 (Eq. 29), got {self.mu.tolist()}')
@@ -152,7 +155,7 @@ def params_from_config(cfg: Any) -> BacksteppingParams:
         theta0=np.asarray(g.theta0), compensation=o.compensation, observer=o.observer,
         aux_system=o.aux_system, adaptive=o.adaptive, velocity_source=o.velocity_source,
         accel_filter_hz=np.asarray(o.accel_filter_hz), integration=o.integration,
-        u_prev_source=o.u_prev)
+        u_prev_source=o.u_prev, effort_fallback_hz=np.asarray(o.effort_fallback_hz))
 
 
 def _tde_backstepping(cfg: Any) -> BacksteppingParams:
@@ -172,7 +175,8 @@ def _aux_backstepping(cfg: Any) -> BacksteppingParams:
 def pack(p: BacksteppingParams, ctx: KernelContext) -> Tuple[np.ndarray, None]:
     """Return the parameter vector: the gains and the constants derived from them and ``L``."""
     L, n = ctx.period, ctx.n
-    P = _tde.pack_tde(PARAMS, ctx, p.velocity_source, p.u_prev_source, p.accel_filter_hz)
+    P = _tde.pack_tde(PARAMS, ctx, p.velocity_source, p.u_prev_source, p.accel_filter_hz,
+                      p.effort_fallback_hz)
     inv_mbar = 1.0 / p.mbar
     minv2 = p.minv_norm2
     exp_p1 = np.exp(-p.p1 * L)
@@ -318,20 +322,23 @@ KERNEL = Kernel(step=step, params=PARAMS, state=STATE, pack=pack, initial_state=
 
 _RATES = (RateGain('k1'), RateGain('k2'), RateGain('p1'), RateGain('j'))
 _OPTIONS = frozenset(('compensation', 'observer', 'aux_system', 'adaptive', 'velocity_source',
-                      'accel_filter_hz', 'integration', 'u_prev'))
+                      'accel_filter_hz', 'integration', 'u_prev', 'effort_fallback_hz'))
 
 #: The laws of this module (the registry lists them).
 LAWS: Tuple[LawSpec, ...] = (
     LawSpec('proposed', 'TDE + observer + auxiliary system + adaptive bound + backstepping '
             '(Liu, Wang, Yang)', 'proposed', params_from_config, KERNEL, rate_gains=_RATES,
             tunable=('mbar', 'k1', 'k2', 'j'), uses_mbar=True, options=_OPTIONS,
-            measured_velocity=_tde.reads_measured_velocity),
+            measured_velocity=_tde.reads_measured_velocity,
+            reported_effort=_tde.reads_reported_effort),
     LawSpec('tde_backstepping', 'TDE + backstepping (ref. [23] reconstruction)', '[23]',
             _tde_backstepping, KERNEL, rate_gains=_RATES, tunable=('mbar', 'k1', 'k2'),
             uses_mbar=True, options=_OPTIONS,
-            measured_velocity=_tde.reads_measured_velocity),
+            measured_velocity=_tde.reads_measured_velocity,
+            reported_effort=_tde.reads_reported_effort),
     LawSpec('aux_backstepping', 'TDE + backstepping + auxiliary system without its norm '
             'term (ref. [37] stand-in B1)', '[37]-B1', _aux_backstepping, KERNEL,
             rate_gains=_RATES, tunable=('mbar', 'k1', 'k2'), uses_mbar=True, options=_OPTIONS,
-            measured_velocity=_tde.reads_measured_velocity),
+            measured_velocity=_tde.reads_measured_velocity,
+            reported_effort=_tde.reads_reported_effort),
 )

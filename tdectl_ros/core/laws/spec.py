@@ -414,6 +414,10 @@ class LawSpec:
     measured_velocity : callable
         ``measured_velocity(params) -> bool``: the law takes the measured joint
         velocity (then a reset uses it too, as the node and the simulator do).
+    reported_effort : callable
+        ``reported_effort(params) -> bool``: the law takes ``u(t - L)`` from the
+        effort the robot reports (a sample without one then uses its fallback,
+        which the control loop announces).
 
     """
 
@@ -433,6 +437,7 @@ class LawSpec:
     member_references: bool = False
     stack: Optional[Callable[[Sequence[Any]], Any]] = None
     measured_velocity: Callable[[Any], bool] = field(default=lambda params: False)
+    reported_effort: Callable[[Any], bool] = field(default=lambda params: False)
     module: str = field(default='', compare=False)
 
     def change(self, old: Any, new: Any) -> ChangeKind:

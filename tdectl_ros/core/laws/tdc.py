@@ -45,14 +45,16 @@ class TDCParams(RampFields['TDCParams']):
     velocity_source: VelocitySource = VelocitySource.DIFFERENCE
     accel_filter_hz: np.ndarray = field(default_factory=lambda: np.zeros(()))
     u_prev_source: UPrevSource = UPrevSource.APPLIED
+    effort_fallback_hz: np.ndarray = field(default_factory=lambda: np.asarray(50.0))
 
-    RAMPED = ('mbar', 'kp', 'kd', 'accel_filter_hz')
+    RAMPED = ('mbar', 'kp', 'kd', 'accel_filter_hz', 'effort_fallback_hz')
     DISCRETE = ('velocity_source', 'u_prev_source')
 
     def __post_init__(self) -> None:
         gain_arrays(self, ('mbar',))
         gain_arrays(self, ('kp', 'kd'), strict=False)
-        gain_arrays(self, ('accel_filter_hz',), strict=False, section='options')
+        gain_arrays(self, ('accel_filter_hz', 'effort_fallback_hz'), strict=False,
+                    section='options')
         choice(self, 'velocity_source', VelocitySource)
         choice(self, 'u_prev_source', UPrevSource)
 
@@ -62,12 +64,14 @@ def params_from_config(cfg: Any) -> TDCParams:
     g, o = cfg.gains, cfg.options
     return TDCParams(mbar=np.asarray(g.mbar), kp=np.asarray(g.kp), kd=np.asarray(g.kd),
                      velocity_source=o.velocity_source,
-                     accel_filter_hz=np.asarray(o.accel_filter_hz), u_prev_source=o.u_prev)
+                     accel_filter_hz=np.asarray(o.accel_filter_hz), u_prev_source=o.u_prev,
+                     effort_fallback_hz=np.asarray(o.effort_fallback_hz))
 
 
 def pack(p: TDCParams, ctx: KernelContext) -> Tuple[np.ndarray, None]:
     """Return the parameter vector."""
-    P = _tde.pack_tde(PARAMS, ctx, p.velocity_source, p.u_prev_source, p.accel_filter_hz)
+    P = _tde.pack_tde(PARAMS, ctx, p.velocity_source, p.u_prev_source, p.accel_filter_hz,
+                      p.effort_fallback_hz)
     for name in ('mbar', 'kp', 'kd'):
         PARAMS.put(P, ctx.n, name, getattr(p, name))
     return P, None
@@ -116,6 +120,8 @@ LAWS: Tuple[LawSpec, ...] = (
             params_from_config, KERNEL, rules=(has_a_position_gain,),
             rate_gains=(RateGain('kd'), RateGain('kp', order=2)),
             tunable=('mbar', 'kp', 'kd'), uses_mbar=True,
-            options=frozenset(('velocity_source', 'accel_filter_hz', 'u_prev')),
-            measured_velocity=_tde.reads_measured_velocity),
+            options=frozenset(('velocity_source', 'accel_filter_hz', 'u_prev',
+                               'effort_fallback_hz')),
+            measured_velocity=_tde.reads_measured_velocity,
+            reported_effort=_tde.reads_reported_effort),
 )

@@ -43,6 +43,7 @@ class _Derived:
         self.gain_p1 = (1.0 - self.exp_p1) / p.p1
         self.p2_mbar = p.p2 * self.inv_mbar
         self.filt = filter_coefficient(p.accel_filter_hz, L)
+        self.ffilt = filter_coefficient(p.effort_fallback_hz, L)
         self.theta_gain = L * p.mu * p.mu * self.minv2
         self.theta_leak = 1.0 - L * p.mu * p.beta
         self.comp_gain = p.mu * self.minv2 * (p.mbar if p.compensation == 'derived' else 1.0)
@@ -96,7 +97,8 @@ class BacksteppingTDE(OracleController):
         L = self.period
         x2, acc, u_tde = s.tde.estimates(
             t, q, qd, L, p.velocity_source == 'measured', c.filt,
-            u_meas if p.u_prev_source == 'measured' else None)
+            u_meas if p.u_prev_source == 'measured' else None,
+            c.ffilt if p.u_prev_source == 'measured' else None)
         lam1, lam2 = s.lambda1, s.lambda2
         d_hat = s.z + p.j * x2 if p.observer else np.zeros_like(x2)
         e = q - yd

@@ -44,6 +44,7 @@ class ClassicTDC(OracleController):
     def _check_params(self, params: Any) -> None:
         super()._check_params(params)
         self._filt = filter_coefficient(params.accel_filter_hz, self.period)
+        self._ffilt = filter_coefficient(params.effort_fallback_hz, self.period)
 
     def _initial_state(self, t, q, qd, u_prev):
         return TDCState(TDEState.initial(t, q, qd, u_prev, self.period))
@@ -55,7 +56,8 @@ class ClassicTDC(OracleController):
         x2, acc, u_tde = s.tde.estimates(
             t, q, qd, self.period, p.velocity_source == 'measured',
             self._filt,
-            u_meas if p.u_prev_source == 'measured' else None)
+            u_meas if p.u_prev_source == 'measured' else None,
+            self._ffilt if p.u_prev_source == 'measured' else None)
         e = q - yd
         tau = u_tde - p.mbar * acc + p.mbar * (yd_ddot - p.kd * (x2 - yd_dot) - p.kp * e)
         u = self.limits.clip(tau)

@@ -82,8 +82,8 @@ class TDEState:
                    u_prev.copy(), np.zeros_like(q), u_prev.copy())
 
     def estimates(self, t: float, q: np.ndarray, qd: Optional[np.ndarray], period: float,
-                  use_measured: bool, filt, u_meas: Optional[np.ndarray] = None
-                  ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  use_measured: bool, filt, u_meas: Optional[np.ndarray] = None,
+                  fallback=None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Return ``(x2, acc, u_tde)`` for the sample ``q`` taken at time ``t``.
 
@@ -96,6 +96,8 @@ class TDEState:
         ``u_meas`` is the torque the robot reports as applied over the last
         interval (``u_prev_source='measured'``); without it the stored one is
         used.  ``filt`` is the low-pass coefficient (``None``: no filter).
+        ``fallback`` (``None`` unless the law takes the reported effort) is the
+        coefficient used without ``u_meas`` where ``filt`` is 0 or ``None``.
         """
         h1 = sample_interval(t - self.t, period)
         check_interval(h1, t)
@@ -109,6 +111,8 @@ class TDEState:
         else:
             acc = 2.0 * ((q - self.q_1) / h1 - (self.q_1 - self.q_2) / h2) / (h1 + h2)
         u_prev = self.u_prev if u_meas is None else u_meas
+        if u_meas is None and fallback is not None:
+            filt = fallback if filt is None else np.where(filt != 0.0, filt, fallback)
         if filt is not None:
             # fc = 0 for a batch member (or a joint) means no filter there, not a frozen one
             on = filt != 0.0
