@@ -48,8 +48,9 @@ def main(argv=None) -> int:
     out = Path(tempfile.mkdtemp(prefix='bench_rec_'))
     proc = subprocess.Popen(
         [sys.executable, '-m', 'tdectl_ros.ros.recorder_node', '--ros-args',
-         '-p', f'output_dir:={out}', '-p', 'bag_name:=run',
-         '-p', f'topics:=[{",".join(topics)}]', '-p', 'discovery_period:=0.1'],
+         '-p', f'recorder.output_dir:={out}', '-p', 'recorder.bag_name:=run',
+         '-p', f'recorder.topics:=[{",".join(topics)}]',
+         '-p', 'recorder.discovery_period:=0.1'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     rclpy.init()
     node = rclpy.create_node('bench_talker')
