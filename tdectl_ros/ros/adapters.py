@@ -179,12 +179,6 @@ class ForceMapping:
                    raw_angles=out.raw_angles, message=ForceMessage(out.message),
                    frame_id=out.frame_id)
 
-    @classmethod
-    def from_params(cls, params: Any) -> 'ForceMapping':
-        """Build from flat parameters (a parameter file's ``output.*``; others ignored)."""
-        keys = {k: v for k, v in params.items() if k.startswith('output.')}
-        return cls.from_output(Config.from_params(keys).output)
-
 
 def expand_to_base(joints: Sequence[str], tau: Any) -> np.ndarray:
     """

@@ -18,11 +18,10 @@ A sign of -1 flips the joint axis, so it flips position, velocity and torque
 together (power stays consistent); the offset applies to positions only.
 
 The functions taking plain sequences work on what rclpy hands over
-(``array.array('d')`` or lists) and need no ROS installation; the message
-helpers import the message classes lazily.
+(``array.array('d')`` or lists) and need no ROS installation; the command
+messages are built by the output adapters (:mod:`tdectl_ros.ros.adapters`).
 """
 
-import array
 from dataclasses import dataclass
 from dataclasses import field
 import math
@@ -40,8 +39,6 @@ __all__ = [
     'JointSample',
     'from_joint_state_msg',
     'joint_state_to_arrays',
-    'to_float64_multiarray',
-    'to_joint_state_effort',
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -324,78 +321,3 @@ def joint_state_to_arrays(msg_names: Sequence[str], positions: Sequence[float],
 def from_joint_state_msg(msg: Any, jmap: JointMap) -> JointSample:
     """Convert a ``sensor_msgs.msg.JointState`` with :func:`joint_state_to_arrays`."""
     return joint_state_to_arrays(msg.name, msg.position, msg.velocity, msg.effort, jmap)
-
-
-def _wire_efforts(u: Sequence[float], jmap: Optional[JointMap]) -> 'array.array[float]':
-    """Return finite 1-D efforts as ``array.array('d')``, mapped through ``jmap`` if given."""
-    arr = np.asarray(u, dtype=np.float64)
-    if arr.ndim != 1:
-        raise ConversionError(f'u: expected a 1-D array of efforts, got shape {arr.shape}')
-    if jmap is not None:
-        arr = jmap.efforts_to_message(arr)
-    if not np.all(np.isfinite(arr)):
-        raise ConversionError(f'u: expected finite efforts, got {arr.tolist()}')
-    return array.array('d', np.ascontiguousarray(arr).tobytes())
-
-
-def to_float64_multiarray(u: Sequence[float], *, jmap: Optional[JointMap] = None) -> Any:
-    """
-    Build the ``std_msgs/Float64MultiArray`` an effort controller takes.
-
-    The layout is left empty (a flat vector), as
-    ``effort_controllers/JointGroupEffortController`` expects.
-
-    Parameters
-    ----------
-    u : sequence of float, shape (n,)
-        Efforts in wire units, or joint torques in N m when ``jmap`` is
-        given (then mapped with :meth:`JointMap.efforts_to_message`).
-    jmap : JointMap, optional
-        Unit and sign conversion to apply.
-
-    Raises
-    ------
-    ConversionError
-        If ``u`` is not 1-D or holds a non-finite value.
-
-    """
-    from std_msgs.msg import Float64MultiArray
-
-    msg = Float64MultiArray()
-    msg.data = _wire_efforts(u, jmap)
-    return msg
-
-
-def to_joint_state_effort(names: Sequence[str], u: Sequence[float], stamp: Any, *,
-                          jmap: Optional[JointMap] = None) -> Any:
-    """
-    Build a ``sensor_msgs/JointState`` carrying only efforts.
-
-    Parameters
-    ----------
-    names : sequence of str
-        Joint names, one per effort.
-    u : sequence of float, shape (n,)
-        Efforts in wire units (N m when ``jmap`` is given, as above).
-    stamp : builtin_interfaces.msg.Time or rclpy.time.Time
-        Header stamp.
-    jmap : JointMap, optional
-        Unit and sign conversion to apply.
-
-    Raises
-    ------
-    ConversionError
-        If ``names`` and ``u`` differ in length or ``u`` is not finite.
-
-    """
-    from sensor_msgs.msg import JointState
-
-    data = _wire_efforts(u, jmap)
-    if len(names) != len(data):
-        raise ConversionError(
-            f'names: expected {len(data)} joint names (one per effort), got {len(names)}')
-    msg = JointState()
-    msg.header.stamp = stamp.to_msg() if hasattr(stamp, 'to_msg') else stamp
-    msg.name = list(names)
-    msg.effort = data
-    return msg

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from tdectl_ros.core import load_params_file
+from tdectl_ros.core import load_config, load_params_file
 from tdectl_ros.core.omni import (joint_to_raw_angles, joint_torque_from_force,
                                   OMNI_COMMON_AXES, raw_to_joint_angles,
                                   raw_torque_from_joint_torque)
@@ -54,6 +54,11 @@ def _preset(name):
     return load_params_file(f'config/presets/{name}.yaml')
 
 
+def _mapping(name):
+    """Return the force mapping of preset ``name``, built as the nodes build it."""
+    return ForceMapping.from_output(load_config(f'config/presets/{name}.yaml').output)
+
+
 def _jmap(params):
     return JointMap(names=tuple(params['joints']), signs=params['input.signs'],
                     offsets=params['input.offsets'],
@@ -83,7 +88,7 @@ def test_preset_maps_a_recorded_style_message_to_the_controller_vector(name):
     np.testing.assert_allclose(sample.q, q_ctrl3[[0, 2]], atol=1e-12)
     assert sample.qd is None      # NaN velocity: estimate it
     assert params['options.velocity_source'] == 'difference'
-    cfg = ForceMapping.from_params(params)
+    cfg = _mapping(name)
     np.testing.assert_allclose(base_angles_from_joint_state(names, pos, cfg), q_ctrl3,
                                atol=1e-12)
 
@@ -108,7 +113,7 @@ def test_omni_common_driver_round_trip_raw_angles_to_controller_and_torque_back(
 @pytest.mark.parametrize('name', PRESETS)
 def test_preset_force_path_gives_back_the_clipped_torque(name):
     params = _preset(name)
-    cfg = ForceMapping.from_params(params)
+    cfg = _mapping(name)
     q_base = np.array([0.3, 0.5, -0.4])
     tau = np.array([0.02, -0.015])          # waist, elbow, N m
     cmd = cartesian_force_command(q_base, tau, params['joints'], cfg)
@@ -138,15 +143,14 @@ def test_adapter_rejects_bad_names_and_missing_base_angles():
 
 def test_messages_are_built_with_the_configured_type_and_frame():
     pytest.importorskip('geometry_msgs.msg')
-    adapter = CartesianForceAdapter(['waist', 'elbow'],
-                                    ForceMapping.from_params(_preset('touch_alebarte')))
+    adapter = CartesianForceAdapter(['waist', 'elbow'], _mapping('touch_alebarte'))
     msg, cmd = adapter.message([0.01, 0.02], answer_ns=1_000_000_000, q_base=[0.0, 0.5, 0.2])
     assert type(msg) is adapter.msg_type() and msg.header.stamp.sec == 1
     np.testing.assert_allclose([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z],
                                cmd.force)
     zero = adapter.zero_message(stamp_ns=2_000_000_000)
     assert (zero.wrench.force.x, zero.wrench.force.y, zero.wrench.force.z) == (0.0, 0.0, 0.0)
-    vec = CartesianForceAdapter(['waist', 'elbow'], ForceMapping.from_params(_preset('kinisi')))
+    vec = CartesianForceAdapter(['waist', 'elbow'], _mapping('kinisi'))
     assert type(vec.message([0.01, 0.0], q_base=[0.0, 0.5, 0.2])[0]) is vec.msg_type()
 
 

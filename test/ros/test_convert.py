@@ -186,12 +186,11 @@ def test_controller_vector_shape_is_checked():
 def test_message_helpers_with_ros_messages():
     if importlib.util.find_spec('sensor_msgs') is None:
         pytest.skip('ROS message packages (pip extra "ros") not installed')
-    from builtin_interfaces.msg import Time
     from sensor_msgs.msg import JointState
 
+    from tdectl_ros import wire
+    from tdectl_ros.ros.adapters import Float64ArrayAdapter, JointStateEffortAdapter
     from tdectl_ros.ros.convert import from_joint_state_msg
-    from tdectl_ros.ros.convert import to_float64_multiarray
-    from tdectl_ros.ros.convert import to_joint_state_effort
 
     jmap = JointMap(names=('waist', 'elbow'), signs=(-1.0, 1.0), effort_scale=(1000.0, 1000.0))
     msg = JointState()
@@ -201,20 +200,26 @@ def test_message_helpers_with_ros_messages():
     np.testing.assert_allclose(sample.q, [-0.1, 0.3])
     assert sample.qd is None
 
-    cmd = to_float64_multiarray(np.array([0.2, -0.1]), jmap=jmap)
+    # The command messages, through the output adapters the controller publishes with.
+    cmd, info = Float64ArrayAdapter(jmap.names, jmap).message(np.array([0.2, -0.1]))
+    assert info is None
     assert list(cmd.data) == pytest.approx([-200.0, -100.0])
-    assert len(cmd.layout.dim) == 0
-    assert list(to_float64_multiarray([1.5, 2.5]).data) == [1.5, 2.5]
+    # a flat vector: one dimension of all the joints, labelled with the wire's command label
+    assert [(d.size, d.stride) for d in cmd.layout.dim] == [(2, 2)]
+    assert wire.parse_command_label(cmd.layout.dim[0].label) == (0, 0)
+    plain = Float64ArrayAdapter(['a', 'b'])
+    assert list(plain.message([1.5, 2.5])[0].data) == [1.5, 2.5]
     with pytest.raises(ConversionError, match='finite'):
-        to_float64_multiarray([0.0, float('nan')])
-    with pytest.raises(ConversionError, match='1-D'):
-        to_float64_multiarray([[0.0, 1.0]])
+        plain.message([0.0, float('nan')])
+    with pytest.raises(ConversionError, match='expected 2 finite efforts'):
+        plain.message([[0.0, 1.0]])
 
-    stamp = Time(sec=12, nanosec=34)
-    js = to_joint_state_effort(jmap.names, [0.2, -0.1], stamp, jmap=jmap)
+    js, info = JointStateEffortAdapter(jmap.names, jmap).message([0.2, -0.1],
+                                                                 answer_ns=12_000_000_034)
+    assert info is None
     assert js.header.stamp.sec == 12 and js.header.stamp.nanosec == 34
     assert list(js.name) == ['waist', 'elbow']
     assert list(js.effort) == pytest.approx([-200.0, -100.0])
     assert len(js.position) == 0 and len(js.velocity) == 0
-    with pytest.raises(ConversionError, match='expected 2 joint names'):
-        to_joint_state_effort(['waist'], [0.2, -0.1], stamp)
+    with pytest.raises(ConversionError, match='expected 1 finite efforts'):
+        JointStateEffortAdapter(['waist']).message([0.2, -0.1])
