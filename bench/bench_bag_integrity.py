@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     parser.add_argument('--repeat', type=int, default=3)
     args = parser.parse_args(argv)
 
-    from tdectl_ros.analysis._mcap import McapScan
+    from tdectl_ros.bagio import McapScan
     from tdectl_ros.analysis.bag import read_bag, recover
     from tdectl_ros.analysis.synth import write_sim_bag
     from tdectl_ros.core import load_config, simulate

@@ -2,7 +2,7 @@
 Read a tdectl rosbag2 bag into numpy time series (no ROS graph needed).
 
 :func:`read_bag` opens a rosbag2 directory (``metadata.yaml`` plus MCAP or
-SQLite storage) with rosbags, and decodes
+SQLite storage) with :class:`tdectl_ros.bagio.BagReader`, and decodes
 
 * ``/joint_states`` (``sensor_msgs/JointState``) into :class:`JointStates`,
   columns by joint name;
@@ -24,37 +24,38 @@ Every failure to read a bag raises :class:`BagError` (a ``ValueError``) with a
 one-line message that names the path, the topic and message where it can,
 and what was expected; damage to the storage or to a message (truncation, a
 chunk CRC mismatch, undecodable bytes, a broken ``metadata.yaml``) raises its
-subclass :class:`BagDamagedError`.  Only the exceptions that damaged input
-makes the third-party readers raise are converted (:func:`damage_errors`);
-anything else is a bug and propagates.
+subclass :class:`BagDamagedError` (both of :mod:`tdectl_ros.bagio`).  Only
+the exceptions that damaged input makes the third-party readers and decoders
+raise are converted (:func:`damage_errors`); anything else is a bug and
+propagates.
 
 :func:`recover` (and :func:`recover_bag`) rebuilds a readable bag from the
 MCAP file(s) of a bag whose summary or ``metadata.yaml`` is missing or
 damaged, e.g. from a recorder killed before it could write them: the file is
-scanned chunk by chunk (:class:`tdectl_ros.analysis._mcap.McapScan`), chunks
-with a bad CRC and undecodable messages are skipped and counted.
+scanned chunk by chunk (:class:`tdectl_ros.bagio.McapScan`), chunks with a
+bad CRC and undecodable messages are skipped and counted, and the rest is
+written with :class:`tdectl_ros.bagio.BagWriter`.
 """
 
 from dataclasses import dataclass, field
-from functools import lru_cache
 import gc
 from pathlib import Path
-import sqlite3
 import struct
-from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, Type, Union
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Type, Union
 
 import numpy as np
 
 from . import _cdr
-from ._mcap import enable_chunk_crcs, McapScan, record_errors, ScanReport
 from .. import wire
+from ..bagio import (BagDamagedError, BagError, BagReader, BagWriter, McapScan, read_errors,
+                     read_metadata, ScanReport, TopicInfo, typestore)
 from ..wire import parse_labels
 
 __all__ = [
     'Bag', 'BagDamagedError', 'BagError', 'CLOCK_TOPIC', 'COMMAND_TOPIC', 'Commands',
     'ControllerState', 'DIAGNOSTICS_TOPIC', 'Diagnostics', 'JOINT_STATE_TOPIC', 'JointStates',
-    'Recovery', 'STATE_TOPIC', 'TopicInfo', 'damage_errors', 'enable_chunk_crcs', 'read_bag',
-    'recover', 'recover_bag', 'scan_mcap', 'typestore',
+    'Recovery', 'STATE_TOPIC', 'TopicInfo', 'damage_errors', 'read_bag', 'recover',
+    'recover_bag', 'typestore',
 ]
 
 JOINT_STATE_TOPIC = wire.JOINT_STATES_TOPIC
@@ -69,60 +70,16 @@ DIAGNOSTICS_TYPE = wire.DIAGNOSTICS_TYPE
 CLOCK_TYPE = wire.CLOCK_TYPE
 
 
-class BagError(ValueError):
-    """A bag cannot be read, or lacks what the analysis needs."""
-
-    def __init__(self, message: str):
-        # One line: messages quoted from YAML or storage errors may span several.
-        super().__init__(' '.join(str(message).split()))
-
-
-class BagDamagedError(BagError):
-    """The bag's storage, metadata or a message in it is damaged (truncated, corrupt)."""
-
-
 def damage_errors() -> Tuple[Type[BaseException], ...]:
     """
     Return the exceptions that damaged bytes make the bag readers and decoders raise.
 
-    Established by fuzzing bags (byte flips, truncations, damaged
-    ``metadata.yaml``; ``test/analysis/test_bag.py``): rosbags raises
-    ``ReaderError`` for what it recognises and ``SerdeError`` from the
-    typestore decoder, and lets ``struct.error``, ``EOFError``,
-    ``UnicodeDecodeError`` and ``OverflowError`` (a length field beyond
-    ``ssize_t``) through from its MCAP parser; a length field that asks for
-    more memory than there is gives ``MemoryError``; SQLite storage raises
-    ``sqlite3.DatabaseError``; a damaged message definition makes rosbags'
-    ``.msg`` parser raise ``TypesysError``; the MCAP scanner adds ``mcap``'s
-    errors (:func:`tdectl_ros.analysis._mcap.record_errors`); the bulk
-    decoder raises :class:`tdectl_ros.analysis._cdr.CdrError`.  (rosbags also
-    raises a ``KeyError`` for an unknown schema encoding; that one is
-    converted only where it comes from rosbags, see ``_open_reader``.)
+    Those of the readers (:func:`tdectl_ros.bagio.read_errors`: rosbags,
+    ``mcap``, the MCAP scanner, SQLite, established by fuzzing bags in
+    ``test/analysis/test_bag.py``) and
+    :class:`tdectl_ros.analysis._cdr.CdrError` of the bulk decoder.
     """
-    from rosbags.rosbag2.errors import ReaderError
-    from rosbags.serde import SerdeError
-    from rosbags.typesys import TypesysError
-    return (ReaderError, SerdeError, TypesysError, _cdr.CdrError, struct.error, EOFError,
-            UnicodeDecodeError, OverflowError, MemoryError, sqlite3.DatabaseError,
-            *record_errors())
-
-
-@lru_cache(maxsize=1)
-def typestore():
-    """Return the rosbags typestore of ROS 2 Jazzy's standard messages (cached)."""
-    try:
-        from rosbags.typesys import get_typestore, Stores
-    except ImportError as err:   # pragma: no cover - depends on the installation
-        raise BagError('reading bags needs rosbags: pip install "tdectl_ros[bag]"') from err
-    return get_typestore(Stores.ROS2_JAZZY)
-
-
-@dataclass(frozen=True)
-class TopicInfo:
-    """A topic of a bag: its type and message count."""
-
-    msgtype: str
-    count: int
+    return (*read_errors(), _cdr.CdrError)
 
 
 @dataclass(frozen=True)
@@ -206,20 +163,6 @@ class Bag:
         except (KeyError, ValueError):
             return None
         return lo, hi
-
-
-def _check_path(path: Path) -> None:
-    if not path.exists():
-        raise BagError(f'{path}: no such bag (path does not exist)')
-    if not path.is_dir():
-        raise BagError(f'{path}: not a rosbag2 bag (expected a directory with metadata.yaml '
-                       f'and a .mcap file)')
-    if not (path / 'metadata.yaml').is_file():
-        hint = ''
-        if any(path.glob('*.mcap')):
-            hint = ('; it has a .mcap file, maybe from a recorder that was killed: '
-                    'recover it with tdectl analyze --recover')
-        raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml){hint}')
 
 
 class _Decoder:
@@ -381,102 +324,6 @@ def _diagnostics(dec: _Decoder, raws: List[bytes]) -> Diagnostics:
                        tuple(r[3] for r in rows), tuple(r[4] for r in rows))
 
 
-def _load_metadata(path: Path) -> Dict[str, Any]:
-    """
-    Parse and check ``metadata.yaml`` before rosbags does.
-
-    rosbags converts most bad metadata into ``ReaderError`` but lets a
-    ``TypeError`` through when, e.g., a damaged byte turns ``duration`` into a
-    string; the fields it uses are therefore checked here, with what was
-    expected in the message.
-    """
-    import yaml
-    where = f'{path / "metadata.yaml"}'
-    try:
-        doc = yaml.safe_load((path / 'metadata.yaml').read_bytes().decode('utf-8'))
-    except (yaml.YAMLError, UnicodeDecodeError) as err:
-        raise BagDamagedError(f'{where}: expected YAML text, got {type(err).__name__}: '
-                              f'{err}') from err
-    info = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
-    if not isinstance(info, dict):
-        raise BagDamagedError(f'{where}: expected a mapping rosbag2_bagfile_information')
-
-    def need(value, kind, name):
-        if not isinstance(value, kind) or isinstance(value, bool):
-            raise BagDamagedError(f'{where}: expected {name} to be {kind.__name__}, got '
-                                  f'{value!r}')
-        return value
-
-    need(info.get('version'), int, 'version')
-    need(info.get('storage_identifier'), str, 'storage_identifier')
-    for name in ('duration', 'starting_time'):
-        need(info.get(name), dict, name)
-    need(info['duration'].get('nanoseconds'), int, 'duration.nanoseconds')
-    need(info['starting_time'].get('nanoseconds_since_epoch'), int,
-         'starting_time.nanoseconds_since_epoch')
-    need(info.get('message_count'), int, 'message_count')
-    for rel in need(info.get('relative_file_paths'), list, 'relative_file_paths'):
-        need(rel, str, 'each of relative_file_paths')
-    for k, topic in enumerate(need(info.get('topics_with_message_count'), list,
-                                   'topics_with_message_count')):
-        item = f'topics_with_message_count[{k}]'
-        need(topic, dict, item)
-        need(topic.get('message_count'), int, f'{item}.message_count')
-        meta = need(topic.get('topic_metadata'), dict, f'{item}.topic_metadata')
-        for key in ('name', 'type', 'serialization_format'):
-            need(meta.get(key), str, f'{item}.topic_metadata.{key}')
-    for key in ('compression_format', 'compression_mode'):
-        if info.get(key) is not None:
-            need(info[key], str, key)
-    custom = info.get('custom_data')
-    if custom is not None:
-        need(custom, dict, 'custom_data')
-    return info
-
-
-def _raised_in_rosbags_storage(err: BaseException) -> bool:
-    """Whether ``err`` was raised by rosbags' storage code (the innermost frame)."""
-    tb = err.__traceback__
-    while tb is not None and tb.tb_next is not None:
-        tb = tb.tb_next
-    return tb is not None and 'rosbags' in Path(tb.tb_frame.f_code.co_filename).parts
-
-
-def _open_reader(path: Path):
-    from rosbags.rosbag2 import Reader
-    _load_metadata(path)
-    reader = Reader(path)
-    open_errors: Tuple[Type[BaseException], ...] = (*damage_errors(), OSError)
-    try:
-        reader.open()
-    except open_errors as err:
-        raise BagDamagedError(f'{path}: cannot open the bag (truncated or corrupt?): '
-                              f'{err}{_diagnosis(path)}') from err
-    except KeyError as err:
-        # rosbags' MCAP index reader looks the schema encoding up in a dict
-        # (``get_msgdef``): a damaged encoding string is a KeyError.  Only
-        # that origin is damage; a KeyError from elsewhere is a bug.
-        if not _raised_in_rosbags_storage(err):
-            raise
-        raise BagDamagedError(f'{path}: cannot open the bag: a schema record names the '
-                              f'unknown encoding {err} (expected ros2msg or ros2idl; the '
-                              f'file is corrupt){_diagnosis(path)}') from err
-    return reader
-
-
-def _diagnosis(path: Path) -> str:
-    """Return ``'; <what the chunk scan found>'`` for the first damaged MCAP file, or ``''``."""
-    for file in sorted(path.glob('*.mcap')):
-        scan = McapScan(file)
-        for _ in scan:
-            if scan.report.damage:
-                break           # the first damaged place is enough for the message
-        if scan.report.damage:
-            return (f'; {file.name} {scan.report.damage[0].describe()}'
-                    f'; rebuild what is readable with tdectl analyze --recover')
-    return ''
-
-
 def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
              topics: Optional[Sequence[str]] = None, vectorised: bool = True) -> Bag:
     """
@@ -508,25 +355,18 @@ def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
 
     """
     path = Path(path)
-    _check_path(path)
     only = None if topics is None else set(topics) | set(require)
-    read_errors: Tuple[Type[BaseException], ...] = (*damage_errors(), OSError)
     wanted = {JOINT_STATE_TOPIC: JOINT_STATE_TYPE, COMMAND_TOPIC: MULTIARRAY_TYPE,
               STATE_TOPIC: MULTIARRAY_TYPE, DIAGNOSTICS_TOPIC: DIAGNOSTICS_TYPE,
               CLOCK_TOPIC: CLOCK_TYPE}
-    reader = _open_reader(path)
-    try:
-        infos = {name: TopicInfo(info.msgtype or '', int(info.msgcount))
-                 for name, info in reader.topics.items()}
-        meta = getattr(getattr(reader, 'storage', None), 'metadata', None)
-        custom = {str(k): str(v) for k, v in (getattr(meta, 'custom', None) or {}).items()}
+    with BagReader(path) as reader:
+        infos = reader.topics
         present = [t for t, ty in wanted.items() if _check_type(infos, t, ty, path)
                    and (only is None or t in only)]
         for topic in require:
             if infos.get(topic, TopicInfo('', 0)).count == 0:
                 have = ', '.join(f'{t} ({i.count})' for t, i in sorted(infos.items())) or 'none'
                 raise BagError(f'{path}: missing required topic {topic} (the bag has: {have})')
-        conns = [c for c in reader.connections if c.topic in present]
         raws: Dict[str, List[Any]] = {t: [] for t in present}
         stamps: Dict[str, List[int]] = {t: [] for t in present}
         # Millions of small objects and no cycles: the cyclic GC would only
@@ -534,19 +374,13 @@ def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
         gc_was_enabled = gc.isenabled()
         gc.disable()
         try:
-            # (an empty connection list would mean "all" to rosbags)
-            for conn, t_ns, raw in reader.messages(connections=conns) if conns else ():
-                raws[conn.topic].append(raw)
-                stamps[conn.topic].append(t_ns)
-        except read_errors as err:
-            raise BagDamagedError(f'{path}: cannot read the messages (truncated or corrupt '
-                                  f'storage?): {err}{_diagnosis(path)}') from err
+            for topic, t_ns, raw in reader.messages(present):
+                raws[topic].append(raw)
+                stamps[topic].append(t_ns)
         finally:
             if gc_was_enabled:
                 gc.enable()
-        start_ns, duration_ns = int(reader.start_time), int(reader.duration)
-    finally:
-        reader.close()
+        start_ns, duration_ns, custom = reader.start_ns, reader.duration_ns, reader.custom_data
     out: Dict[str, Any] = {}
     for topic in present:
         if not raws[topic]:
@@ -574,26 +408,6 @@ def read_bag(path: Union[str, Path], *, require: Sequence[str] = (STATE_TOPIC,),
                                   f'storage holds {got} (metadata.yaml says '
                                   f'{infos[STATE_TOPIC].count})')
     return Bag(path, infos, start_ns, duration_ns, custom, **out)
-
-
-def scan_mcap(path: Union[str, Path], *, check_crc: bool = True,
-              report: Optional[List[ScanReport]] = None
-              ) -> Iterator[Tuple[str, str, str, int, bytes]]:
-    """
-    Yield ``(topic, msgtype, msgdef, log_time_ns, data)`` of every readable message.
-
-    Reads the file front to back, chunk by chunk, without its summary (see
-    :class:`tdectl_ros.analysis._mcap.McapScan`): a chunk with a bad CRC (when
-    ``check_crc``) or a damaged record is skipped and the scan goes on where
-    the framing allows; it ends at the first incomplete record, the end of
-    what reached the disk when a writer died.  Works on a file that is still
-    being written.  When ``report`` is a list, the scan's
-    :class:`ScanReport` is appended to it.
-    """
-    scan = McapScan(path, check_crc=check_crc)
-    if report is not None:
-        report.append(scan.report)
-    yield from scan
 
 
 @dataclass(frozen=True)
@@ -632,7 +446,7 @@ def _custom_data(src: Path) -> Dict[str, str]:
     if not (src.is_dir() and (src / 'metadata.yaml').is_file()):
         return {}
     try:
-        custom = _load_metadata(src).get('custom_data') or {}
+        custom = read_metadata(src).get('custom_data') or {}
     except BagDamagedError:
         return {}
     return {str(k): str(v) for k, v in custom.items()}
@@ -645,13 +459,14 @@ def recover(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Re
     A recorder killed with SIGKILL leaves an MCAP file without its summary
     section and footer, and no ``metadata.yaml``.  Every chunk that reached
     the file is complete and self-contained (it carries the schemas and
-    channels first used in it), so :func:`scan_mcap` finds every message up
-    to the last flushed chunk.  A damaged file is scanned the same way:
-    chunks whose CRC does not match are skipped, and so is every message of a
-    chunk without a CRC that the typestore cannot decode.  What was found is written into a new bag
-    ``dst`` (default ``<src>_recovered``), with the ``custom_data`` of
-    ``src/metadata.yaml`` when that is readable.  ``metadata.yaml`` itself is
-    not needed.
+    channels first used in it), so :class:`tdectl_ros.bagio.McapScan` finds
+    every message up to the last flushed chunk.  A damaged file is scanned the
+    same way: chunks whose CRC does not match are skipped, and so is every
+    message of a chunk without a CRC that the typestore cannot decode.  What
+    was found is written into a new bag ``dst`` (default
+    ``<src>_recovered``) by :class:`tdectl_ros.bagio.BagWriter`, with the
+    ``custom_data`` of ``src/metadata.yaml`` when that is readable.
+    ``metadata.yaml`` itself is not needed.
 
     Raises
     ------
@@ -659,7 +474,6 @@ def recover(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Re
         ``src`` does not exist or holds no ``.mcap`` file, or ``dst`` exists.
 
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
     src = Path(src)
@@ -674,14 +488,11 @@ def recover(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Re
                        f'to recover again)')
     errors = damage_errors()
     store = typestore()
-    conns: Dict[str, Any] = {}
     types: Dict[str, str] = {}
     undecodable: Dict[str, int] = {}
     scans: List[ScanReport] = []
     count = 0
-    writer = Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP)
-    writer.open()
-    enable_chunk_crcs(writer.storage)
+    writer = BagWriter(dst)
     try:
         for key, value in _custom_data(src).items():
             writer.set_custom_data(key, value)
@@ -710,11 +521,10 @@ def recover(src: Union[str, Path], dst: Optional[Union[str, Path]] = None) -> Re
                     except errors:
                         undecodable[topic] = undecodable.get(topic, 0) + 1
                         continue
-                conn = conns.get(topic)
-                if conn is None:
-                    conn = conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+                if topic not in types:
+                    writer.add_topic(topic, msgtype, typestore=store)
                     types[topic] = msgtype
-                writer.write(conn, log_time, data)
+                writer.write(topic, log_time, data)
                 count += 1
     finally:
         writer.close()

@@ -20,8 +20,8 @@ from typing import Dict, Optional, Sequence, Union
 import numpy as np
 
 from . import _cdr
-from .bag import (CLOCK_TOPIC, COMMAND_TOPIC, enable_chunk_crcs, JOINT_STATE_TOPIC, STATE_TOPIC,
-                  typestore)
+from .bag import CLOCK_TOPIC, COMMAND_TOPIC, JOINT_STATE_TOPIC, STATE_TOPIC, typestore
+from ..bagio import BagWriter
 from ..wire import joint_label, signal_label, STATE_SIGNALS
 
 __all__ = ['state_matrix', 'write_sim_bag']
@@ -85,11 +85,9 @@ def write_sim_bag(result, path: Union[str, Path], *, t0_ns: int = 0,
         Store the torque limits in the bag's ``custom_data``.
     chunk_crcs:
         Store each chunk's CRC-32, as the recorder does (``False``: zero, "no
-        CRC", as rosbags writes by default).
+        CRC", as rosbags' writer wrote them).
 
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     if result.q.ndim != 2:
         raise ValueError(f'write_sim_bag: expected a single-run result with q of shape (K, n), '
                          f'got {result.q.shape}')
@@ -139,29 +137,20 @@ def write_sim_bag(result, path: Union[str, Path], *, t0_ns: int = 0,
                                      'rosgraph_msgs/msg/Clock'))
         mats[CLOCK_TOPIC] = ('rosgraph_msgs/msg/Clock', _fill(raw, K, {4: stamps}))
 
-    path = Path(path)
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-    writer.open()
-    if chunk_crcs:
-        enable_chunk_crcs(writer.storage)
-    try:
+    with BagWriter(path, crcs=chunk_crcs, typestore=ts) as writer:
         if limits_metadata:
             writer.set_custom_data('tdectl.effort_min',
                                    ','.join(repr(v) for v in result.limits.lower))
             writer.set_custom_data('tdectl.effort_max',
                                    ','.join(repr(v) for v in result.limits.upper))
-        conns = {topic: writer.add_connection(topic, msgtype, typestore=ts)
-                 for topic, (msgtype, _) in mats.items()}
         order = [topic for topic in (CLOCK_TOPIC, JOINT_STATE_TOPIC, STATE_TOPIC, COMMAND_TOPIC)
                  if topic in mats]
+        for topic, (msgtype, _) in mats.items():
+            writer.add_topic(topic, msgtype)
         rows = {topic: mats[topic][1] for topic in order}
         write = writer.write
         for k in range(K):
             stamp = int(t_ns[k])
             for topic in order:
-                write(conns[topic], stamp, rows[topic][k].tobytes())
-    except BaseException:
-        writer.close()
-        raise
-    writer.close()
-    return path
+                write(topic, stamp, rows[topic][k].tobytes())
+    return writer.path

@@ -102,24 +102,21 @@ class Player:
                  loop: bool = False, topics: Sequence[str] = (),
                  remap: Optional[Dict[str, str]] = None, publish_clock: bool = True,
                  qos_depth: int = 1000, log_times: bool = False):
-        from rosbags.rosbag2 import Reader
-        from rosbags.rosbag2.errors import ReaderError
+        from tdectl_ros.bagio import BagError, BagReader
 
         if not rate > 0.0:
             raise PlayerError(f'rate: expected a value > 0, got {rate}')
         if start_offset < 0.0:
             raise PlayerError(f'start_offset: expected a value >= 0 s, got {start_offset}')
         path = Path(bag)
-        if not (path / 'metadata.yaml').is_file():
-            raise PlayerError(f'bag: {path} is not a rosbag2 bag (no metadata.yaml)')
         self.node = node
         self.rate = float(rate)
         self.loop = bool(loop)
         remap = dict(remap or {})
         wanted = {'/' + t.lstrip('/') for t in topics}
         try:
-            with Reader(path) as reader:
-                types = {c.topic: c.msgtype for c in reader.connections}
+            with BagReader(path) as reader:
+                types = {t: info.msgtype for t, info in reader.topics.items()}
                 recorded_clock = CLOCK_TOPIC in types
                 play = [t for t in types if (t in wanted if wanted else True)]
                 if publish_clock and recorded_clock and CLOCK_TOPIC not in play:
@@ -129,11 +126,9 @@ class Player:
                 missing = sorted(wanted - set(types))
                 if missing:
                     node.get_logger().warning(f'topics not in the bag: {missing}')
-                conns = [c for c in reader.connections if c.topic in play]
-                msgs = [(t, c.topic, bytes(raw))
-                        for c, t, raw in reader.messages(connections=conns)] if conns else []
-        except (ReaderError, OSError, KeyError, ValueError) as err:
-            raise PlayerError(f'bag: cannot read {path}: {err}') from err
+                msgs = [(t, topic, bytes(raw)) for topic, t, raw in reader.messages(play)]
+        except BagError as err:
+            raise PlayerError(f'bag: {err}') from err
         msgs.sort(key=lambda m: m[0])
         if msgs:
             first = msgs[0][0] + int(round(start_offset * 1e9))

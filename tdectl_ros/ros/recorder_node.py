@@ -33,26 +33,26 @@ subscription would not match that publisher and would drop its topic
 silently).  A publisher that appears later with an incompatible profile is
 reported by the incompatible-QoS event.
 
-Crash safety.  The rosbags MCAP writer keeps the current chunk in memory and
-writes it when it exceeds 1 MiB; the summary, footer and ``metadata.yaml``
-are only written by ``close()``.  This node closes the chunk every
-``flush_period`` s (and when it exceeds ``chunk_size``) and flushes the file,
-so after SIGKILL the file holds every message received up to the last flush,
-in complete chunks, and lacks only its summary.  Such a file is readable by a
-chunk-scanning reader (``mcap``'s stream reader), and
+Crash safety.  The bag is written by :class:`tdectl_ros.bagio.BagWriter`,
+which keeps the open chunk in memory and writes it when it exceeds
+``chunk_size``; the summary, footer and ``metadata.yaml`` are only written by
+``close()``.  This node also has the open chunk written every
+``flush_period`` s, and every chunk goes to the file without a user-space
+buffer as soon as it is written, so after SIGKILL the file holds every
+message received up to the last flush, in complete chunks, and lacks only its
+summary.  Such a file is readable by a chunk-scanning reader
+(:class:`tdectl_ros.bagio.McapScan`, ``mcap``'s stream reader), and
 :func:`tdectl_ros.analysis.bag.recover_bag` (``tdectl analyze --recover``)
 rebuilds a complete bag from it.  Each chunk carries the CRC-32 of its
-records (rosbags writes none; see
-:func:`tdectl_ros.analysis._mcap.enable_chunk_crcs`), so a damaged chunk is
-reported, and skipped by the recovery, instead of read as wrong numbers.
-At most ``flush_period`` s of messages plus those still queued in the
-subscriptions are lost.  SIGINT and SIGTERM close the bag normally.
+records, so a damaged chunk is reported, and skipped by the recovery, instead
+of read as wrong numbers.  At most ``flush_period`` s of messages plus those
+still queued in the subscriptions are lost.  SIGINT and SIGTERM close the bag
+normally.
 """
 
 import functools
 import importlib
 from pathlib import Path
-import threading
 import time
 from typing import Any, Dict, List, Optional, Set
 
@@ -61,14 +61,13 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tdectl_ros import wire
-from tdectl_ros.analysis._mcap import enable_chunk_crcs
+from tdectl_ros.bagio import BagError, BagWriter
 from tdectl_ros.core.config import RECORDER
 from tdectl_ros.core.errors import ConfigError
 from tdectl_ros.ros.params import declare_node_parameters, read_config
 from tdectl_ros.ros.spin import run_node
 
-__all__ = ['BagWriter', 'DEFAULT_TOPICS', 'RecorderError', 'RecorderNode', 'main',
-           'unique_bag_path']
+__all__ = ['DEFAULT_TOPICS', 'RecorderError', 'RecorderNode', 'main', 'unique_bag_path']
 
 #: The closed loop's topics (the wire contract's recorded topics).
 DEFAULT_TOPICS = wire.RECORDED_TOPICS
@@ -112,84 +111,6 @@ def unique_bag_path(output_dir, bag_name: str = '', *, now: Optional[float] = No
     return path
 
 
-class BagWriter:
-    """
-    A rosbag2 MCAP writer with time- and size-bounded chunks (no ROS needed).
-
-    Thread-safe: ``write``, ``flush`` and ``close`` take one lock, so it can
-    be fed from a multi-threaded executor.
-    """
-
-    def __init__(self, path, *, chunk_size: int = 256 * 1024):
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import get_typestore, Stores
-
-        self.path = Path(path)
-        self.chunk_size = int(chunk_size)
-        self.typestore = get_typestore(Stores.ROS2_JAZZY)
-        self.counts: Dict[str, int] = {}
-        self._conns: Dict[str, Any] = {}
-        self._lock = threading.Lock()
-        self._closed = False
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._writer.open()
-        st = self._writer.storage
-        # The chunk is closed through the storage's own close_chunk(); rosbags
-        # has no public API for that (it only closes chunks at 1 MiB).
-        self._storage: Any = st if all(hasattr(st, a) for a in ('close_chunk', 'chunk', 'bio')) \
-            else None
-        # Every chunk carries its CRC-32, so damage to the file is detected on reading.
-        enable_chunk_crcs(st)
-
-    @property
-    def chunk_control(self) -> bool:
-        """Whether chunks are flushed by time and size (else only at 1 MiB and close)."""
-        return self._storage is not None
-
-    def has_type(self, msgtype: str) -> bool:
-        """Whether the message definition of ``msgtype`` is known."""
-        return msgtype in self.typestore.types
-
-    def add_topic(self, topic: str, msgtype: str) -> None:
-        """Add a connection for ``topic`` of type ``msgtype`` (``pkg/msg/Type``)."""
-        with self._lock:
-            if self._closed:
-                return
-            self._conns[topic] = self._writer.add_connection(topic, msgtype,
-                                                             typestore=self.typestore)
-            self.counts[topic] = 0
-
-    def write(self, topic: str, t_ns: int, data: bytes) -> None:
-        """Append one serialised message; chunks are closed at ``chunk_size``."""
-        with self._lock:
-            if self._closed:
-                return
-            self._writer.write(self._conns[topic], t_ns, data)
-            self.counts[topic] += 1
-            st = self._storage
-            if st is not None and st.chunk.bio.tell() >= self.chunk_size:
-                st.close_chunk()
-                st.bio.flush()
-
-    def flush(self) -> None:
-        """Write the pending chunk (if it holds messages) and flush the file."""
-        with self._lock:
-            st = self._storage
-            if self._closed or st is None:
-                return
-            if st.chunk.msgs:
-                st.close_chunk()
-            st.bio.flush()
-
-    def close(self) -> Path:
-        """Write the summary and ``metadata.yaml``; idempotent; return the path."""
-        with self._lock:
-            if not self._closed:
-                self._closed = True
-                self._writer.close()
-        return self.path
-
-
 def _message_class(msgtype: str):
     pkg, kind, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
@@ -213,10 +134,14 @@ class RecorderNode(Node):
         self._depth = int(rc.qos_depth)
         path = unique_bag_path(rc.output_dir, rc.bag_name)
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._bag = BagWriter(path, chunk_size=int(rc.chunk_size))
-        if not self._bag.chunk_control:
-            self.get_logger().warning('rosbags MCAP writer without chunk control: chunks '
-                                      'are written at 1 MiB only; a crash may lose more')
+        try:
+            self._bag = BagWriter(path, chunk_size=int(rc.chunk_size))
+        except BagError as err:         # the path was taken since unique_bag_path looked
+            raise RecorderError(f'bag_name: {err}') from err
+        if not self._bag.flushes_chunks:
+            self.get_logger().warning('this mcap library cannot write a chunk on demand '
+                                      '(Writer.flush, mcap >= 1.6): chunks are written at '
+                                      'recorder.chunk_size only; a crash may lose more')
         self._subs: Dict[str, Any] = {}
         self._skipped: Set[str] = set()
         self._closed = False

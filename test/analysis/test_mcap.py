@@ -19,8 +19,8 @@ pytest.importorskip('mcap')
 from mcap.reader import make_reader  # noqa: E402, I100
 from mcap.stream_reader import CRCValidationError  # noqa: E402
 
-from tdectl_ros.analysis._mcap import McapScan  # noqa: E402
 from tdectl_ros.analysis.synth import write_sim_bag  # noqa: E402
+from tdectl_ros.bagio import McapScan  # noqa: E402
 from tdectl_ros.core import load_config, simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -78,7 +78,7 @@ def test_writer_stores_valid_chunk_crcs(files):
     msgs, chunks = _oracle(files[True])
     assert len(msgs) == 12000 and len(chunks) == 3
     assert all(crc != 0 for crc in _chunk_crcs(files[True]))
-    assert _chunk_crcs(files[False]) == [0, 0, 0]         # rosbags' default: no CRC
+    assert _chunk_crcs(files[False]) == [0, 0, 0]         # written without: no CRC
 
 
 def test_scan_of_an_intact_file_equals_the_mcap_reader(files):

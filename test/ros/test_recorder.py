@@ -112,7 +112,7 @@ def test_round_trip_1khz_no_drops(context, tmp_path, spin_until):
             got[channel.topic].append(msg)
     assert [len(v) for v in got.values()] == [N_MSG, N_MSG]
     # every chunk carries a CRC-32 (mcap's reader validates them when asked)
-    from tdectl_ros.analysis._mcap import McapScan
+    from tdectl_ros.bagio import McapScan
     scan = McapScan(mcap_file(path))
     assert sum(1 for _ in scan) == 2 * N_MSG
     assert scan.report.chunks > 1 and scan.report.chunks_with_crc == scan.report.chunks

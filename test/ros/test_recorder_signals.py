@@ -25,7 +25,8 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from tdectl_ros.analysis.bag import read_bag, recover_bag, scan_mcap  # noqa: E402
+from tdectl_ros.analysis.bag import read_bag, recover_bag  # noqa: E402
+from tdectl_ros.bagio import scan_mcap  # noqa: E402
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
