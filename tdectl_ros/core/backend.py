@@ -49,6 +49,7 @@ from .errors import ConfigError
 
 __all__ = ['BACKENDS', 'BackgroundCompile', 'GROUPS', 'INSTALL_HINT', 'cache_dir',
            'compile_kernel', 'numba_available', 'numba_law', 'numba_module', 'numba_kernels',
+           'numba_step',
            'python_kernels', 'resolve_backend', 'warm_up']
 
 BACKENDS = ('auto', 'numba', 'python')
@@ -179,6 +180,7 @@ def _signatures() -> Dict[str, Any]:
     return {
         'law': law,
         'checked_step': i(fn, f1, f1, f1, f1, float64, r1, r1, i, r1, i, i, f1, b1, f1),
+        'bound_checked_step': i(f1, f1, f1, f1, float64, r1, r1, i, r1, i, i, f1, b1, f1),
         'batch_step': i(fn, f2, f2, f2, float64, r2, r2, i, r1, r1, r1, r2, i, i, i, f1, b1,
                         f2),
         'plant_step': void(f1, f1, f1, float64, float64, i, r1, r1, r1, i, f1, f1, f1),
@@ -192,17 +194,19 @@ def _signatures() -> Dict[str, Any]:
 _COMPILED: Dict[Any, Any] = {}
 
 
-def compile_kernel(fn: Any, signature: Any = None) -> Any:
+def compile_kernel(fn: Any, signature: Any = None, *, bind: Optional[Dict[str, Any]] = None,
+                   tag: str = '') -> Any:
     """
     Return ``fn`` compiled by numba, with every kernel function it calls compiled too.
 
     Each compiled copy runs with a copy of its module's globals in which the
     kernel functions it names are replaced by their compiled versions;
     ``signature`` (explicit: compiled now) or ``None`` (typed from the first
-    call, for helpers).  Memoised per function and signature; the cache is
-    :func:`cache_dir`.
+    call, for helpers).  ``bind`` sets more globals of the copy (compiled
+    functions), ``tag`` names that copy (its own entry in numba's cache).
+    Memoised per function, signature and tag; the cache is :func:`cache_dir`.
     """
-    key = (fn, None if signature is None else str(signature))
+    key = (fn, None if signature is None else str(signature), tag)
     with _LOCK:
         done = _COMPILED.get(key)
         if done is not None:
@@ -216,10 +220,11 @@ def compile_kernel(fn: Any, signature: Any = None) -> Any:
             value = ns.get(name)
             if value is not fn and _is_kernel_function(value):
                 ns[name] = compile_kernel(value)
+        ns.update(bind or {})
         copy = types.FunctionType(fn.__code__, ns, fn.__name__, fn.__defaults__,
                                   fn.__closure__)
         copy.__doc__ = fn.__doc__
-        copy.__qualname__ = fn.__qualname__
+        copy.__qualname__ = f'{fn.__qualname__}__{tag}' if tag else fn.__qualname__
         options = dict(_k.JIT_OPTIONS)
         saved = numba.config.CACHE_DIR
         numba.config.CACHE_DIR = str(cache_dir())
@@ -269,7 +274,7 @@ def numba_kernels(*groups: str) -> types.SimpleNamespace:
     helpers = types.SimpleNamespace(**{
         name: compile_kernel(value) for name, value in vars(_k).items()
         if _is_kernel_function(value) and value.__module__ == _k.__name__
-        and name not in sum(GROUPS.values(), ())})
+        and name not in sum(GROUPS.values(), ('bound_checked_step',))})
     return types.SimpleNamespace(**entries, helpers=helpers, compile_seconds=seconds)
 
 
@@ -279,9 +284,83 @@ def compiled_anything() -> bool:
         return any(sum(d.stats.cache_misses.values()) for d in _COMPILED.values())
 
 
-def numba_law(step: Callable[..., int]) -> Any:
+def _law_tag(step: Callable[..., int]) -> str:
+    """
+    Return a name for the copies bound to ``step``: its module and name (and source).
+
+    A law outside ``tdectl_ros.core`` (a plugin) is not covered by
+    :func:`source_hash`, so its tag carries a hash of its module's source: a
+    changed plugin gets a new cache entry instead of a stale one.
+    """
+    name = f'{step.__module__}.{step.__qualname__}'
+    if not step.__module__.startswith('tdectl_ros.core.'):
+        try:
+            source = Path(sys.modules[step.__module__].__file__ or '').read_bytes()
+        except OSError:
+            source = name.encode()
+        name += '.' + hashlib.sha1(source).hexdigest()[:12]
+    return ''.join(c if c.isalnum() else '_' for c in name)
+
+
+def numba_step(step: Callable[..., int]) -> Any:
+    """
+    Return :func:`~tdectl_ros.core.kernels.bound_checked_step` of the law ``step``, compiled.
+
+    The real-time step of one robot: the law is bound at compile time, so a
+    call costs what the step costs (``bench/bench_core.py``).  Once per
+    process per law; cached on disk like every entry point.
+    """
+    law = numba_law(step)
+    return compile_kernel(_k.bound_checked_step, _signatures()['bound_checked_step'],
+                          bind={'LAW': law.dispatcher}, tag=_law_tag(step))
+
+
+class CompiledLaw:
+    """
+    A law's compiled step as a first-class function whose address is looked up once.
+
+    The kernels take the law as a ``FunctionType`` argument.  Given a numba
+    dispatcher, numba finds the compiled overload for the signature on every
+    call (``Dispatcher.get_compile_result``: hashing and normalising the
+    signature's types), which cost ~130 us per step, five times the step
+    itself.  This object answers numba's protocol for first-class functions
+    (``_numba_type_`` for the argument's type, ``__wrapper_address__`` for
+    the machine address of the compiled function) from values computed once;
+    called from Python it runs the dispatcher.
+    """
+
+    __slots__ = ('dispatcher', '_numba_type_', '_address')
+
+    def __init__(self, dispatcher: Any, signature: Any) -> None:
+        from numba import types as nt
+        self.dispatcher = dispatcher
+        self._numba_type_ = nt.FunctionType(signature)
+        compiled = dispatcher.get_compile_result(signature)
+        self._address = compiled.library.get_pointer_to_function(
+            compiled.fndesc.llvm_cfunc_wrapper_name)
+
+    def __wrapper_address__(self) -> int:
+        """Return the address of the compiled step (numba's wrapper address protocol)."""
+        return self._address
+
+    def __call__(self, *args: Any) -> int:
+        """Run the step from Python."""
+        return self.dispatcher(*args)
+
+
+_LAWS: Dict[Any, CompiledLaw] = {}
+
+
+def numba_law(step: Callable[..., int]) -> CompiledLaw:
     """Return a law's step compiled for :data:`LAW_SIGNATURE` (once per process)."""
-    return compile_kernel(step, _signatures()['law'])
+    with _LOCK:
+        done = _LAWS.get(step)
+    if done is None:
+        signature = _signatures()['law']
+        done = CompiledLaw(compile_kernel(step, signature), signature)
+        with _LOCK:
+            done = _LAWS.setdefault(step, done)
+    return done
 
 
 def warm_up(backend: str = 'auto', groups: Sequence[str] = (),
@@ -296,9 +375,12 @@ def warm_up(backend: str = 'auto', groups: Sequence[str] = (),
     if resolve_backend(backend) != 'numba':
         return 0.0
     t0 = time.perf_counter()
+    groups = tuple(groups) or tuple(GROUPS)
     numba_kernels(*groups)
     for step in laws:
         numba_law(step)
+        if 'step' in groups:
+            numba_step(step)
     return time.perf_counter() - t0
 
 

@@ -22,7 +22,7 @@ from typing import Any, Dict, Mapping, Optional, Protocol, Tuple, TYPE_CHECKING
 import numpy as np
 
 from ._arrays import as_vector, optional_vector
-from .backend import numba_law, resolve_backend, warm_up
+from .backend import numba_law, numba_step, resolve_backend, warm_up
 from .engine import Engine, make_engine, StepResult
 from .errors import ConfigError
 from .kernels import MODEL_LEN
@@ -359,6 +359,8 @@ class KernelController(Controller):
             return
         if backend == 'numba':
             numba_law(self.kernel.step)
+            if self.batch is None:
+                numba_step(self.kernel.step)
         self._engine = self._engine.converted(backend)
         self.backend = backend
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import kernels as K
 from ._arrays import as_vector
-from .backend import numba_kernels, numba_law, python_kernels
+from .backend import numba_kernels, numba_law, numba_step, python_kernels
 from .errors import TimingError
 from .reference import Reference
 from .saturation import TorqueLimits
@@ -346,6 +346,7 @@ class _NumbaEngine(_OnNumba):
         super().__init__(*args)
         self.W = np.zeros(K.wsize(self.n))
         self.olen = K.NROWS * self.n
+        self.bound = numba_step(self.step_fn)
 
     def step(self, t: float, q: Any, qd: Any = None, u_meas: Any = None) -> StepResult:
         """Step with validated inputs and the reference evaluated (``Controller.step``)."""
@@ -357,10 +358,9 @@ class _NumbaEngine(_OnNumba):
         out = np.empty(self.olen)
         sat = np.empty(n, dtype=np.bool_)
         t = float(t)
-        code = self.k.checked_step(self.law, self.P, self.MP, self.S, self.R, t, qa,
-                                   qa if qd is None else qd, 0 if qd is None else 1,
-                                   qa if u_meas is None else u_meas,
-                                   0 if u_meas is None else 1, n, out, sat, self.W)
+        code = self.bound(self.P, self.MP, self.S, self.R, t, qa, qa if qd is None else qd,
+                          0 if qd is None else 1, qa if u_meas is None else u_meas,
+                          0 if u_meas is None else 1, n, out, sat, self.W)
         if code:
             self._fail(code, t, q, qd, u_meas)
         return _result(out.reshape(K.NROWS, n), sat)

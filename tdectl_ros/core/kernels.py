@@ -601,6 +601,22 @@ def nan_row(OUT, o0, n, row):
         OUT[o0 + row * n + i] = math.nan
 
 
+def input_error(q, qd, has_qd, um, has_um, n):
+    """Return 0, or :data:`ERR_Q`, :data:`ERR_QD` or :data:`ERR_UMEAS` for a non-finite input."""
+    if not all_finite(q, n):
+        return ERR_Q
+    if has_qd != 0 and not all_finite(qd, n):
+        return ERR_QD
+    if has_um != 0 and not all_finite(um, n):
+        return ERR_UMEAS
+    return 0
+
+
+def ref_slot(n):
+    """Return where the reference of a checked step starts in ``W`` (after the law's scratch)."""
+    return W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n
+
+
 def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W):
     """
     Validate the inputs, evaluate the reference at ``t`` and step ``law`` (``Controller.step``).
@@ -608,18 +624,37 @@ def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W)
     Returns :data:`ERR_Q`, :data:`ERR_QD` or :data:`ERR_UMEAS` for a
     non-finite input, before anything is changed.
     """
-    if not all_finite(q, n):
-        return ERR_Q
-    if has_qd != 0 and not all_finite(qd, n):
-        return ERR_QD
-    if has_um != 0 and not all_finite(um, n):
-        return ERR_UMEAS
-    wr = W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n
-    yd = W[wr:wr + n]
+    code = input_error(q, qd, has_qd, um, has_um, n)
+    if code != 0:
+        return code
+    wr = ref_slot(n)
+    yd = W[wr:wr + n]          # views of W when compiled, copies on the python backend
     ydd = W[wr + n:wr + 2 * n]
     yddd = W[wr + 2 * n:wr + 3 * n]
     ref_eval(R, n, t, yd, ydd, yddd)
     return law(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, 0, um, has_um, n, OUT, 0, SAT, 0, W)
+
+
+#: The law of a compiled copy of :func:`bound_checked_step` (set in the copy's globals).
+LAW = None
+
+
+def bound_checked_step(P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W):
+    """
+    :func:`checked_step` of the law ``LAW``, bound when this entry is compiled (numba only).
+
+    The real-time step: a law passed as an argument costs numba a lookup of its
+    compiled overload on every call (~130 us); bound, the call is direct.
+    """
+    code = input_error(q, qd, has_qd, um, has_um, n)
+    if code != 0:
+        return code
+    wr = ref_slot(n)
+    yd = W[wr:wr + n]
+    ydd = W[wr + n:wr + 2 * n]
+    yddd = W[wr + 2 * n:wr + 3 * n]
+    ref_eval(R, n, t, yd, ydd, yddd)
+    return LAW(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, 0, um, has_um, n, OUT, 0, SAT, 0, W)
 
 
 def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb, OUT, SAT, W):

@@ -81,6 +81,7 @@ hold this process's interpreter lock).
 
 from dataclasses import dataclass, field, fields
 from enum import Enum
+import math
 from typing import Any, Callable, Dict, List, Optional, Set, Tuple
 
 import numpy as np
@@ -190,10 +191,12 @@ class LoopSettings:
     stamp_source: StampSource
     jitter_tolerance: float
     max_gap_periods: int
-    max_joint_speed: np.ndarray
-    max_joint_acceleration: np.ndarray
-    effort_low: np.ndarray          # below this a reported effort is implausible, N m
-    effort_high: np.ndarray
+    # per joint, plain floats: the checks of every sample loop over a few joints, where
+    # Python is several times faster than numpy's small-array calls
+    max_joint_speed: Tuple[float, ...]
+    max_joint_acceleration: Tuple[float, ...]
+    effort_low: Tuple[float, ...]   # below this a reported effort is implausible, N m
+    effort_high: Tuple[float, ...]
     implausible_latch: int
     gain_ramp_steps: int
 
@@ -211,11 +214,16 @@ class LoopSettings:
             stamp_source=StampSource(cfg.loop.stamp_source),
             jitter_tolerance=float(cfg.loop.jitter_tolerance),
             max_gap_periods=int(cfg.loop.max_gap_periods),
-            max_joint_speed=np.asarray(cfg.safety.max_joint_speed, dtype=float),
-            max_joint_acceleration=np.asarray(cfg.safety.max_joint_acceleration, dtype=float),
-            effort_low=lo - margin, effort_high=hi + margin,
+            max_joint_speed=_floats(cfg.safety.max_joint_speed, cfg.n_joints),
+            max_joint_acceleration=_floats(cfg.safety.max_joint_acceleration, cfg.n_joints),
+            effort_low=tuple((lo - margin).tolist()), effort_high=tuple((hi + margin).tolist()),
             implausible_latch=int(cfg.safety.implausible_latch),
             gain_ramp_steps=int(round(cfg.safety.gain_ramp_time / cfg.control_period)))
+
+
+def _floats(value: Any, n: int) -> Tuple[float, ...]:
+    """Return a per-joint setting as ``n`` floats."""
+    return tuple(np.broadcast_to(np.asarray(value, dtype=float), (n,)).tolist())
 
 
 @dataclass
@@ -549,7 +557,7 @@ class ControlLoop:
         if effort is None:
             s.counters.missing_efforts += 1
             s.effort_source = 'fallback: none reported' if wants else 'not used'
-            if wants:
+            if wants and 'missing_effort' not in s.announced:
                 self._announce('missing_effort', 'WARN', (
                     'the joint states carry no effort (or a NaN) but the law takes u(t-L) '
                     'from it (options.u_prev: measured): it takes the applied command, '
@@ -557,7 +565,8 @@ class ControlLoop:
                     'and silences this'))
             return sample
         st = self.settings
-        if np.all(effort >= st.effort_low) and np.all(effort <= st.effort_high):
+        bounds = zip(effort.tolist(), st.effort_low, st.effort_high)
+        if all(lo <= e <= hi for e, lo, hi in bounds):
             s.effort_source = 'reported' if wants else 'not used'
             return sample
         s.counters.implausible_efforts += 1
@@ -566,7 +575,7 @@ class ControlLoop:
             'than safety.effort_margin (units? a glitch?): the law takes the torque it '
             'commanded instead')
         s.effort_source = 'fallback: implausible' if wants else 'not used'
-        if wants:
+        if wants and 'implausible_effort' not in s.announced:
             self._announce('implausible_effort', 'WARN', (
                 f'{s.last_effort_issue}, low-passed {self._fallback_text()} (counted in '
                 'implausible_efforts)'))
@@ -611,12 +620,18 @@ class ControlLoop:
         assert s.latest is not None and s.latest_time_ns is not None
         st = self.settings
         dt = max(time_ns - s.latest_time_ns, st.period_ns) * 1e-9
+        q, last = sample.q.tolist(), s.latest.q.tolist()
         if s.before is not None and 0 < s.latest_time_ns - s.before[0] <= st.timeout_ns:
-            h = (s.latest_time_ns - s.before[0]) * 1e-9
-            predicted = s.latest.q + (s.latest.q - s.before[1]) * (dt / h)
-            allowed = st.max_joint_acceleration * dt * dt + _POSITION_MARGIN
-            return bool(np.all(np.abs(sample.q - predicted) <= allowed))
-        return bool(np.all(np.abs(sample.q - s.latest.q) <= st.max_joint_speed * dt))
+            r = dt / ((s.latest_time_ns - s.before[0]) * 1e-9)
+            dt2 = dt * dt
+            for x, a, b, acc in zip(q, last, s.before[1].tolist(), st.max_joint_acceleration):
+                if not abs(x - (a + (a - b) * r)) <= acc * dt2 + _POSITION_MARGIN:
+                    return False
+            return True
+        for x, a, v in zip(q, last, st.max_joint_speed):
+            if not abs(x - a) <= v * dt:
+                return False
+        return True
 
     def _jump_text(self, sample: Sample) -> str:
         latest = self.state.latest
@@ -734,7 +749,7 @@ class ControlLoop:
                 if not self._reset_law(sample, law_ns, t):
                     return self._prime(sample, time_ns, law_ns)
             res = self.controller.step(t, sample.q, sample.qd, sample.effort)
-            if not np.all(np.isfinite(res.tau_cmd)):
+            if not all(map(math.isfinite, res.tau_cmd.tolist())):
                 s.counters.nonfinite_outputs += 1
                 s.fault = (f'the law computed a non-finite torque {res.tau_cmd.tolist()} (its '
                            'state diverged): safe effort until ~/reset')

@@ -121,7 +121,8 @@ def test_warm_up_compiles_once_and_steps_never_compile(recommended):
     k = backend.numba_kernels()
     laws = {get_law(law).kernel.step for law in LAWS}
     entry = (k.checked_step, k.batch_step, k.plant_step, k.closed_loop, k.batch_loop,
-             *(backend.numba_law(step) for step in laws))
+             *(backend.numba_law(step).dispatcher for step in laws),
+             *(backend.numba_step(step) for step in laws))
     before = [len(f.signatures) for f in entry]
     assert before == [1] * len(entry)          # compiled for one explicit signature each
     ctrl = build_controller(recommended)
