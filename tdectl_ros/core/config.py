@@ -3,12 +3,15 @@ The parameter table of every tdectl node and tool, and the validated configurati
 
 One table serves the ``controller``, ``sim_robot``, ``recorder``, ``player``
 and ``command_guard`` nodes and the offline tools (``tdectl simulate`` and the
-others).  The table is the set of fields of the frozen dataclasses below; each
-field's metadata carries the description, the unit, the bounds (open or
-closed), the choices (a :mod:`~tdectl_ros.core.modes` Enum), whether it is
-read-only at run time, whether it holds one value per joint, and which nodes
-declare it.  The flat parameter name of a field is ``<section>.<field>``
-(top-level fields have no section), e.g. ``gains.k1`` or ``safety.joint_state_timeout``.
+others).  Its rows are the fields of frozen dataclasses, one per section
+(:func:`~tdectl_ros.core.table.param` fields; the machinery of a row is in
+:mod:`tdectl_ros.core.table`).  The control sections are here; the sections
+only the nodes read (``io``, ``diagnostics``, ``sim``, ``recorder``,
+``player``, ``guard``) live beside the nodes, in :mod:`tdectl_ros.ros.sections`
+(no ROS imported), and join the table through :func:`register_section` when
+the package is imported.  The flat parameter name of a field is
+``<section>.<field>`` (top-level fields have no section), e.g. ``gains.k1`` or
+``safety.joint_state_timeout``.
 
 * Defaults come from the table; ``config/recommended.yaml`` equals them (a test
   checks it), so a node started without a parameter file runs the recommended
@@ -16,8 +19,9 @@ declare it.  The flat parameter name of a field is ``<section>.<field>``
 * Types, choices and bounds are enforced here, from the table, for files,
   ROS parameters and runtime updates alike; the ROS layer only turns the
   table into parameter descriptors.
-* Cross-field rules are the named functions in :data:`RULES`; each returns
-  ``None`` or the reason the configuration is refused.
+* Cross-field rules are the named functions in :data:`RULES` (and those a
+  registered section brings, :func:`rules`); each returns ``None`` or the
+  reason the configuration is refused.
 * A :class:`Config` is a typed, frozen snapshot: nodes read it once at start
   (``configure``) and swap in a new validated one for a runtime update.
 
@@ -28,52 +32,30 @@ error with a suggestion, except the keys ROS itself owns (``use_sim_time``,
 ``qos_overrides.*``).
 """
 
-from dataclasses import dataclass, field, fields, MISSING
+from dataclasses import dataclass, field, fields
 import difflib
-from enum import Enum
+from importlib import import_module
 import math
 from pathlib import Path
-from typing import (Any, Callable, Dict, FrozenSet, List, Mapping, Optional, Tuple, Type,
-                    Union)
+import threading
+from typing import (Any, Callable, Dict, FrozenSet, List, Mapping, Optional, Sequence, Tuple,
+                    TYPE_CHECKING, Union)
 
 from .errors import ConfigError
 from .laws import DEFAULT_LAW, get_law, law_names
-from .modes import (AuxSystem, choices, Compensation, DeadmanMessage, DisturbanceType,
-                    FakeDriver,
-                    ForceMessage, Friction, Gravity, GuardMessage, Integration, Mode,
-                    OmniParameterSet,
-                    OutputKind, parse_mode, PlantModel, ReferenceType, StampSource, Trigger,
-                    UPrevSource, VelocitySource)
+from .modes import (AuxSystem, Compensation, DisturbanceType, ForceMessage, Friction, Gravity,
+                    Integration, OmniParameterSet, OutputKind, PlantModel, ReferenceType,
+                    StampSource, Trigger, UPrevSource, VelocitySource)
 from .saturation import TorqueLimits
-from .. import wire
+from .table import (CONTROLLER, field_spec, GUARD, is_ros_owned, LOOP_NODES, NODES, param,
+                    ParamSpec, PLAYER, RECORDER, ROS_OWNED_KEYS, section_specs, SIM_ROBOT)
 
 __all__ = ['Config', 'ParamSpec', 'RULES', 'NODES', 'param_table', 'node_params',
-           'load_config', 'load_params_file', 'ROS_OWNED_KEYS']
+           'load_config', 'load_params_file', 'ROS_OWNED_KEYS', 'register_section', 'rules',
+           'CONTROLLER', 'SIM_ROBOT', 'RECORDER', 'PLAYER', 'GUARD']
 
-#: The nodes that declare parameters from this table.
-CONTROLLER, SIM_ROBOT, RECORDER, PLAYER, GUARD = (
-    'controller', 'sim_robot', 'recorder', 'player', 'command_guard')
-NODES = (CONTROLLER, SIM_ROBOT, RECORDER, PLAYER, GUARD)
-_CORE = (CONTROLLER, SIM_ROBOT)      # the closed loop's configuration: both loop nodes
 _CTRL = (CONTROLLER,)
-_SIM = (SIM_ROBOT,)
-
-#: Keys of a parameter file that belong to ROS itself (never an error).
-ROS_OWNED_KEYS = ('use_sim_time', 'start_type_description_service')
-_ROS_OWNED_PREFIXES = ('qos_overrides.',)
-
-
-def _p(default: Any, description: str, unit: str = '', *, lo: Optional[float] = None,
-       hi: Optional[float] = None, lo_open: bool = False, hi_open: bool = False,
-       mode: Optional[Type[Mode]] = None, read_only: bool = False, per_joint: bool = False,
-       nodes: Tuple[str, ...] = _CORE,
-       choices_of: Optional[Callable[[], Tuple[str, ...]]] = None) -> Any:
-    meta = {'description': description, 'unit': unit, 'min': lo, 'max': hi,
-            'min_open': lo_open, 'max_open': hi_open, 'mode': mode, 'read_only': read_only,
-            'per_joint': per_joint, 'nodes': nodes, 'choices_of': choices_of}
-    if isinstance(default, list):
-        return field(default_factory=lambda: tuple(default), metadata=meta)
-    return field(default=default, metadata=meta)
+_p = param
 
 
 # --------------------------------------------------------------------------- core sections
@@ -273,20 +255,6 @@ class SimulationConfig:
 # --------------------------------------------------------------------------- node sections
 
 @dataclass(frozen=True)
-class IoConfig:
-    """Topics of the closed loop."""
-
-    joint_states_topic: str = _p(wire.JOINT_STATES_TOPIC, 'JointState topic (controller '
-                                 'input, sim_robot output)', read_only=True)
-    command_topic: str = _p(wire.COMMAND_TOPIC, 'Float64MultiArray effort topic (controller '
-                            'output, sim_robot input)', read_only=True)
-    command_joint_state_topic: str = _p('', 'also publish the applied effort as a JointState '
-                                        "here ('' = off)", read_only=True, nodes=_CTRL)
-    state_decimation: int = _p(1, 'publish ~/state every N control steps (0 = off)', lo=0,
-                               nodes=_CTRL)
-
-
-@dataclass(frozen=True)
 class LoopConfig:
     """How the control loop is scheduled."""
 
@@ -353,14 +321,6 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
-class DiagnosticsConfig:
-    """The /diagnostics output."""
-
-    period: float = _p(1.0, 'period of the /diagnostics message', 's', lo=0.01, hi=60.0,
-                       read_only=True, nodes=_CTRL + (GUARD,))
-
-
-@dataclass(frozen=True)
 class InputConfig:
     """Mapping of the JointState fields to controller units (``JointMap``)."""
 
@@ -407,117 +367,11 @@ class OutputConfig:
                           "angles (kinisi, saw), not omni_common's", read_only=True)
 
 
-@dataclass(frozen=True)
-class SimConfig:
-    """The ``sim_robot`` node."""
-
-    fake_driver: FakeDriver = _p(FakeDriver.NONE, 'imitate a Phantom Omni driver (plant.model: '
-                                 'omni): publish its position-only six-joint JointState on '
-                                 '/phantom/joint_states (or io.joint_states_topic when not the '
-                                 'default) and take its force message on output.topic',
-                                 mode=FakeDriver, nodes=_SIM)
-    fake_gimbal: Tuple[float, ...] = _p([0.0, 0.0, 0.0], 'fake driver: the yaw, pitch, roll '
-                                        'angles it reports', 'rad', nodes=_SIM)
-    duration: float = _p(0.0, 'stop after this much simulated time (0 = run forever); in real '
-                         'time counted from the first command', 's', lo=0.0, nodes=_SIM)
-    wait_for_command: bool = _p(True, 'real time: hold the initial state until the first '
-                                'command arrives', nodes=_SIM)
-    publish_clock: bool = _p(True, 'publish /clock (rosgraph_msgs/Clock) with the sim time',
-                             nodes=_SIM)
-    wait_for_subscribers: int = _p(1, 'lock-step: start once this many JointState subscribers '
-                                   'are matched', lo=0, nodes=_SIM)
-    resend_period: float = _p(0.2, 'lock-step: re-publish the state if no command arrived for '
-                              'this long (wall time)', 's', lo=0.001, nodes=_SIM)
-    command_timeout: float = _p(0.02, 'real time: apply zero torque when the newest command '
-                                'is older than this (steady clock), or answers a state older '
-                                'than this', 's', lo=1e-4, hi=10.0, nodes=_SIM)
-
-
-@dataclass(frozen=True)
-class RecorderConfig:
-    """The ``recorder`` node."""
-
-    topics: Tuple[str, ...] = _p(list(wire.RECORDED_TOPICS), 'topics to record (subscribed '
-                                 'once they have a publisher)', nodes=(RECORDER,))
-    output_dir: str = _p('runs', 'directory of the bag', nodes=(RECORDER,))
-    bag_name: str = _p('', "bag directory name; '' = tdectl_YYYYmmdd_HHMMSS; never "
-                       'overwritten', nodes=(RECORDER,))
-    discovery_period: float = _p(0.5, 'period of the look for new topics', 's', lo=0.01,
-                                 hi=60.0, nodes=(RECORDER,))
-    flush_period: float = _p(0.2, 'period of forced chunk flushes (bounds the loss on a '
-                             'crash)', 's', lo=0.01, hi=60.0, nodes=(RECORDER,))
-    chunk_size: int = _p(256 * 1024, 'bytes of messages after which a chunk is written',
-                         'byte', lo=4096, hi=64 * 1024 * 1024, nodes=(RECORDER,))
-    qos_depth: int = _p(1000, 'subscription history depth', lo=1, hi=100000,
-                        nodes=(RECORDER,))
-
-
-@dataclass(frozen=True)
-class PlayerConfig:
-    """The ``player`` node."""
-
-    bag: str = _p('', 'rosbag2 directory to play', nodes=(PLAYER,))
-    rate: float = _p(1.0, 'replay speed factor', '', lo=0.01, hi=100.0, nodes=(PLAYER,))
-    start_offset: float = _p(0.0, 'skip this much of the bag', 's', lo=0.0, nodes=(PLAYER,))
-    loop: bool = _p(False, 'start again at the end', nodes=(PLAYER,))
-    topics: Tuple[str, ...] = _p([''], "recorded topics to play ('' or empty = all)",
-                                 nodes=(PLAYER,))
-    remap: Tuple[str, ...] = _p([''], 'topic remappings "from:=to"', nodes=(PLAYER,))
-    publish_clock: bool = _p(True, 'publish /clock (recorded /clock if the bag has one, else '
-                             'log time)', nodes=(PLAYER,))
-    qos_depth: int = _p(1000, 'publisher history depth', lo=1, hi=100000, nodes=(PLAYER,))
-
-
-@dataclass(frozen=True)
-class GuardConfig:
-    """The ``command_guard`` node: beside the driver, it forwards, clamps and times out."""
-
-    input_topic: str = _p(wire.GUARDED_COMMAND_TOPIC, 'commands from the controller (point the '
-                          "controller's io.command_topic or output.topic here)",
-                          nodes=(GUARD,))
-    output_topic: str = _p(wire.COMMAND_TOPIC, "the driver's command topic", nodes=(GUARD,))
-    message: GuardMessage = _p(GuardMessage.FLOAT64_ARRAY, 'what is forwarded: efforts, a '
-                               'Cartesian force, or a Vector3 relayed into '
-                               'omni_msgs/OmniFeedback', mode=GuardMessage, nodes=(GUARD,))
-    timeout: float = _p(0.01, 'no fresh command for this long (steady clock): publish the safe '
-                        'command', 's', lo=1e-4, hi=10.0, nodes=(GUARD,))
-    effort_min: Tuple[float, ...] = _p([-16.0, -16.0], "float64_array: the guard's own lower "
-                                       'bound per joint, in wire units', per_joint=True,
-                                       nodes=(GUARD,))
-    effort_max: Tuple[float, ...] = _p([15.0, 15.0], "float64_array: the guard's own upper "
-                                       'bound per joint, in wire units', per_joint=True,
-                                       nodes=(GUARD,))
-    max_force: float = _p(3.3, 'force messages: bound on the force magnitude, in wire units',
-                          lo=0.0, lo_open=True, nodes=(GUARD,))
-    check_period: float = _p(0.001, 'period of the staleness check (steady clock)', 's',
-                             lo=1e-4, hi=1.0, nodes=(GUARD,))
-    allow_multiple_publishers: bool = _p(False, 'forward commands while more than one node '
-                                         'publishes on guard.input_topic (else: the safe '
-                                         'command and an error, as the controller does for '
-                                         'joint states)', nodes=(GUARD,))
-    deadman_topic: str = _p('', "deadman: force only while this topic's button is pressed and "
-                            "fresh ('' = off; e.g. the stylus button of an Omni driver)",
-                            nodes=(GUARD,))
-    deadman_message: DeadmanMessage = _p(DeadmanMessage.BOOL, 'deadman: message type: '
-                                         'std_msgs/Bool, sensor_msgs/Joy, or '
-                                         'omni_msgs/OmniButtonEvent (omni_common drivers)',
-                                         mode=DeadmanMessage, nodes=(GUARD,))
-    deadman_button: int = _p(0, 'deadman: joy: index in buttons; omni_button: 0 grey, 1 white',
-                             lo=0, hi=63, nodes=(GUARD,))
-    deadman_timeout: float = _p(0.1, 'deadman: a press older than this (steady clock) is '
-                                'released; 0 = no age limit, for drivers that publish buttons '
-                                'only when they change (the deadman publisher must still be '
-                                'there)', 's', lo=0.0, hi=10.0, nodes=(GUARD,))
-
-
 _SECTIONS: Dict[str, type] = {
     'limits': LimitsConfig, 'gains': Gains, 'options': Options,
     'anticipation': AnticipationConfig, 'reference': ReferenceConfig,
     'disturbance': DisturbanceConfig, 'plant': PlantConfig, 'simulation': SimulationConfig,
-    'io': IoConfig, 'loop': LoopConfig, 'safety': SafetyConfig,
-    'diagnostics': DiagnosticsConfig, 'input': InputConfig, 'output': OutputConfig,
-    'sim': SimConfig, 'recorder': RecorderConfig, 'player': PlayerConfig,
-    'guard': GuardConfig,
+    'loop': LoopConfig, 'safety': SafetyConfig, 'input': InputConfig, 'output': OutputConfig,
 }
 
 
@@ -526,7 +380,8 @@ class Config:
     """The whole validated configuration: one typed, frozen snapshot of the table."""
 
     joints: Tuple[str, ...] = _p(['joint1', 'joint2'], 'controlled joints, in controller '
-                                 'order (mapped by name)', read_only=True, nodes=_CORE + (GUARD,))
+                                 'order (mapped by name)', read_only=True,
+                                 nodes=LOOP_NODES + (GUARD,))
     control_period: float = _p(0.001, 'control period L (also the TDE delay)', 's',
                                lo=1e-5, hi=0.1, read_only=True)
     law: str = _p(DEFAULT_LAW, "control law (core/laws: the package's laws and those "
@@ -540,21 +395,36 @@ class Config:
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
-    io: IoConfig = field(default_factory=IoConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
-    diagnostics: DiagnosticsConfig = field(default_factory=DiagnosticsConfig)
     input: InputConfig = field(default_factory=InputConfig)  # noqa: A003 (the ROS namespace)
     output: OutputConfig = field(default_factory=OutputConfig)
-    sim: SimConfig = field(default_factory=SimConfig)
-    recorder: RecorderConfig = field(default_factory=RecorderConfig)
-    player: PlayerConfig = field(default_factory=PlayerConfig)
-    guard: GuardConfig = field(default_factory=GuardConfig)
+    #: The registered sections (:func:`register_section`), ``(name, section)`` pairs in
+    #: registration order; read them as attributes (``cfg.guard``) or with :meth:`section`.
+    node_sections: Tuple[Tuple[str, Any], ...] = field(
+        default_factory=lambda: _default_node_sections(), repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         reason = _first_failure(self)
         if reason is not None:
             raise ConfigError(reason)
+
+    def section(self, name: str) -> Any:
+        """Return the registered section ``name`` (``KeyError`` if there is none)."""
+        for key, value in self.node_sections:
+            if key == name:
+                return value
+        raise KeyError(f'no section {name!r}: the registered ones are '
+                       f'{[k for k, _ in self.node_sections]}')
+
+    if not TYPE_CHECKING:      # typed code reads a registered section through section()
+        def __getattr__(self, name: str) -> Any:
+            """Return the registered section ``name`` (``cfg.guard``, ``cfg.io``, ...)."""
+            if name != 'node_sections':
+                for key, value in self.__dict__.get('node_sections', ()):
+                    if key == name:
+                        return value
+            raise AttributeError(f'{type(self).__name__!r} object has no attribute {name!r}')
 
     @property
     def n_joints(self) -> int:
@@ -593,211 +463,108 @@ class Config:
 
 # --------------------------------------------------------------------------- the table
 
+_TOP_FIELDS = frozenset(f.name for f in fields(Config))
+
+
 @dataclass(frozen=True)
-class ParamSpec:
+class _Registered:
+    cls: type
+    after: str
+    rules: Tuple['Rule', ...]
+
+
+#: The sections registered from outside the core, by name, in registration order.
+_REGISTERED: Dict[str, _Registered] = {}
+_LOCK = threading.RLock()
+_TABLE: Optional[Tuple[ParamSpec, ...]] = None
+_LOADED = False
+_BY_NAME: Dict[str, ParamSpec] = {}
+
+
+def register_section(name: str, cls: type, *, after: str = '',
+                     rules: Sequence['Rule'] = ()) -> None:
     """
-    One row of the parameter table.
+    Add a section to the table: rows ``<name>.<field>`` from the dataclass ``cls``.
 
-    ``kind`` is the type a ROS node declares (``bool``, ``int``, ``float``,
-    ``str``, ``float[]``, ``str[]``); ``choices`` lists the allowed strings of a
-    mode; ``min``/``max`` are bounds, open where ``min_open``/``max_open``;
-    ``nodes`` names the nodes that declare the parameter.
+    For the sections only the nodes read (:mod:`tdectl_ros.ros.sections`).
+    ``after`` places its rows after those of another section (default: at the
+    end of the table); ``rules`` are checked after :data:`RULES`, in
+    registration order.  Registering the same section again (a re-import) is a
+    no-op; another class under a name in use is an error.
     """
-
-    name: str
-    default: Any
-    description: str
-    unit: str
-    min: Optional[float]  # noqa: A003 (ROS descriptor vocabulary)
-    max: Optional[float]  # noqa: A003
-    min_open: bool
-    max_open: bool
-    mode: Optional[Type[Mode]]
-    read_only: bool
-    per_joint: bool
-    nodes: Tuple[str, ...]
-    choices_of: Optional[Callable[[], Tuple[str, ...]]] = None
-
-    @property
-    def section(self) -> str:
-        """Return the part before the first dot ('' for top-level parameters)."""
-        return self.name.split('.')[0] if '.' in self.name else ''
-
-    @property
-    def choices(self) -> Tuple[str, ...]:
-        """Return the allowed strings (a mode's, or those of the row's provider; else empty)."""
-        if self.mode is not None:
-            return choices(self.mode)
-        if self.choices_of is not None:
-            return self.choices_of()
-        return ()
-
-    @property
-    def kind(self) -> str:
-        """ROS type of the parameter."""
-        d = self.default
-        if isinstance(d, bool):
-            return 'bool'
-        if isinstance(d, int):
-            return 'int'
-        if isinstance(d, float):
-            return 'float'
-        if isinstance(d, str):
-            return 'str'
-        if d and isinstance(d[0], str):
-            return 'str[]'
-        return 'float[]'
-
-    def get(self, config: Config) -> Any:
-        """Read this parameter from a config."""
-        obj: Any = config
-        for part in self.name.split('.'):
-            obj = getattr(obj, part)
-        return obj
-
-    @staticmethod
-    def plain(value: Any) -> Any:
-        """Return ``value`` as a file or ROS parameter holds it (list, str, number)."""
-        if isinstance(value, Enum):
-            return value.value
-        if isinstance(value, tuple):
-            return list(value)
-        return value
-
-    @property
-    def bounds_text(self) -> str:
-        """Return the bounds as ``> 0.0, <= 1.0`` (empty without bounds)."""
-        parts = []
-        if self.min is not None:
-            parts.append(f"{'>' if self.min_open else '>='} {self.min!r}")
-        if self.max is not None:
-            parts.append(f"{'<' if self.max_open else '<='} {self.max!r}")
-        return ', '.join(parts)
-
-    @property
-    def full_description(self) -> str:
-        """Return the description with unit, choices and bounds, as shown in ROS tools."""
-        text = self.description
-        if self.unit:
-            text += f' [{self.unit}]'
-        if self.choices:
-            text += f"; one of: {', '.join(self.choices)}"
-        if self.bounds_text:
-            text += f'; {self.bounds_text}'
-        if self.per_joint:
-            text += '; one value per joint'
-        return text
-
-    def coerce(self, value: Any, where: str = '') -> Any:
-        """
-        Check the type, choices and bounds of one value; return it normalised.
-
-        Raises
-        ------
-        ConfigError
-            Naming the parameter, what was expected and what was got.
-
-        """
-        value = _coerce_type(self, value, where)
-        _check_bounds(self, value, where)
-        return value
+    with _LOCK:
+        known = _REGISTERED.get(name)
+        if known is not None and known.cls.__qualname__ == cls.__qualname__:
+            return
+        if known is not None or name in _SECTIONS or name in _TOP_FIELDS:
+            raise ConfigError(f'section {name!r}: a section of that name exists already')
+        _REGISTERED[name] = _Registered(cls, after, tuple(rules))
+        global _TABLE
+        _TABLE = None
 
 
-def _coerce_type(spec: ParamSpec, value: Any, where: str) -> Any:
-    name = f'{where}{spec.name}'
-    kind = spec.kind
-    if kind == 'bool':
-        if not isinstance(value, bool):
-            raise ConfigError(f'{name}: expected true or false, got {value!r}')
-        return value
-    if kind == 'int':
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f'{name}: expected an integer, got {value!r}')
-        return value
-    if kind == 'float':
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f'{name}: expected a number ({spec.unit or "no unit"}), '
-                              f'got {value!r}')
-        value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f'{name}: expected a finite number, got {value!r}')
-        return value
-    if kind == 'str':
-        if not isinstance(value, str):
-            raise ConfigError(f'{name}: expected a string, got {value!r}')
-        if spec.mode is not None:
-            return parse_mode(spec.mode, value, name)
-        if spec.choices_of is None and spec.choices and value not in spec.choices:
-            raise ConfigError(f'{name}: expected one of {list(spec.choices)}, got {value!r}')
-        # choices from a provider (the law registry) are checked by a rule, which can say
-        # more (e.g. which plugin failed to load)
-        return value
-    if isinstance(value, (str, bytes)) or not hasattr(value, '__iter__'):
-        raise ConfigError(f'{name}: expected a list, got {value!r}')
-    items = list(value)
-    if kind == 'str[]':
-        if not all(isinstance(v, str) for v in items):
-            raise ConfigError(f'{name}: expected a list of strings, got {items!r}')
-        return tuple(items)
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
-        raise ConfigError(f'{name}: expected a list of numbers, got {items!r}')
-    arr = [float(v) for v in items]
-    if not all(math.isfinite(v) for v in arr):
-        raise ConfigError(f'{name}: expected finite numbers, got {arr!r}')
-    return tuple(arr)
-
-
-def _check_bounds(spec: ParamSpec, value: Any, where: str) -> None:
-    if spec.min is None and spec.max is None:
+def _load_sections() -> None:
+    """Import the modules that register sections (``tdectl_ros.TABLE_SECTIONS``), once."""
+    global _LOADED
+    if _LOADED:
         return
-    values = value if isinstance(value, tuple) else (value,)
-    lo, hi = spec.min, spec.max
-    for v in values:
-        low_bad = lo is not None and (v < lo or (spec.min_open and v == lo))
-        high_bad = hi is not None and (v > hi or (spec.max_open and v == hi))
-        if low_bad or high_bad:
-            shown = list(values) if isinstance(value, tuple) else value
-            parts = spec.bounds_text.replace(', ', ' and ')
-            raise ConfigError(f'{where}{spec.name}: expected values {parts}, got {shown}')
+    with _LOCK:
+        if _LOADED:
+            return
+        _LOADED = True
+        import tdectl_ros
+        for name in getattr(tdectl_ros, 'TABLE_SECTIONS', ()):
+            import_module(name)
 
 
-def _specs_of(cls: type, prefix: str) -> List[ParamSpec]:
-    out: List[ParamSpec] = []
-    for f in fields(cls):
-        if f.name in _SECTIONS and not prefix:
-            out.extend(_specs_of(_SECTIONS[f.name], f.name + '.'))
-            continue
-        m = f.metadata
-        default = f.default_factory() if f.default_factory is not MISSING else f.default
-        out.append(ParamSpec(prefix + f.name, default, m['description'], m['unit'], m['min'],
-                             m['max'], m['min_open'], m['max_open'], m['mode'],
-                             m['read_only'], m['per_joint'], m['nodes'], m['choices_of']))
-    return out
+def _default_node_sections() -> Tuple[Tuple[str, Any], ...]:
+    _load_sections()
+    return tuple((name, reg.cls()) for name, reg in _REGISTERED.items())
 
 
-_TABLE: Tuple[ParamSpec, ...] = tuple(_specs_of(Config, ''))
-_BY_NAME: Mapping[str, ParamSpec] = {s.name: s for s in _TABLE}
+def _table() -> Tuple[ParamSpec, ...]:
+    global _TABLE
+    _load_sections()
+    table = _TABLE
+    if table is not None:
+        return table
+    with _LOCK:
+        order: List[Tuple[str, type]] = [(name, cls) for name, cls in _SECTIONS.items()]
+        for name, reg in _REGISTERED.items():
+            names = [n for n, _ in order]
+            at = names.index(reg.after) + 1 if reg.after in names else len(order)
+            order.insert(at, (name, reg.cls))
+        out = [field_spec(f) for f in fields(Config)
+               if f.name != 'node_sections' and f.name not in _SECTIONS]
+        for name, cls in order:
+            out.extend(section_specs(cls, name + '.'))
+        table = tuple(out)
+        _BY_NAME.clear()
+        _BY_NAME.update({spec.name: spec for spec in table})
+        _TABLE = table
+        return table
 
 
 def param_table() -> Tuple[ParamSpec, ...]:
-    """All parameters, in declaration order."""
-    return _TABLE
+    """All parameters, in declaration order (the registered sections included)."""
+    return _table()
 
 
 def node_params(node: str) -> Tuple[ParamSpec, ...]:
     """Return the parameters node ``node`` declares (one of :data:`NODES`)."""
     if node not in NODES:
         raise ConfigError(f'node: expected one of {list(NODES)}, got {node!r}')
-    return tuple(s for s in _TABLE if node in s.nodes)
+    return tuple(s for s in _table() if node in s.nodes)
 
 
-def _is_ros_owned(key: str) -> bool:
-    return key in ROS_OWNED_KEYS or key.startswith(_ROS_OWNED_PREFIXES)
+def _by_name() -> Mapping[str, ParamSpec]:
+    _table()
+    return _BY_NAME
 
 
 def unknown_key_error(key: str, where: str = '') -> ConfigError:
     """Return the error for a key that is not in the table, with a suggestion."""
-    close = difflib.get_close_matches(key, list(_BY_NAME), n=1)
+    close = difflib.get_close_matches(key, list(_by_name()), n=1)
     hint = f' (did you mean {close[0]!r}?)' if close else ''
     return ConfigError(f'{where}{key}: unknown parameter{hint}; the parameters are listed by '
                        '`tdectl params`')
@@ -805,13 +572,14 @@ def unknown_key_error(key: str, where: str = '') -> ConfigError:
 
 def _build(params: Mapping[str, Any], source: str) -> Config:
     where = f'{source}: ' if source else ''
+    by_name = _by_name()
     for key in params:
-        if key not in _BY_NAME and not _is_ros_owned(key):
+        if key not in by_name and not is_ros_owned(key):
             raise unknown_key_error(key, where)
     top: Dict[str, Any] = {}
-    sections: Dict[str, Dict[str, Any]] = {k: {} for k in _SECTIONS}
+    sections: Dict[str, Dict[str, Any]] = {k: {} for k in (*_SECTIONS, *_REGISTERED)}
     for name, value in params.items():
-        spec = _BY_NAME.get(name)
+        spec = by_name.get(name)
         if spec is None:
             continue
         value = spec.coerce(value, where)
@@ -820,7 +588,9 @@ def _build(params: Mapping[str, Any], source: str) -> Config:
         else:
             top[name] = value
     try:
-        return Config(**top, **{k: _SECTIONS[k](**v) for k, v in sections.items()})
+        return Config(**top, **{k: _SECTIONS[k](**sections[k]) for k in _SECTIONS},
+                      node_sections=tuple((k, reg.cls(**sections[k]))
+                                          for k, reg in _REGISTERED.items()))
     except ConfigError as err:
         raise ConfigError(f'{where}{err}') from None
 
@@ -843,7 +613,7 @@ def joints_named_once(cfg: Config) -> Optional[str]:
 def one_value_per_joint(cfg: Config) -> Optional[str]:
     """Check: every per-joint parameter has one value per joint."""
     n = len(cfg.joints)
-    for spec in _TABLE:
+    for spec in _table():
         if spec.per_joint:
             value = spec.get(cfg)
             if len(value) != n:
@@ -948,26 +718,6 @@ def output_base_joints_distinct(cfg: Config) -> Optional[str]:
     return None
 
 
-def fake_driver_needs_omni(cfg: Config) -> Optional[str]:
-    """Check that the fake Omni driver simulates the Omni."""
-    if cfg.sim.fake_driver is not FakeDriver.NONE and cfg.plant.model is not PlantModel.OMNI:
-        return (f'sim.fake_driver: {cfg.sim.fake_driver} needs plant.model: omni, got '
-                f'{cfg.plant.model.value!r}')
-    if len(cfg.sim.fake_gimbal) != 3:
-        return (f'sim.fake_gimbal: expected 3 angles (yaw, pitch, roll), got '
-                f'{list(cfg.sim.fake_gimbal)}')
-    return None
-
-
-def guard_bounds_ordered(cfg: Config) -> Optional[str]:
-    """Check that the guard's bounds hold ``effort_min < effort_max`` per joint."""
-    for i, (lo, hi) in enumerate(zip(cfg.guard.effort_min, cfg.guard.effort_max)):
-        if not lo < hi:
-            return (f'guard.effort_min/effort_max: expected effort_min < effort_max for every '
-                    f'joint, got [{lo}, {hi}] for joint {i}')
-    return None
-
-
 def gains_act_within_a_period(cfg: Config) -> Optional[str]:
     """
     Check that no gain makes the discrete law reverse within one control period.
@@ -1007,12 +757,17 @@ RULES: Tuple[Rule, ...] = (
     joints_named_once, one_value_per_joint, law_is_registered, limits_ordered,
     omni_locked_angles_are_three, two_link_has_two_joints, law_rules, options_the_law_reads,
     input_signs_are_unit, output_axes_are_a_signed_permutation, output_base_joints_distinct,
-    fake_driver_needs_omni, guard_bounds_ordered, gains_act_within_a_period,
+    gains_act_within_a_period,
 )
 
 
+def rules() -> Tuple[Rule, ...]:
+    """Return every cross-field rule: :data:`RULES`, then the registered sections' own."""
+    return RULES + tuple(r for reg in _REGISTERED.values() for r in reg.rules)
+
+
 def _first_failure(cfg: Config) -> Optional[str]:
-    for rule in RULES:
+    for rule in rules():
         reason = rule(cfg)
         if reason is not None:
             return reason

@@ -40,6 +40,7 @@ non-finite input: nothing was changed).
 """
 
 import math
+from typing import Any
 
 from .. import wire as _wire
 
@@ -636,7 +637,7 @@ def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W)
 
 
 #: The law of a compiled copy of :func:`bound_checked_step` (set in the copy's globals).
-LAW = None
+LAW: Any = None
 
 
 def bound_checked_step(P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W):
