@@ -184,6 +184,30 @@ class AnticipationConfig:
                            'ablation)')
     learn_inertia: bool = _p(True, 'identify the effective inertia (false: use Mbar; '
                              'ablation)')
+    fourier_model: bool = _p(True, "periodic reference: also fit today's demand model "
+                             '(accelerations and a Fourier series in the reference period)')
+    state_model: bool = _p(True, 'regress the torque on features of the state that span '
+                           'rigid-body dynamics and friction (false: on the accelerations '
+                           'only; ablation)')
+    state_memory: float = _p(8.0, 'fit window of the state-and-time model', 's', lo=0.0,
+                             lo_open=True)
+    state_harmonics: int = _p(4, 'periodic reference: Fourier harmonics of its period in the '
+                              'state-and-time model', '', lo=0)
+    max_frequencies: int = _p(3, 'largest number of disturbance frequencies identified from '
+                              'the residual (0: no time model; ablation)', '', lo=0)
+    max_frequency: float = _p(20.0, 'highest disturbance frequency searched', 'rad/s', lo=0.0,
+                              lo_open=True)
+    ridge: float = _p(1e-6, 'ridge weight of the state-and-time regression, per data row on '
+                      'columns scaled to unit RMS', '', lo=0.0)
+    leverage_factor: float = _p(2.0, 'a plan cell is trusted by the state-and-time model when '
+                                'its leverage is at most this many times the largest of the '
+                                'data', '', lo=0.0, lo_open=True)
+    band_growth: bool = _p(True, 'the deadband of a model with time terms grows with the '
+                           'extrapolation beyond its data')
+    linearise_at_plan: bool = _p(True, 'predict the demand along the plan in force (false: '
+                                 'along the reference)')
+    stiffness: bool = _p(True, "the plan accounts for how the torque changes with the joint's "
+                         'own position and velocity deviation (state-and-time model)')
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,16 @@ class Reference(ABC):
     def evaluate(self, t) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return ``(yd [rad], yd_dot [rad/s], yd_ddot [rad/s^2])`` at time ``t`` [s]."""
 
+    def jumps(self, t0: float, t1: float) -> Tuple[Tuple[float, np.ndarray, np.ndarray], ...]:
+        """
+        Return the discontinuities in ``t0 < t <= t1``: ``(time, dy [rad], dv [rad/s])``.
+
+        At ``time`` the value jumps by ``dy`` and the velocity by ``dv`` (per
+        joint); :meth:`evaluate` is right-continuous there.  A smooth
+        reference has none (the default).
+        """
+        return ()
+
 
 @dataclass(frozen=True)
 class SinusoidReference(Reference):
@@ -175,6 +185,13 @@ class StepReference(Reference):
         tt, _ = _time(t)
         y = self._a + self._h * (tt >= self.step_time)  # type: ignore[attr-defined]
         return y, np.zeros_like(y), np.zeros_like(y)
+
+    def jumps(self, t0: float, t1: float) -> Tuple[Tuple[float, np.ndarray, np.ndarray], ...]:
+        """Return the step if ``t0 < step_time <= t1``."""
+        if t0 < self.step_time <= t1:
+            h = self._h.copy()  # type: ignore[attr-defined]
+            return ((float(self.step_time), h, np.zeros_like(h)),)
+        return ()
 
 
 def paper_trajectory(n: int = 2) -> SinusoidReference:

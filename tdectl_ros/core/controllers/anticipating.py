@@ -137,8 +137,8 @@ import numpy as np
 from .base import Controller, StepResult
 from .proposed import BacksteppingParams, BacksteppingTDE
 from ..errors import ConfigError
-from ..planning.planner import (compute_plan, MODE_LEARNING, MODE_REACTIVE, Plan,
-                                PlannerConstants, PlannerSettings, PlanRequest)
+from ..planning.planner import (compute_plan, MODE_LEARNING, Plan, PlannerConstants,
+                                PlannerSettings, PlanRequest)
 from ..reference import Reference
 from ..saturation import TorqueLimits
 
@@ -202,6 +202,11 @@ class AnticipatingState:
     log_a: np.ndarray
     log_len: int
     log_head: int
+    acc_q: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    acc_qd: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    log_q: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    log_qd: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    scratch: np.ndarray = field(default_factory=lambda: np.zeros(0))
     plan: Optional[Plan] = None
     pending: Optional[Tuple[int, int]] = None        # (request id, install step)
     queued: Optional[PlanRequest] = None             # for take_plan_request()
@@ -305,8 +310,11 @@ class AnticipatingTDE(Controller):
         self._periods = tuple(r.period for r in self._references)
         known = [p for p in self._periods if p is not None]
         s = self.params.planner
-        window = min(s.memory_periods * max(known), s.max_memory) if known else 0.0
-        self._capacity = int(math.ceil(window / s.grid)) + 2 if known else 0
+        window = s.state_memory
+        if known and s.fourier_model:
+            window = max(window, s.memory_periods * max(known))
+        window = min(window, s.max_memory)
+        self._capacity = int(math.ceil(window / s.grid)) + 2 if self._references else 0
 
     def _forget(self) -> None:
         """Drop the logged data and the models (not the plan in force)."""
@@ -316,13 +324,13 @@ class AnticipatingTDE(Controller):
         B = 1 if self.batch is None else self.batch
         cap = self._capacity
         st.log_t = np.zeros(cap)
-        st.log_u = np.zeros((cap, B, self.n_joints))
-        st.log_a = np.zeros((cap, B, self.n_joints))
+        st.log_u, st.log_a, st.log_q, st.log_qd = (np.zeros((cap, B, self.n_joints))
+                                                   for _ in range(4))
         st.log_len = st.log_head = 0
         st.acc_n = 0
         st.acc_t = 0.0
-        st.acc_u = np.zeros_like(st.acc_u)
-        st.acc_a = np.zeros_like(st.acc_a)
+        for arr in (st.acc_u, st.acc_a, st.acc_q, st.acc_qd):
+            arr.fill(0.0)
         st.forget = True
 
     @property
@@ -343,7 +351,9 @@ class AnticipatingTDE(Controller):
             q_1=q.copy(), q_2=q.copy(), u_last=u_prev.copy(), u_applied=u_prev.copy(),
             cell=0, acc_t=0.0, acc_u=np.zeros(shape), acc_a=np.zeros(shape), acc_n=0,
             log_t=np.zeros(cap), log_u=np.zeros((cap, B, n)), log_a=np.zeros((cap, B, n)),
-            log_len=0, log_head=0)
+            log_len=0, log_head=0, acc_q=np.zeros(shape), acc_qd=np.zeros(shape),
+            log_q=np.zeros((cap, B, n)), log_qd=np.zeros((cap, B, n)),
+            scratch=np.zeros((2,) + shape))
 
     @property
     def stats(self) -> PlannerStats:
@@ -385,15 +395,28 @@ class AnticipatingTDE(Controller):
             h1 = t - st.t_1
             h2 = st.t_1 - st.t_2
             if h1 > 0.0 and h2 > 0.0:
-                acc = 2.0 * ((q - st.q_1) / h1 - (st.q_1 - st.q_2) / h2) / (h1 + h2)
-                u_avg = 0.5 * (st.u_last + u_now)
                 cell = int(math.floor((st.t_1 - st.t_reset) / self.params.planner.grid + 1e-9))
                 if cell != st.cell:
                     self._flush()
                     st.cell = cell
+                # in place, no allocation: the position, velocity and acceleration at
+                # t - L (centred differences) and the torque applied around it
+                d1, d2 = st.scratch[0], st.scratch[1]
+                np.subtract(q, st.q_1, out=d1)
+                np.subtract(st.q_1, st.q_2, out=d2)
+                d1 *= 1.0 / h1
+                d2 *= 1.0 / h2
+                np.subtract(d1, d2, out=d2)
+                d2 *= 2.0 / (h1 + h2)
+                st.acc_a += d2
+                np.subtract(q, st.q_2, out=d1)
+                d1 *= 1.0 / (h1 + h2)
+                st.acc_qd += d1
+                st.acc_q += st.q_1
+                np.add(st.u_last, u_now, out=d1)
+                d1 *= 0.5
+                st.acc_u += d1
                 st.acc_t += st.t_1
-                st.acc_u = st.acc_u + u_avg
-                st.acc_a = st.acc_a + acc
                 st.acc_n += 1
         st.u_last = u_now
 
@@ -405,13 +428,13 @@ class AnticipatingTDE(Controller):
         i = st.log_head
         inv = 1.0 / st.acc_n
         st.log_t[i] = st.acc_t * inv
-        st.log_u[i] = (st.acc_u * inv).reshape(st.log_u.shape[1:])
-        st.log_a[i] = (st.acc_a * inv).reshape(st.log_a.shape[1:])
+        for acc, log in ((st.acc_u, st.log_u), (st.acc_a, st.log_a), (st.acc_q, st.log_q),
+                         (st.acc_qd, st.log_qd)):
+            np.multiply(acc.reshape(log.shape[1:]), inv, out=log[i])
+            acc.fill(0.0)
         st.log_head = (i + 1) % cap
         st.log_len = min(st.log_len + 1, cap)
         st.acc_t = 0.0
-        st.acc_u = np.zeros_like(st.acc_u)
-        st.acc_a = np.zeros_like(st.acc_a)
         st.acc_n = 0
 
     def _install(self) -> None:
@@ -441,6 +464,12 @@ class AnticipatingTDE(Controller):
         w = plan.w[:, :, j]
         e = plan.e[:, :, j] + plan.ed[:, :, j] * tau + 0.5 * w * tau * tau
         ed = plan.ed[:, :, j] + w * tau
+        for b, member in enumerate(plan.jumps):       # a step of the reference in the plan
+            for i, jumps in enumerate(member):
+                for tj, dy, dv in jumps:
+                    if t >= tj:
+                        e[b, i] -= dy + dv * (t - tj)
+                        ed[b, i] -= dv
         if self.batch is None:
             return e[0], ed[0], w[0], j
         return e, ed, w, j
@@ -472,6 +501,7 @@ class AnticipatingTDE(Controller):
             request_id=self._next_request_id, step=st.k, install_step=install, t_start=t_start,
             e0=e0, ed0=ed0, w0=w0, cell_t=self._log_copy(st.log_t),
             cell_u=self._log_copy(st.log_u), cell_acc=self._log_copy(st.log_a),
+            cell_q=self._log_copy(st.log_q), cell_qd=self._log_copy(st.log_qd),
             references=self._references, periods=self._periods, mbar=self._mbar_bn,
             lower=self.limits.lower_array, upper=self.limits.upper_array,
             settings=self.params.planner, constants=self._constants,
@@ -518,8 +548,7 @@ class AnticipatingTDE(Controller):
     def _plan_diagnostics(self, diag: dict, cell: Optional[int], shape) -> None:
         plan = self.state.plan
         if plan is None:
-            mode = np.array([MODE_REACTIVE if p is None else MODE_LEARNING for p in self._periods],
-                            dtype=float)
+            mode = np.full(max(len(self._references), 1), float(MODE_LEARNING))
             diag['anticipation_mode'] = np.broadcast_to(
                 mode[:, None] if self.batch is not None else mode, shape)
             return

@@ -29,11 +29,17 @@ All functions are pure; the data are cell averages (see :mod:`.planner`).
 """
 
 from dataclasses import dataclass
-from typing import Sequence
+import math
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-__all__ = ['DemandModel', 'fourier_basis', 'fit_demand', 'predict_demand', 'n_columns']
+from .disturbance import estimate_frequencies, sinusoid_basis
+from .features import feature_blocks, inertia_rows, state_features
+
+__all__ = ['DemandModel', 'fourier_basis', 'fit_demand', 'predict_demand', 'n_columns',
+           'BASES', 'base_features', 'base_inertia', 'time_features', 'StateDemand', 'design',
+           'fit_state_demand', 'state_rows', 'predict_state', 'leverage', 'state_inertia']
 
 
 def n_columns(n_joints: int, harmonics: int) -> int:
@@ -222,3 +228,312 @@ def predict_demand(model: DemandModel, t: np.ndarray, yd_ddot: np.ndarray,
         c = model.coef[i]
         out[:, i] = yd_ddot @ c[:n] + basis[:, :1 + 2 * N] @ c[n:n + 1 + 2 * N]
     return out
+
+
+# --------------------------------------------------------------------------- state and time
+
+#: Feature sets of :class:`StateDemand`: the state features of :mod:`.features`, or
+#: the accelerations and a constant only (the state model off).
+BASES = ('state', 'acc')
+
+
+def base_features(base: str, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """Return the state part of the design, ``(K, F)`` (see :data:`BASES`)."""
+    if base == 'state':
+        return state_features(q, qd, qdd)
+    qdd = np.atleast_2d(np.asarray(qdd, dtype=float))
+    return np.hstack([qdd, np.ones((qdd.shape[0], 1))])
+
+
+def base_inertia(base: str, q: np.ndarray, joint: int) -> np.ndarray:
+    """Return ``d (base features) / d qdd_joint``, ``(K, F)``."""
+    if base == 'state':
+        return inertia_rows(q, joint)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    out = np.zeros((q.shape[0], q.shape[1] + 1))
+    out[:, joint] = 1.0
+    return out
+
+
+def time_features(t: np.ndarray, period: Optional[float], harmonics: int,
+                  frequencies: Sequence[float]) -> np.ndarray:
+    """Return ``[Fourier(P, N) without its constant, sinusoids(frequencies)]``, ``(K, 2N + 2F)``."""
+    t = np.asarray(t, dtype=float)
+    parts = []
+    if harmonics > 0 and period is not None:
+        parts.append(fourier_basis(t, period, harmonics)[:, 1:])
+    if len(frequencies):
+        parts.append(sinusoid_basis(t, frequencies))
+    return np.hstack(parts) if parts else np.zeros((t.size, 0))
+
+
+@dataclass(frozen=True)
+class StateDemand:
+    """
+    Fitted state-and-time demand model of one robot (all joints).
+
+    The design has the columns ``[base features, Fourier(P, harmonics),
+    sinusoids(frequencies)]`` (:func:`design`), equilibrated by ``scale``;
+    joint ``i`` uses the columns ``columns[i]`` (its candidate, chosen by
+    forward validation) with coefficients ``coef[i]`` (on the scaled columns).
+
+    Attributes
+    ----------
+    base:
+        ``'state'`` or ``'acc'`` (:data:`BASES`).
+    period, harmonics, frequencies:
+        The time part of the design: reference period (``None``: none), its
+        harmonics, the identified disturbance frequencies (rad/s).
+    scale:
+        ``(p,)`` column scales (RMS over the training data).
+    columns:
+        Per joint, the indices of the columns used (empty: no model).
+    coef:
+        Per joint, the coefficients of those columns.
+    leverage_columns:
+        Per joint, those of its columns that do not depend on the
+        acceleration (the torque is linear in it): their leverage tells
+        how far a position, velocity and phase are from the data.
+    gram_inv:
+        Per joint, the inverse of the regularised normal matrix of the
+        leverage columns (scaled).
+    leverage_max:
+        ``(n,)`` largest leverage of the data rows.
+    validation_rms:
+        ``(n,)`` forward-validation RMS error, N m (``inf``: no model).
+    residual_rms:
+        ``(n,)`` RMS of the fit's residual on all data, N m.
+    t_start, t_end:
+        Times of the oldest and newest data, s.
+
+    """
+
+    base: str
+    period: Optional[float]
+    harmonics: int
+    frequencies: Tuple[float, ...]
+    scale: np.ndarray
+    columns: Tuple[np.ndarray, ...]
+    coef: Tuple[np.ndarray, ...]
+    leverage_columns: Tuple[np.ndarray, ...]
+    gram_inv: Tuple[np.ndarray, ...]
+    leverage_max: np.ndarray
+    validation_rms: np.ndarray
+    residual_rms: np.ndarray
+    t_start: float
+    t_end: float
+
+    def uses_time(self, joint: int) -> bool:
+        """Return True when joint ``joint``'s model has columns that depend on time."""
+        return bool(np.any(self.columns[joint] >= self.scale.size - self.n_time))
+
+    @property
+    def n_time(self) -> int:
+        """Return the number of time columns of the design."""
+        return 2 * (self.harmonics if self.period is not None else 0) \
+            + 2 * len(self.frequencies)
+
+    def harmonics_used(self, joint: int) -> bool:
+        """Return True when joint ``joint``'s model uses the harmonics of the period."""
+        first = self.scale.size - self.n_time
+        last = first + 2 * (self.harmonics if self.period is not None else 0)
+        return bool(np.any((self.columns[joint] >= first) & (self.columns[joint] < last)))
+
+
+def design(model_base: str, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+           period: Optional[float], harmonics: int, frequencies: Sequence[float]) -> np.ndarray:
+    """Return the unscaled design ``[base, Fourier(P, N), sinusoids]``, ``(K, p)``."""
+    return np.hstack([base_features(model_base, q, qd, qdd),
+                      time_features(t, period, harmonics, frequencies)])
+
+
+def _ridge_solve(G: np.ndarray, b: np.ndarray, idx: np.ndarray, lam: float) -> np.ndarray:
+    A = G[np.ix_(idx, idx)].copy()
+    A[np.diag_indices(idx.size)] += lam
+    return np.linalg.solve(A, b[idx])
+
+
+def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarray,
+                     u: np.ndarray, *, base: str, period: Optional[float], harmonics: int,
+                     max_frequencies: int, max_frequency: float, lead: float, ridge: float,
+                     min_rows_per_coef: float = 2.0) -> Optional[StateDemand]:
+    """
+    Fit the state-and-time demand model of one robot to logged cell averages.
+
+    Per joint, the candidates are the base features with the first ``k``
+    identified frequencies (``k = 0 .. max_frequencies``) and, for a periodic
+    reference, the base features with the ``harmonics`` of its period, alone
+    and with those frequencies that are not harmonics; the one with the
+    smallest forward-validation error (fit on the data older than ``lead``,
+    predict the rest) is refitted on all data.  The frequencies are
+    identified (:func:`~.disturbance.estimate_frequencies`) beside the base
+    features, on the training data only.
+
+    Parameters
+    ----------
+    t:
+        ``(C,)`` cell times, s, increasing.
+    q, qd, acc:
+        ``(C, n)`` mean measured position, velocity and acceleration.
+    u:
+        ``(C, n)`` mean applied torque, N m.
+    base:
+        ``'state'`` or ``'acc'`` (:data:`BASES`).
+    period:
+        Reference period, s, or ``None``.
+    harmonics:
+        Harmonics of the period in the design (ignored without a period).
+    max_frequencies, max_frequency:
+        Largest number of disturbance frequencies, and the highest searched (rad/s).
+    lead:
+        Forward-validation window, s.
+    ridge:
+        Ridge weight per data row on the equilibrated columns.
+    min_rows_per_coef:
+        A candidate needs this many training rows per coefficient.
+
+    Returns
+    -------
+    StateDemand or None
+        ``None`` when there are too few data for the smallest candidate.
+
+    """
+    t = np.asarray(t, dtype=float)
+    if t.size == 0:
+        return None
+    n = u.shape[1]
+    N = harmonics if period is not None else 0
+    train = t <= t[-1] - lead
+    valid = ~train
+    n_tr = int(train.sum())
+    X0 = design(base, t, q, qd, acc, period, N, ())
+    n_base = X0.shape[1] - 2 * N
+    if n_tr < min_rows_per_coef * n_base or not valid.any():
+        return None
+    scale0 = np.sqrt(np.mean(X0[train] ** 2, axis=0))
+    scale0[scale0 <= 0.0] = 1.0
+    Z0 = X0 / scale0
+    lam_tr = ridge * n_tr
+    freqs: Tuple[float, ...] = ()
+    resolution = math.inf
+    if max_frequencies > 0:
+        est = estimate_frequencies(t[train], u[train], max_frequencies,
+                                   max_frequency=max_frequency, basis=Z0[train, :n_base])
+        freqs, resolution = est.frequencies, est.resolution
+    K = len(freqs)
+    if K:
+        S = sinusoid_basis(t, freqs)
+        sscale = np.sqrt(np.mean(S[train] ** 2, axis=0))
+        sscale[sscale <= 0.0] = 1.0
+        Z = np.hstack([Z0, S / sscale])
+        scale = np.concatenate([scale0, sscale])
+    else:
+        Z, scale = Z0, scale0
+    G = Z[train].T @ Z[train]
+    b = Z[train].T @ u[train]
+    # candidates: the base with the first k frequencies (k = 0 .. K); with a period, the
+    # base with its harmonics, alone and with the frequencies that are not harmonics
+    base_cols = list(range(n_base))
+    harm_cols = list(range(n_base, n_base + 2 * N))
+    freq_cols = [list(range(n_base + 2 * N + 2 * k, n_base + 2 * N + 2 * k + 2))
+                 for k in range(K)]
+    sets = [base_cols + sum(freq_cols[:k], []) for k in range(K + 1)]
+    if N:
+        other = [c for k, c in enumerate(freq_cols)
+                 if min(abs(freqs[k] - 2.0 * math.pi * h / period) for h in range(1, N + 1))
+                 >= resolution]
+        sets.append(base_cols + harm_cols)
+        if other:
+            sets.append(base_cols + harm_cols + sum(other, []))
+    candidates = [np.array(c) for c in sets if n_tr >= min_rows_per_coef * len(c)]
+    best = np.full(n, np.inf)
+    best_idx: list = [None] * n
+    for idx in candidates:
+        theta = _ridge_solve(G, b, idx, lam_tr)
+        err = Z[valid][:, idx] @ theta - u[valid]
+        score = np.sqrt(np.mean(err * err, axis=0))
+        for i in range(n):
+            if score[i] < best[i]:
+                best[i], best_idx[i] = float(score[i]), idx
+    G_all = Z.T @ Z
+    b_all = Z.T @ u
+    lam = ridge * t.size
+    inertia_cols = _inertia_columns(base, n, X0.shape[1])
+    columns, coefs, bias_cols, invs = [], [], [], []
+    hmax = np.zeros(n)
+    resid_rms = np.full(n, np.inf)
+    for i in range(n):
+        idx = best_idx[i]
+        if idx is None:
+            columns.append(np.zeros(0, dtype=int))
+            bias_cols.append(np.zeros(0, dtype=int))
+            coefs.append(np.zeros(0))
+            invs.append(np.zeros((0, 0)))
+            continue
+        theta = _ridge_solve(G_all, b_all[:, i:i + 1], idx, lam)[:, 0]
+        r = Z[:, idx] @ theta - u[:, i]
+        resid_rms[i] = float(np.sqrt(np.mean(r * r)))
+        # leverage of the columns that do not depend on the acceleration: how new a
+        # position, velocity (and phase) is; the torque is linear in the acceleration
+        jdx = idx[~np.isin(idx, inertia_cols)]
+        A = G_all[np.ix_(jdx, jdx)].copy()
+        A[np.diag_indices(jdx.size)] += lam
+        A_inv = np.linalg.inv(A)
+        Zi = Z[:, jdx]
+        hmax[i] = float(np.max(np.sum((Zi @ A_inv) * Zi, axis=1)))
+        columns.append(idx)
+        bias_cols.append(jdx)
+        coefs.append(theta)
+        invs.append(A_inv)
+    return StateDemand(base, period, N, freqs, scale, tuple(columns), tuple(coefs),
+                       tuple(bias_cols), tuple(invs), hmax, best, resid_rms, float(t[0]),
+                       float(t[-1]))
+
+
+def _inertia_columns(base: str, n: int, width: int) -> np.ndarray:
+    """Return the indices of the base columns that are proportional to an acceleration."""
+    if base != 'state':
+        return np.arange(n)
+    g, inert, _, _ = feature_blocks(n)
+    return np.arange(g, g + inert)
+
+
+def state_rows(model: StateDemand, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+               qdd: np.ndarray) -> np.ndarray:
+    """Return the scaled design rows of ``model`` at the given times and states, ``(K, p)``."""
+    return design(model.base, t, q, qd, qdd, model.period, model.harmonics,
+                  model.frequencies) / model.scale
+
+
+def predict_state(model: StateDemand, joint: int, rows: np.ndarray) -> np.ndarray:
+    """Return joint ``joint``'s predicted torque at the scaled design ``rows``, ``(K,)``, N m."""
+    idx = model.columns[joint]
+    if idx.size == 0:
+        return np.full(rows.shape[0], np.nan)
+    return rows[:, idx] @ model.coef[joint]
+
+
+def leverage(model: StateDemand, joint: int, rows: np.ndarray) -> np.ndarray:
+    """
+    Return the leverage ``z^T A^-1 z`` of each scaled row for joint ``joint``, ``(K,)``.
+
+    ``z`` are the row's leverage columns (those that do not depend on the
+    acceleration), ``A`` their regularised normal matrix over the data.
+    """
+    idx = model.leverage_columns[joint]
+    if model.columns[joint].size == 0:
+        return np.full(rows.shape[0], np.inf)
+    Zi = rows[:, idx]
+    return np.sum((Zi @ model.gram_inv[joint]) * Zi, axis=1)
+
+
+def state_inertia(model: StateDemand, joint: int, q: np.ndarray) -> np.ndarray:
+    """Return the identified effective inertia ``M_jj(q)`` of joint ``joint``, ``(K,)``, kg m^2."""
+    idx = model.columns[joint]
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    if idx.size == 0:
+        return np.full(q.shape[0], np.nan)
+    d = base_inertia(model.base, q, joint)
+    full = np.zeros((q.shape[0], model.scale.size))
+    full[:, :d.shape[1]] = d
+    return (full / model.scale)[:, idx] @ model.coef[joint]

@@ -11,16 +11,24 @@ are continuous.  With ``w`` the decision variables (one per cell)::
     e_dot_j = e_dot_0 + Delta sum_{i<j} w_i
 
 Following ``r`` instead of ``yd`` needs, to first order, the torque
-``D_i(t) + M_ii w_i(t)`` where ``D_i`` is the learned demand along ``yd``
-(:mod:`.demand`) and ``M_ii`` the learned effective inertia.  The plan keeps
-that torque inside the limits minus a margin wherever the demand model is
-trusted, and minimises::
+``D_i(t) + M_ii (w_i(t) - w_bar_i(t))`` where ``D_i`` is the learned demand
+(:mod:`.demand`) along the *path* ``yd + e_bar`` of the plan in force
+(``e_bar``, its deviation, zero without one; ``linearise_at_plan: false``:
+along ``yd``) and ``M_ii`` the learned effective inertia there.  Each new plan
+is one step of a fixed-point iteration: a deviation that changes gravity or
+coupling is seen by the next plan.  The plan keeps that torque inside the
+limits minus a margin wherever the demand model is trusted, and minimises::
 
     J = Delta sum_j e_j^2 + rho_a Delta sum_j w_j^2 + rho_j / Delta sum_j (w_j - w_{j-1})^2
         + kappa_T (e_N^2 + T_T^2 e_dot_N^2)
 
 (``w_{-1}`` is the current plan's ``w`` at ``t_s``, so a new plan joins the
-old one smoothly).  The only constraints are bounds on each ``w_j``, so
+old one smoothly).  A reference that jumps (a step: :meth:`Reference.jumps`)
+jumps inside a trusted part of the plan by ``dy`` (and its velocity by
+``dv``); there ``e`` is the deviation from the reference with its jumps
+removed, ``e - J(t)`` that from the reference itself, ``J`` what the jumps
+add since ``t_s`` (:func:`jump_offsets`), so ``r`` stays continuous and the
+plan moves the arm across the step within the limits.  The only constraints are bounds on each ``w_j``, so
 every joint's plan is one strictly convex bound-constrained QP
 (:mod:`.boxqp`).  Joints are planned independently: each plan trades only
 that joint's own error.
@@ -38,25 +46,35 @@ from typing import Optional, Tuple
 import numpy as np
 
 from .boxqp import solve_box_qp
-from .demand import DemandModel, fit_demand, predict_demand
+from .demand import (DemandModel, fit_demand, fit_state_demand, leverage, predict_demand,
+                     predict_state, state_inertia, state_rows, StateDemand)
 from ..errors import ConfigError
 from ..reference import Reference
 
 __all__ = ['PlannerSettings', 'PlannerConstants', 'PlanRequest', 'Plan', 'compute_plan',
            'MODE_REACTIVE', 'MODE_LEARNING', 'MODE_ACTIVE', 'MODE_FALLBACK', 'MODE_NAMES',
-           'trust_distance', 'evaluate_plan']
+           'MODEL_NONE', 'MODEL_FOURIER', 'MODEL_STATE', 'trust_distance', 'evaluate_plan',
+           'jump_offsets']
 
-#: The reference has no period: the law is the reactive tracker.
+#: The law does not plan: the tracker alone (the law before its first plan).
 MODE_REACTIVE = 0
-#: Periodic reference, no credible demand model yet: reactive, collecting data.
+#: No credible demand model yet: reactive, collecting data.
 MODE_LEARNING = 1
 #: A credible demand model shapes the plan (anticipation active).
 MODE_ACTIVE = 2
-#: The model stopped being credible (lumped term not periodic with the
-#: reference) or its plan needed too large a deviation: reactive again.
+#: The model stopped being credible (its validation error grew, e.g. a
+#: lumped term the models do not carry) or its plan needed too large a
+#: deviation: reactive again.
 MODE_FALLBACK = 3
 MODE_NAMES = {MODE_REACTIVE: 'reactive', MODE_LEARNING: 'learning', MODE_ACTIVE: 'active',
               MODE_FALLBACK: 'fallback'}
+
+#: No model shapes the joint's plan.
+MODEL_NONE = 0
+#: Today's model: accelerations and a Fourier series in the reference period.
+MODEL_FOURIER = 1
+#: The state-and-time model (:class:`~.demand.StateDemand`).
+MODEL_STATE = 2
 
 
 @dataclass(frozen=True)
@@ -89,18 +107,30 @@ class PlannerSettings:
     inertia_weight: float = 1e-3
     extrapolate: bool = True
     learn_inertia: bool = True
+    fourier_model: bool = True
+    state_model: bool = True
+    state_memory: float = 8.0
+    state_harmonics: int = 4
+    max_frequencies: int = 3
+    max_frequency: float = 20.0
+    ridge: float = 1e-6
+    leverage_factor: float = 2.0
+    band_growth: bool = True
+    linearise_at_plan: bool = True
+    stiffness: bool = True
     sub_samples: int = 5
 
     def __post_init__(self):
         positive = ('grid', 'horizon', 'replan_period', 'install_delay', 'lead',
-                    'max_memory', 'memory_periods', 'max_deviation')
+                    'max_memory', 'memory_periods', 'max_deviation', 'state_memory',
+                    'max_frequency', 'leverage_factor')
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ConfigError(f'anticipation.{name}: expected a finite value > 0, got {v}')
         non_negative = ('first_plan', 'min_data', 'max_model_error', 'deadband', 'margin',
                         'accel_weight', 'jerk_weight', 'terminal_weight',
-                        'terminal_time', 'inertia_weight')
+                        'terminal_time', 'inertia_weight', 'ridge')
         for name in non_negative:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -111,6 +141,9 @@ class PlannerSettings:
         if self.max_harmonics < 0 or self.sub_samples < 1:
             raise ConfigError(f'anticipation.max_harmonics/sub_samples: expected >= 0 and >= 1, '
                               f'got {self.max_harmonics} and {self.sub_samples}')
+        if self.state_harmonics < 0 or self.max_frequencies < 0:
+            raise ConfigError(f'anticipation.state_harmonics/max_frequencies: expected >= 0, '
+                              f'got {self.state_harmonics} and {self.max_frequencies}')
         if self.horizon < 2.0 * self.grid:
             raise ConfigError(f'anticipation.horizon: expected at least two cells of '
                               f'{self.grid} s, got {self.horizon} s')
@@ -156,7 +189,13 @@ class PlannerConstants:
         self.H = 0.5 * (H + H.T)
         self.steps = steps
         self.n_cells = N
-        for arr in (self.Ge, self.Gv, self.H, self.f_e, self.f_v, self.f_w, self.steps):
+        # e and e_dot at the cell centres: e0 + mid e_dot0 + Gm w, e_dot0 + Gvm w
+        jj = np.arange(N)[:, None]
+        self.Gm = np.where(i < jj, dl * dl * (jj - i), 0.0) + np.eye(N) * (dl * dl / 8.0)
+        self.Gvm = np.where(i < jj, dl, 0.0) + np.eye(N) * (0.5 * dl)
+        self.mid = (np.arange(N) + 0.5) * dl
+        for arr in (self.Ge, self.Gv, self.H, self.f_e, self.f_v, self.f_w, self.steps, self.Gm,
+                    self.Gvm, self.mid):
             arr.flags.writeable = False
 
 
@@ -180,6 +219,8 @@ class PlanRequest:
     cell_t: np.ndarray           # (C,) cell times, s
     cell_u: np.ndarray           # (C, B, n) mean applied torque, N m
     cell_acc: np.ndarray         # (C, B, n) mean measured acceleration, rad/s^2
+    cell_q: np.ndarray           # (C, B, n) mean measured position, rad
+    cell_qd: np.ndarray          # (C, B, n) mean measured velocity, rad/s
     references: Tuple[Reference, ...]
     periods: Tuple[Optional[float], ...]
     mbar: np.ndarray             # (B, n) TDE inertia, kg m^2
@@ -197,7 +238,10 @@ class Plan:
 
     ``e``, ``ed`` hold the deviation and its velocity at the ``N + 1`` cell
     boundaries, ``w`` the deviation acceleration of the ``N`` cells; the plan
-    is zero before ``t_start`` and after its last cell.
+    is zero before ``t_start`` and after its last cell.  Where the reference
+    jumps (``jumps[b][i]``: ``(time, dy, dv)``), ``e`` is the deviation from
+    the reference without its jumps, and the deviation from the reference is
+    ``e - J(t)`` (:func:`jump_offsets`, :func:`evaluate_plan`).
     """
 
     request_id: int
@@ -207,12 +251,14 @@ class Plan:
     ed: np.ndarray               # (B, n, N + 1), rad/s
     w: np.ndarray                # (B, n, N), rad/s^2
     tau: np.ndarray              # (B, n, N) torque the plan expects (NaN: no model), N m
-    demand: np.ndarray           # (B, n, N) predicted demand along yd at cell centres, N m
+    demand: np.ndarray           # (B, n, N) predicted demand without the new w, N m
     mode: np.ndarray             # (B, n) MODE_* codes
     model_error: np.ndarray      # (B, n) validation RMS of the model in use, N m (NaN: none)
-    inertia: np.ndarray          # (B, n) M_hat_ii in use, kg m^2 (NaN: none)
+    inertia: np.ndarray          # (B, n) M_hat_ii in use (mean over the plan), kg m^2
+    kind: np.ndarray             # (B, n) MODEL_* of the model in use
     rejected: np.ndarray         # (B, n) a plan needing more than max_deviation was dropped
-    active: Tuple[Tuple[Optional[DemandModel], ...], ...]   # per member, per joint
+    active: Tuple[Tuple[object, ...], ...]   # per member, per joint: the model in use
+    jumps: Tuple[Tuple[Tuple[Tuple[float, float, float], ...], ...], ...]  # per member, joint
     prior: np.ndarray            # (B, n, n) inertia prior for the next fit
     ever_active: np.ndarray      # (B, n) a credible model has been used since reset
     iterations: int              # QP linear solves
@@ -220,7 +266,8 @@ class Plan:
 
     def is_zero(self) -> bool:
         """Return True when the plan is exactly zero (the law then tracks ``yd``)."""
-        return not (np.any(self.e) or np.any(self.ed) or np.any(self.w))
+        return not (np.any(self.e) or np.any(self.ed) or np.any(self.w)
+                    or any(any(j) for j in self.jumps))
 
 
 def trust_distance(t: np.ndarray, t_first: float, t_last: float, period: float) -> np.ndarray:
@@ -239,7 +286,12 @@ def trust_distance(t: np.ndarray, t_first: float, t_last: float, period: float) 
 
 
 def evaluate_plan(plan: Plan, t: np.ndarray):
-    """Return ``(e, ed, w)`` of ``plan`` at times ``t`` (``(K,)``): ``(B, n, K)`` each."""
+    """
+    Return ``(e, ed, w)`` of ``plan`` at times ``t`` (``(K,)``): ``(B, n, K)`` each.
+
+    ``e`` and ``ed`` are the deviation from the reference itself (its jumps
+    included).
+    """
     dl = plan.grid
     N = plan.w.shape[-1]
     j = np.floor((t - plan.t_start) / dl + 1e-9).astype(int)
@@ -249,6 +301,12 @@ def evaluate_plan(plan: Plan, t: np.ndarray):
     w = plan.w[..., jj]
     e = plan.e[..., jj] + plan.ed[..., jj] * tau + 0.5 * w * tau * tau
     ed = plan.ed[..., jj] + w * tau
+    for b, member in enumerate(plan.jumps):
+        for i, joint in enumerate(member):
+            if joint:
+                J, Jd = jump_offsets(joint, t)
+                e[b, i] -= J
+                ed[b, i] -= Jd
     return (np.where(inside, e, 0.0), np.where(inside, ed, 0.0), np.where(inside, w, 0.0))
 
 
@@ -256,12 +314,258 @@ def _unconstrained(c: PlannerConstants, f: np.ndarray) -> np.ndarray:
     return np.linalg.solve(c.H, -f)
 
 
+def _window(req: PlanRequest, b: int, seconds: float):
+    """Return the logged cells of member ``b`` of the last ``seconds``: t, q, qd, acc, u."""
+    keep = req.cell_t >= req.cell_t[-1] - seconds
+    return (req.cell_t[keep], req.cell_q[keep, b], req.cell_qd[keep, b], req.cell_acc[keep, b],
+            req.cell_u[keep, b])
+
+
+def _fit_fourier(req: PlanRequest, b: int, period: float, prior: np.ndarray
+                 ) -> Optional[DemandModel]:
+    """Fit today's model (accelerations and a Fourier series in ``P``), or None."""
+    s = req.settings
+    n = req.lower.size
+    t, _, _, acc, u = _window(req, b, min(s.memory_periods * period, s.max_memory))
+    if not t.size or t[-1] - t[0] < s.min_data:
+        return None
+    if s.learn_inertia:
+        return fit_demand(t, u, acc, period, max_harmonics=s.max_harmonics, lead=s.lead,
+                          inertia_prior=prior, inertia_weight=s.inertia_weight)
+    fixed = np.diag(req.mbar[b])
+    fit = fit_demand(t, u - acc @ fixed.T, np.zeros_like(acc), period,
+                     max_harmonics=s.max_harmonics, lead=s.lead,
+                     inertia_prior=np.zeros((n, n)), inertia_weight=0.0)
+    coef = fit.coef.copy()
+    coef[:, :n] = fixed
+    return DemandModel(coef, fit.harmonics, fit.validation_rms, fit.period, fit.t_end,
+                       fit.t_start)
+
+
+def _fit_state(req: PlanRequest, b: int, period: Optional[float]) -> Optional[StateDemand]:
+    """Fit the state-and-time model (:func:`~.demand.fit_state_demand`), or None."""
+    s = req.settings
+    t, q, qd, acc, u = _window(req, b, min(s.state_memory, s.max_memory))
+    if not t.size or t[-1] - t[0] < s.min_data:
+        return None
+    return fit_state_demand(t, q, qd, acc, u, base='state' if s.state_model else 'acc',
+                            period=period, harmonics=s.state_harmonics,
+                            max_frequencies=s.max_frequencies, max_frequency=s.max_frequency,
+                            lead=s.lead, ridge=s.ridge)
+
+
+class _Path:
+    """The linearisation path of one member: the reference plus the plan in force."""
+
+    def __init__(self, req: PlanRequest, b: int):
+        s = req.settings
+        c = req.constants
+        N = c.n_cells
+        dl = s.grid
+        sub = s.sub_samples
+        self.t_fine = req.t_start + np.arange(N * sub + 1) * (dl / sub)
+        self.t_mid = req.t_start + c.mid
+        ref = req.references[b]
+        y, yd, ydd = ref.evaluate(self.t_fine)
+        ym, ydm, yddm = ref.evaluate(self.t_mid)
+        prev = req.previous
+        if prev is not None and s.linearise_at_plan:
+            e, ed, w = (a[b].T for a in evaluate_plan(prev, self.t_fine))
+            em, edm, wm = (a[b].T for a in evaluate_plan(prev, self.t_mid))
+        else:
+            e = ed = w = np.zeros_like(y)
+            em = edm = wm = np.zeros_like(ym)
+        self.q, self.qd, self.qdd, self.w = y + e, yd + ed, ydd + w, w
+        self.q_mid, self.qd_mid, self.qdd_mid = ym + em, ydm + edm, yddm + wm
+        self.e_mid, self.ed_mid, self.w_mid = em, edm, wm      # the plan in force's, (N, n)
+        t_end = req.t_start + N * dl
+        self.jumps = tuple((float(tj), np.asarray(dy, dtype=float), np.asarray(dv, dtype=float))
+                           for tj, dy, dv in ref.jumps(req.t_start, t_end))
+
+
+class _Demand:
+    """
+    What one model predicts for one joint along a :class:`_Path`.
+
+    ``d_mid`` is the torque along the path at the cell centres, ``spread_hi``
+    and ``spread_lo`` how far above and below it the torque goes within each
+    cell (sub-samples), ``inertia``, ``stiffness``, ``damping`` its
+    derivatives with respect to the joint's acceleration, position and
+    velocity there.
+    """
+
+    def __init__(self, d_mid, spread_hi, spread_lo, inertia, stiffness, damping, trusted,
+                 sigma: float, growth, model, kind: int):
+        self.d_mid = d_mid
+        self.spread_hi = spread_hi
+        self.spread_lo = spread_lo
+        self.inertia = inertia
+        self.stiffness = stiffness
+        self.damping = damping
+        self.trusted = trusted
+        self.sigma = sigma
+        self.growth = growth
+        self.model = model
+        self.kind = kind
+
+
+def _growth(s: PlannerSettings, t_cell: np.ndarray, t_first: float, t_last: float
+            ) -> np.ndarray:
+    """
+    Return the factor by which the validation error grows at ``t_cell``.
+
+    A model with time columns is validated ``lead / 2`` ahead on average,
+    from data centred ``T / 2`` back; extrapolated ``D`` beyond its data an
+    error of its phase grows like ``(D + T / 2) / (lead / 2 + T / 2)``.
+    """
+    if not s.band_growth:
+        return np.ones_like(t_cell)
+    half = 0.5 * (t_last - t_first)
+    return np.maximum(1.0, (np.maximum(t_cell - t_last, 0.0) + half) / (0.5 * s.lead + half))
+
+
+def _spreads(d_fine: np.ndarray, d_mid: np.ndarray, sub: int) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return how far the sampled torque of each cell goes above and below its centre value.
+
+    Both without the joint's own planned acceleration (which jumps between
+    cells): what varies within a cell at a constant acceleration.
+    """
+    N = d_mid.size
+    segs = d_fine[:N * sub].reshape(N, sub)
+    hi = np.maximum(segs.max(axis=1), d_fine[sub::sub])
+    lo = np.minimum(segs.min(axis=1), d_fine[sub::sub])
+    return np.maximum(hi - d_mid, 0.0), np.maximum(d_mid - lo, 0.0)
+
+
+def _fourier_demand(req: PlanRequest, b: int, i: int, model: DemandModel, path: _Path,
+                    period: float) -> Optional[_Demand]:
+    s = req.settings
+    if model.harmonics[i] < 0:
+        return None
+    if not s.extrapolate and model.t_end - model.t_start < period:
+        return None
+    rng = req.upper[i] - req.lower[i]
+    sigma = float(model.validation_rms[i])
+    m_ii = float(model.inertia[i, i])
+    if not (sigma <= s.max_model_error * rng and m_ii >= 0.5 * req.mbar[b, i]):
+        return None
+    d_fine = predict_demand(model, path.t_fine, path.qdd, (i,))[:, i]
+    d_mid = predict_demand(model, path.t_mid, path.qdd_mid, (i,))[:, i]
+    hi, lo = _spreads(d_fine - m_ii * path.w[:, i], d_mid - m_ii * path.w_mid[:, i],
+                      s.sub_samples)
+    trusted = trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
+    zero = np.zeros(path.t_mid.size)
+    return _Demand(d_mid, hi, lo, np.full(path.t_mid.size, m_ii), zero, zero, trusted, sigma,
+                   _growth(s, path.t_mid, model.t_start, model.t_end), model, MODEL_FOURIER)
+
+
+def _state_demand(req: PlanRequest, b: int, i: int, model: StateDemand, path: _Path,
+                  period: Optional[float]) -> Optional[_Demand]:
+    s = req.settings
+    if model.columns[i].size == 0:
+        return None
+    rng = req.upper[i] - req.lower[i]
+    sigma = float(model.validation_rms[i])
+    if not sigma <= s.max_model_error * rng:
+        return None
+    if model.harmonics_used(i) and period is not None and not s.extrapolate \
+            and model.t_end - model.t_start < period:
+        return None
+    N = path.t_mid.size
+    if s.learn_inertia:
+        m_mid = state_inertia(model, i, path.q_mid)
+    else:
+        m_mid = np.full(N, req.mbar[b, i])
+    if not np.all(m_mid >= 0.5 * req.mbar[b, i]):
+        return None
+    rows = state_rows(model, path.t_fine, path.q, path.qd, path.qdd)
+    d_fine = predict_state(model, i, rows)
+    d_mid = predict_state(model, i, state_rows(model, path.t_mid, path.q_mid, path.qd_mid,
+                                               path.qdd_mid))
+    m_fine = state_inertia(model, i, path.q) if s.learn_inertia \
+        else np.full(path.t_fine.size, req.mbar[b, i])
+    hi, lo = _spreads(d_fine - m_fine * path.w[:, i], d_mid - m_mid * path.w_mid[:, i],
+                      s.sub_samples)
+    # the torque's sensitivity to the joint's own position and velocity (gravity,
+    # Coriolis, friction), by central differences of the model
+    stiff = np.zeros(N)
+    damp = np.zeros(N)
+    if s.stiffness:
+        h = 1e-4
+        for k, out in ((0, stiff), (1, damp)):
+            args = [path.q_mid, path.qd_mid]
+            plus, minus = args[k].copy(), args[k].copy()
+            plus[:, i] += h
+            minus[:, i] -= h
+            up = list(args)
+            dn = list(args)
+            up[k], dn[k] = plus, minus
+            dp = state_rows(model, path.t_mid, up[0], up[1], path.qdd_mid)
+            dm = state_rows(model, path.t_mid, dn[0], dn[1], path.qdd_mid)
+            out[:] = (predict_state(model, i, dp) - predict_state(model, i, dm)) / (2.0 * h)
+    sub = s.sub_samples
+    lev = leverage(model, i, rows)
+    segs = lev[:N * sub].reshape(N, sub)
+    lev_cell = np.maximum(segs.max(axis=1), lev[sub::sub])
+    trusted = lev_cell <= s.leverage_factor * model.leverage_max[i]
+    if model.harmonics_used(i) and period is not None:
+        trusted &= trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
+    growth = _growth(s, path.t_mid, model.t_start, model.t_end) if model.uses_time(i) \
+        else np.ones(N)
+    return _Demand(d_mid, hi, lo, m_mid, stiff, damp, trusted, sigma, growth, model,
+                   MODEL_STATE)
+
+
+def jump_offsets(jumps, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return ``J(t)`` and ``J_dot(t)`` of one joint: what its reference's jumps add since a start.
+
+    ``jumps`` holds ``(time, dy, dv)``: at ``time`` the reference jumps by
+    ``dy`` (rad) and its velocity by ``dv`` (rad/s).
+    """
+    t = np.asarray(t, dtype=float)
+    J = np.zeros(t.shape)
+    Jd = np.zeros(t.shape)
+    for tj, dy, dv in jumps:
+        after = t >= tj
+        J += np.where(after, dy + dv * (t - tj), 0.0)
+        Jd += np.where(after, dv, 0.0)
+    return J, Jd
+
+
+def _torque_qp(c: PlannerConstants, f: np.ndarray, d: _Demand, e0: float, ed0: float,
+               Jm: np.ndarray, Jdm: np.ndarray, path: _Path, i: int, lo_tau: np.ndarray,
+               hi_tau: np.ndarray, x0: Optional[np.ndarray]):
+    """
+    Solve the plan QP with the planned torque as the variable; return ``(w, tau, iterations)``.
+
+    To first order along the path ``r_bar`` of the plan in force, the torque
+    of cell ``j`` is ``tau = D_j + M_j (w_j - w_bar_j) + K_j (e_j - e_bar_j) +
+    B_j (e_dot_j - e_dot_bar_j)`` at the cell centre, with ``e``, ``e_dot``
+    there linear in ``w`` (``Gm``, ``Gvm``): ``tau = A w + a`` with ``A``
+    lower triangular.  With ``w = A^-1 (tau - a)`` the bounds on ``tau``
+    are bounds on the variable, so the QP stays bound-constrained.
+    """
+    A = np.diag(d.inertia) + d.stiffness[:, None] * c.Gm + d.damping[:, None] * c.Gvm
+    a = d.d_mid - d.inertia * path.w_mid[:, i] \
+        + d.stiffness * (e0 + c.mid * ed0 - Jm - path.e_mid[:, i]) \
+        + d.damping * (ed0 - Jdm - path.ed_mid[:, i])
+    Ainv = np.linalg.inv(A)
+    Hv = Ainv.T @ c.H @ Ainv
+    Hv = 0.5 * (Hv + Hv.T)
+    fv = Ainv.T @ (f - c.H @ (Ainv @ a))
+    v0 = None if x0 is None else A @ x0 + a
+    res = solve_box_qp(Hv, fv, lo_tau, hi_tau, v0)
+    w = Ainv @ (res.x - a)
+    return w, res.x, res.iterations
+
+
 def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     """Plan member ``b`` into the arrays of ``out``; return the QP iterations used."""
     s = req.settings
     c = req.constants
     N = c.n_cells
-    dl = s.grid
     n = req.lower.size
     prev = req.previous
     period = req.periods[b]
@@ -272,114 +576,123 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     ever = prev.ever_active[b].copy() if prev is not None else np.zeros(n, dtype=bool)
     prior = prev.prior[b] if prev is not None else np.diag(mbar)
     active: list = [None] * n
-    mode = np.full(n, MODE_REACTIVE if period is None else MODE_LEARNING)
-    tcell = req.t_start + (np.arange(N) + 0.5) * dl
-    fresh: Optional[DemandModel] = None
-    if period is not None and req.cell_t.size:
-        window = min(s.memory_periods * period, s.max_memory)
-        keep = req.cell_t >= req.cell_t[-1] - window
-        t_cells = req.cell_t[keep]
-        u_cells = req.cell_u[keep, b]
-        a_cells = req.cell_acc[keep, b]
-        if t_cells.size and t_cells[-1] - t_cells[0] >= s.min_data:
-            if s.learn_inertia:
-                fresh = fit_demand(t_cells, u_cells, a_cells, period,
-                                   max_harmonics=s.max_harmonics, lead=s.lead,
-                                   inertia_prior=prior, inertia_weight=s.inertia_weight)
-            else:
-                fixed = np.diag(mbar)
-                fresh = fit_demand(t_cells, u_cells - a_cells @ fixed.T, np.zeros_like(a_cells),
-                                   period, max_harmonics=s.max_harmonics, lead=s.lead,
-                                   inertia_prior=np.zeros((n, n)), inertia_weight=0.0)
-                fresh = DemandModel(fresh.coef.copy(), fresh.harmonics, fresh.validation_rms,
-                                    fresh.period, fresh.t_end, fresh.t_start)
-                fresh.coef[:, :n] = fixed
-    sub = s.sub_samples
-    t_fine = req.t_start + np.arange(N * sub + 1) * (dl / sub)
-    ref = req.references[b]
-    _, _, ydd_fine = ref.evaluate(t_fine)
-    _, _, ydd_cell = ref.evaluate(tcell)
+    mode = np.full(n, MODE_LEARNING)
+    fourier = state = None
+    if req.cell_t.size:
+        if period is not None and s.fourier_model:
+            fourier = _fit_fourier(req, b, period, prior)
+        state = _fit_state(req, b, period)
+    path = _Path(req, b)
+    boundaries = req.t_start + c.steps
     iterations = 0
     new_prior = prior.copy()
+    jumps_used: list = [()] * n
     for i in range(n):
-        model: Optional[DemandModel] = None
-        if fresh is not None and period is not None:
-            if _credible(fresh, i, mbar, rng, s, period):
-                model = fresh
-                new_prior[i] = fresh.inertia[i]
-        lo_w = np.full(N, -np.inf)
-        hi_w = np.full(N, np.inf)
-        if model is not None and period is not None:
-            d_fine = predict_demand(model, t_fine, ydd_fine, (i,))[:, i]
-            d_cell = predict_demand(model, tcell, ydd_cell, (i,))[:, i]
-            segs = d_fine[:N * sub].reshape(N, sub)
-            d_max = np.maximum(segs.max(axis=1), d_fine[sub::sub])
-            d_min = np.minimum(segs.min(axis=1), d_fine[sub::sub])
-            trusted = trust_distance(tcell, model.t_start, model.t_end, period) <= s.lead
-            plausible = np.all((d_cell[trusted] > req.lower[i] - rng[i])
-                               & (d_cell[trusted] < req.upper[i] + rng[i]))
+        options = []
+        if fourier is not None and period is not None:
+            options.append(_fourier_demand(req, b, i, fourier, path, period))
+        if state is not None:
+            options.append(_state_demand(req, b, i, state, path, period))
+        chosen: Optional[_Demand] = None
+        for opt in sorted((o for o in options if o is not None), key=lambda o: o.sigma):
+            trusted = opt.trusted
+            plausible = np.all((opt.d_mid[trusted] > req.lower[i] - rng[i])
+                               & (opt.d_mid[trusted] < req.upper[i] + rng[i]))
             if plausible:
-                m_ii = float(model.inertia[i, i])
-                band = s.deadband * float(model.validation_rms[i])
-                hi_w = np.where(trusted, (req.upper[i] - margin[i] - (d_max - band)) / m_ii,
-                                np.inf)
-                lo_w = np.where(trusted, (req.lower[i] + margin[i] - (d_min + band)) / m_ii,
-                                -np.inf)
-                crossed = lo_w > hi_w
-                if crossed.any():
-                    mid = 0.5 * (lo_w[crossed] + hi_w[crossed])
-                    lo_w[crossed] = mid
-                    hi_w[crossed] = mid
-                out['demand'][b, i] = d_cell
-                out['inertia'][b, i] = m_ii
-                out['model_error'][b, i] = model.validation_rms[i]
-                mode[i] = MODE_ACTIVE
-                active[i] = model
-                ever[i] = True
-            else:
-                model = None
-        if model is None and ever[i]:
-            mode[i] = MODE_FALLBACK
-        zero_ok = np.all(lo_w <= 0.0) and np.all(hi_w >= 0.0)
-        if zero_ok and e0[i] == 0.0 and ed0[i] == 0.0 and w0[i] == 0.0:
-            w = np.zeros(N)
-        else:
-            f = e0[i] * c.f_e + ed0[i] * c.f_v + w0[i] * c.f_w
-            x0 = _warm_start(prev, b, i, req.t_start, N, dl)
-            res = solve_box_qp(c.H, f, lo_w, hi_w, x0)
-            iterations += res.iterations
-            w = res.x
-            e_path = e0[i] + c.steps * ed0[i] + c.Ge @ w
-            if mode[i] == MODE_ACTIVE and np.max(np.abs(e_path)) > s.max_deviation:
+                chosen = opt
+                break
+        J = np.zeros(N + 1)
+        tau = np.full(N, np.nan)
+        if chosen is not None:
+            band = s.deadband * chosen.sigma * chosen.growth
+            tr = chosen.trusted
+            hi_tau = np.where(tr, req.upper[i] - margin[i] + band - chosen.spread_hi, np.inf)
+            lo_tau = np.where(tr, req.lower[i] + margin[i] - band + chosen.spread_lo, -np.inf)
+            crossed = lo_tau > hi_tau
+            if crossed.any():
+                mid = 0.5 * (lo_tau[crossed] + hi_tau[crossed])
+                lo_tau[crossed] = mid
+                hi_tau[crossed] = mid
+            out['demand'][b, i] = chosen.d_mid - chosen.inertia * path.w_mid[:, i]
+            out['inertia'][b, i] = float(np.mean(chosen.inertia))
+            out['model_error'][b, i] = chosen.sigma
+            out['kind'][b, i] = chosen.kind
+            mode[i] = MODE_ACTIVE
+            active[i] = chosen.model
+            ever[i] = True
+            if chosen.kind == MODEL_FOURIER:
+                new_prior[i] = chosen.model.inertia[i]
+            planned = tuple((tj, float(dy[i]), float(dv[i])) for tj, dy, dv in path.jumps
+                            if _jump_trusted(tj, req.t_start, s, tr)
+                            and (dy[i] != 0.0 or dv[i] != 0.0))
+            Jd = np.zeros(N + 1)
+            Jm = np.zeros(N)
+            Jdm = np.zeros(N)
+            if planned:
+                jumps_used[i] = planned
+                J, Jd = jump_offsets(planned, np.concatenate([[req.t_start], boundaries]))
+                Jm, Jdm = jump_offsets(planned, path.t_mid)
+            f = _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:], Jd[-1])
+            x0 = _warm_start(prev, b, i, req.t_start, N, s.grid)
+            w, tau, its = _torque_qp(c, f, chosen, e0[i], ed0[i], Jm, Jdm, path, i, lo_tau,
+                                     hi_tau, x0)
+            iterations += its
+            e_path = e0[i] + c.steps * ed0[i] + c.Ge @ w - J[1:]
+            if np.max(np.abs(e_path)) > s.max_deviation + np.max(np.abs(J)):
                 out['rejected'][b, i] = True
                 mode[i] = MODE_FALLBACK
                 active[i] = None
                 out['demand'][b, i] = np.nan
-                w = _unconstrained(c, f)
+                out['kind'][b, i] = MODEL_NONE
+                J = np.zeros(N + 1)
+                jumps_used[i] = ()
+                tau = np.full(N, np.nan)
+                w = _unconstrained(c, _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:], 0.0))
+                iterations += 1
+        else:
+            if ever[i]:
+                mode[i] = MODE_FALLBACK
+            if e0[i] == 0.0 and ed0[i] == 0.0 and w0[i] == 0.0:
+                w = np.zeros(N)
+            else:
+                w = _unconstrained(c, _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:], 0.0))
                 iterations += 1
         out['w'][b, i] = w
         out['e'][b, i, 0] = e0[i]
         out['e'][b, i, 1:] = e0[i] + c.steps * ed0[i] + c.Ge @ w
         out['ed'][b, i, 0] = ed0[i]
         out['ed'][b, i, 1:] = ed0[i] + c.Gv @ w
-        if mode[i] == MODE_ACTIVE:
-            out['tau'][b, i] = out['demand'][b, i] + out['inertia'][b, i] * w
+        out['tau'][b, i] = tau
     out['mode'][b] = mode
     out['active'].append(tuple(active))
+    out['jumps'].append(tuple(jumps_used))
     out['prior'][b] = new_prior
     out['ever_active'][b] = ever
     return iterations
 
 
-def _credible(model: DemandModel, i: int, mbar: np.ndarray, rng: np.ndarray,
-              s: PlannerSettings, period: float) -> bool:
-    """Return True when joint ``i`` of ``model`` may shape a plan."""
-    if model.harmonics[i] < 0:
-        return False
-    if not s.extrapolate and model.t_end - model.t_start < period:
-        return False
-    return bool(model.validation_rms[i] <= s.max_model_error * rng[i]
-                and model.inertia[i, i] >= 0.5 * mbar[i])
+def _jump_trusted(tj: float, t_start: float, s: PlannerSettings, trusted: np.ndarray) -> bool:
+    """Return True when the cells from a jump to ``lead`` after it are all trusted."""
+    j0 = int(math.floor((tj - t_start) / s.grid + 1e-9))
+    j1 = int(math.ceil((tj + s.lead - t_start) / s.grid - 1e-9))
+    cells = trusted[max(j0, 0):min(j1, trusted.size)]
+    return bool(cells.size) and bool(np.all(cells))
+
+
+def _linear_term(c: PlannerConstants, s: PlannerSettings, e0: float, ed0: float, w0: float,
+                 J: np.ndarray, Jd_end: float) -> np.ndarray:
+    """
+    Return the linear term of the plan QP.
+
+    The deviation at the cell boundaries is ``e0 + t ed0 + Ge w - J`` with
+    ``J`` what the reference's jumps since the start add (zero without
+    jumps); ``Jd_end`` is their velocity at the end.
+    """
+    f = e0 * c.f_e + ed0 * c.f_v + w0 * c.f_w
+    if J.any() or Jd_end != 0.0:
+        f = f - s.grid * (c.Ge.T @ J) - s.terminal_weight * (
+            c.Ge[-1] * J[-1] + s.terminal_time ** 2 * c.Gv[-1] * Jd_end)
+    return f
 
 
 def _warm_start(prev: Optional[Plan], b: int, i: int, t_start: float, N: int,
@@ -395,11 +708,13 @@ def compute_plan(req: PlanRequest) -> Plan:
     """
     Compute the plan of a request (a pure function of the request's contents).
 
-    For each member and joint: fit the demand model to the logged cells,
-    decide whether it is credible (validation error, inertia, plausibility), bound the
-    deviation acceleration where the model is trusted (within ``lead`` of
-    logged phases), solve the QP, and drop a plan whose deviation would
-    exceed ``max_deviation`` in favour of a return to the reference.
+    For each member and joint: fit the demand models to the logged cells
+    (today's Fourier model for a periodic reference, and the state-and-time
+    model), keep the credible one with the smallest validation error
+    (validation error, inertia, plausibility), bound the deviation
+    acceleration where that model is trusted, solve the QP, and drop a plan
+    whose deviation would exceed ``max_deviation`` in favour of a return to
+    the reference.
     """
     start = time.perf_counter()
     B, n = req.e0.shape
@@ -408,8 +723,8 @@ def compute_plan(req: PlanRequest) -> Plan:
     out = {'e': np.zeros((B, n, N + 1)), 'ed': np.zeros((B, n, N + 1)),
            'w': np.zeros((B, n, N)), 'tau': nan3.copy(), 'demand': nan3.copy(),
            'mode': np.zeros((B, n), dtype=int), 'model_error': np.full((B, n), np.nan),
-           'inertia': np.full((B, n), np.nan),
-           'rejected': np.zeros((B, n), dtype=bool), 'active': [],
+           'inertia': np.full((B, n), np.nan), 'kind': np.zeros((B, n), dtype=int),
+           'rejected': np.zeros((B, n), dtype=bool), 'active': [], 'jumps': [],
            'prior': np.zeros((B, n, n)), 'ever_active': np.zeros((B, n), dtype=bool)}
     iterations = 0
     for b in range(B):
@@ -418,4 +733,5 @@ def compute_plan(req: PlanRequest) -> Plan:
     for arr in arrays.values():
         arr.flags.writeable = False
     return Plan(req.request_id, req.t_start, req.settings.grid, active=tuple(out['active']),
-                iterations=iterations, compute_seconds=time.perf_counter() - start, **arrays)
+                jumps=tuple(out['jumps']), iterations=iterations,
+                compute_seconds=time.perf_counter() - start, **arrays)
