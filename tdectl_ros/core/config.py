@@ -199,14 +199,13 @@ class AnticipationConfig:
                               lo_open=True)
     ridge: float = _p(1e-6, 'ridge weight of the state-and-time regression, per data row on '
                       'columns scaled to unit RMS', '', lo=0.0)
-    leverage_factor: float = _p(2.0, 'a plan cell is trusted by the state-and-time model when '
-                                'its leverage is at most this many times the largest of the '
-                                'data', '', lo=0.0, lo_open=True)
     band_growth: bool = _p(True, 'the deadband of a model with time terms grows with the '
                            'extrapolation beyond its data')
     linearise_at_plan: bool = _p(True, 'predict the demand along the plan in force (false: '
                                  'along the reference)')
-    stiffness: bool = _p(True, "the plan accounts for how the torque changes with the joint's "
+    anchor: bool = _p(True, 'a plan made while none is in force starts from the measured '
+                      'deviation of the arm, not from the reference')
+    stiffness: bool = _p(False, "the plan accounts for how the torque changes with the joint's "
                          'own position and velocity deviation (state-and-time model)')
 
 

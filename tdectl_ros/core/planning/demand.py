@@ -340,6 +340,10 @@ class StateDemand:
         return bool(np.any((self.columns[joint] >= first) & (self.columns[joint] < last)))
 
 
+#: Ridge weights tried, as multiples of the ``ridge`` setting (chosen by validation).
+RIDGE_FACTORS = (1.0, 1e2, 1e4)
+
+
 def design(model_base: str, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
            period: Optional[float], harmonics: int, frequencies: Sequence[float]) -> np.ndarray:
     """Return the unscaled design ``[base, Fourier(P, N), sinusoids]``, ``(K, p)``."""
@@ -432,32 +436,38 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
     G = Z[train].T @ Z[train]
     b = Z[train].T @ u[train]
     # candidates: the base with the first k frequencies (k = 0 .. K); with a period, the
-    # base with its harmonics, alone and with the frequencies that are not harmonics
-    base_cols = list(range(n_base))
+    # base with its harmonics, alone and with the frequencies that are not harmonics;
+    # each with the state features or only their acceleration and constant columns,
+    # and with three ridge weights
     harm_cols = list(range(n_base, n_base + 2 * N))
     freq_cols = [list(range(n_base + 2 * N + 2 * k, n_base + 2 * N + 2 * k + 2))
                  for k in range(K)]
-    sets = [base_cols + sum(freq_cols[:k], []) for k in range(K + 1)]
+    times = [sum(freq_cols[:k], []) for k in range(K + 1)]
     if N:
         other = [c for k, c in enumerate(freq_cols)
                  if min(abs(freqs[k] - 2.0 * math.pi * h / period) for h in range(1, N + 1))
                  >= resolution]
-        sets.append(base_cols + harm_cols)
+        times.append(harm_cols)
         if other:
-            sets.append(base_cols + harm_cols + sum(other, []))
-    candidates = [np.array(c) for c in sets if n_tr >= min_rows_per_coef * len(c)]
+            times.append(harm_cols + sum(other, []))
+    bases = [list(range(n_base))]
+    if base == 'state':
+        bases.append(list(_acceleration_columns(n)))
+    candidates = [np.array(bc + tc) for bc in bases for tc in times
+                  if n_tr >= min_rows_per_coef * (len(bc) + len(tc))]
     best = np.full(n, np.inf)
     best_idx: list = [None] * n
+    best_lam = np.full(n, ridge)
     for idx in candidates:
-        theta = _ridge_solve(G, b, idx, lam_tr)
-        err = Z[valid][:, idx] @ theta - u[valid]
-        score = np.sqrt(np.mean(err * err, axis=0))
-        for i in range(n):
-            if score[i] < best[i]:
-                best[i], best_idx[i] = float(score[i]), idx
+        for factor in RIDGE_FACTORS:
+            theta = _ridge_solve(G, b, idx, lam_tr * factor)
+            err = Z[valid][:, idx] @ theta - u[valid]
+            score = np.sqrt(np.mean(err * err, axis=0))
+            for i in range(n):
+                if score[i] < best[i]:
+                    best[i], best_idx[i], best_lam[i] = float(score[i]), idx, ridge * factor
     G_all = Z.T @ Z
     b_all = Z.T @ u
-    lam = ridge * t.size
     inertia_cols = _inertia_columns(base, n, X0.shape[1])
     columns, coefs, bias_cols, invs = [], [], [], []
     hmax = np.zeros(n)
@@ -470,6 +480,7 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
             coefs.append(np.zeros(0))
             invs.append(np.zeros((0, 0)))
             continue
+        lam = best_lam[i] * t.size
         theta = _ridge_solve(G_all, b_all[:, i:i + 1], idx, lam)[:, 0]
         r = Z[:, idx] @ theta - u[:, i]
         resid_rms[i] = float(np.sqrt(np.mean(r * r)))
@@ -488,6 +499,13 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
     return StateDemand(base, period, N, freqs, scale, tuple(columns), tuple(coefs),
                        tuple(bias_cols), tuple(invs), hmax, best, resid_rms, float(t[0]),
                        float(t[-1]))
+
+
+def _acceleration_columns(n: int) -> np.ndarray:
+    """Return the state-feature columns ``1`` and ``qdd_j 1``: the model without the state."""
+    g, inert, _, _ = feature_blocks(n)
+    m = inert // n
+    return np.array([0] + [g + j * m for j in range(n)])
 
 
 def _inertia_columns(base: str, n: int, width: int) -> np.ndarray:

@@ -41,7 +41,7 @@ one computed by a worker thread from the same request are identical.
 from dataclasses import dataclass, field
 import math
 import time
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
@@ -114,16 +114,16 @@ class PlannerSettings:
     max_frequencies: int = 3
     max_frequency: float = 20.0
     ridge: float = 1e-6
-    leverage_factor: float = 2.0
     band_growth: bool = True
     linearise_at_plan: bool = True
-    stiffness: bool = True
+    stiffness: bool = False
+    anchor: bool = True
     sub_samples: int = 5
 
     def __post_init__(self):
         positive = ('grid', 'horizon', 'replan_period', 'install_delay', 'lead',
                     'max_memory', 'memory_periods', 'max_deviation', 'state_memory',
-                    'max_frequency', 'leverage_factor')
+                    'max_frequency')
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
@@ -221,6 +221,9 @@ class PlanRequest:
     cell_acc: np.ndarray         # (C, B, n) mean measured acceleration, rad/s^2
     cell_q: np.ndarray           # (C, B, n) mean measured position, rad
     cell_qd: np.ndarray          # (C, B, n) mean measured velocity, rad/s
+    t_request: float             # time of the step that made the request, s
+    q_meas: np.ndarray           # (B, n) position measured then, rad
+    qd_meas: np.ndarray          # (B, n) velocity estimated then (backward difference), rad/s
     references: Tuple[Reference, ...]
     periods: Tuple[Optional[float], ...]
     mbar: np.ndarray             # (B, n) TDE inertia, kg m^2
@@ -395,7 +398,7 @@ class _Demand:
     """
 
     def __init__(self, d_mid, spread_hi, spread_lo, inertia, stiffness, damping, trusted,
-                 sigma: float, growth, model, kind: int):
+                 sigma, growth, model, kind: int):
         self.d_mid = d_mid
         self.spread_hi = spread_hi
         self.spread_lo = spread_lo
@@ -405,6 +408,7 @@ class _Demand:
         self.trusted = trusted
         self.sigma = sigma
         self.growth = growth
+        self.uncertainty = sigma * growth
         self.model = model
         self.kind = kind
 
@@ -504,17 +508,50 @@ def _state_demand(req: PlanRequest, b: int, i: int, model: StateDemand, path: _P
             dp = state_rows(model, path.t_mid, up[0], up[1], path.qdd_mid)
             dm = state_rows(model, path.t_mid, dn[0], dn[1], path.qdd_mid)
             out[:] = (predict_state(model, i, dp) - predict_state(model, i, dm)) / (2.0 * h)
+    # the uncertainty of the prediction: the validation error, grown with the
+    # extrapolation in time (time terms) and with the novelty of the state (leverage
+    # relative to the most outlying data row); a cell is trusted while it stays
+    # within the credibility threshold
     sub = s.sub_samples
     lev = leverage(model, i, rows)
     segs = lev[:N * sub].reshape(N, sub)
     lev_cell = np.maximum(segs.max(axis=1), lev[sub::sub])
-    trusted = lev_cell <= s.leverage_factor * model.leverage_max[i]
-    if model.harmonics_used(i) and period is not None:
-        trusted &= trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
     growth = _growth(s, path.t_mid, model.t_start, model.t_end) if model.uses_time(i) \
         else np.ones(N)
+    growth = growth * np.sqrt(1.0 + lev_cell / max(model.leverage_max[i], 1e-300))
+    trusted = sigma * growth <= s.max_model_error * rng
+    if model.harmonics_used(i) and period is not None:
+        trusted &= trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
     return _Demand(d_mid, hi, lo, m_mid, stiff, damp, trusted, sigma, growth, model,
                    MODEL_STATE)
+
+
+def _merge(options: List[_Demand]) -> Optional[_Demand]:
+    """
+    Return the demand of the most certain model in each cell (None without one).
+
+    A cell takes its torque, derivatives and uncertainty from the trusted
+    model with the smallest uncertainty there; it is trusted when one is.
+    The model that shapes most cells is the one reported.
+    """
+    if not options:
+        return None
+    if len(options) == 1:
+        return options[0]
+    u = np.stack([np.where(o.trusted, o.uncertainty, np.inf) for o in options])
+    pick = np.argmin(u, axis=0)
+    cells = np.arange(pick.size)
+
+    def take(name: str) -> np.ndarray:
+        return np.stack([getattr(o, name) for o in options])[pick, cells]
+
+    main = options[int(np.argmax(np.bincount(pick[np.isfinite(u.min(axis=0))],
+                                             minlength=len(options))))]
+    out = _Demand(take('d_mid'), take('spread_hi'), take('spread_lo'), take('inertia'),
+                  take('stiffness'), take('damping'), np.isfinite(u.min(axis=0)), 1.0,
+                  take('uncertainty'), main.model, main.kind)
+    out.sigma = main.sigma
+    return out
 
 
 def jump_offsets(jumps, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -571,7 +608,7 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     period = req.periods[b]
     rng = req.upper - req.lower
     margin = s.margin * rng
-    e0, ed0, w0 = req.e0[b], req.ed0[b], req.w0[b]
+    e0, ed0, w0 = req.e0[b].copy(), req.ed0[b].copy(), req.w0[b]
     mbar = req.mbar[b]
     ever = prev.ever_active[b].copy() if prev is not None else np.zeros(n, dtype=bool)
     prior = prev.prior[b] if prev is not None else np.diag(mbar)
@@ -593,18 +630,14 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
             options.append(_fourier_demand(req, b, i, fourier, path, period))
         if state is not None:
             options.append(_state_demand(req, b, i, state, path, period))
-        chosen: Optional[_Demand] = None
-        for opt in sorted((o for o in options if o is not None), key=lambda o: o.sigma):
-            trusted = opt.trusted
-            plausible = np.all((opt.d_mid[trusted] > req.lower[i] - rng[i])
-                               & (opt.d_mid[trusted] < req.upper[i] + rng[i]))
-            if plausible:
-                chosen = opt
-                break
+        plausible = [o for o in options if o is not None and o.trusted.any()
+                     and np.all((o.d_mid[o.trusted] > req.lower[i] - rng[i])
+                                & (o.d_mid[o.trusted] < req.upper[i] + rng[i]))]
+        chosen = _merge(plausible)
         J = np.zeros(N + 1)
         tau = np.full(N, np.nan)
         if chosen is not None:
-            band = s.deadband * chosen.sigma * chosen.growth
+            band = s.deadband * chosen.uncertainty
             tr = chosen.trusted
             hi_tau = np.where(tr, req.upper[i] - margin[i] + band - chosen.spread_hi, np.inf)
             lo_tau = np.where(tr, req.lower[i] + margin[i] - band + chosen.spread_lo, -np.inf)
@@ -632,6 +665,10 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
                 jumps_used[i] = planned
                 J, Jd = jump_offsets(planned, np.concatenate([[req.t_start], boundaries]))
                 Jm, Jdm = jump_offsets(planned, path.t_mid)
+            if s.anchor and e0[i] == 0.0 and ed0[i] == 0.0 and w0[i] == 0.0:
+                # no plan in force: start where the arm is (its measured deviation,
+                # carried to the start at its measured velocity), not at the reference
+                e0[i], ed0[i] = _measured_deviation(req, b, i)
             f = _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:], Jd[-1])
             x0 = _warm_start(prev, b, i, req.t_start, N, s.grid)
             w, tau, its = _torque_qp(c, f, chosen, e0[i], ed0[i], Jm, Jdm, path, i, lo_tau,
@@ -669,6 +706,14 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     out['prior'][b] = new_prior
     out['ever_active'][b] = ever
     return iterations
+
+
+def _measured_deviation(req: PlanRequest, b: int, i: int) -> Tuple[float, float]:
+    """Return joint ``i``'s measured deviation and its rate, carried to the plan's start."""
+    y, yd, _ = req.references[b].evaluate(req.t_request)
+    e = float(req.q_meas[b, i] - y[i])
+    ed = float(req.qd_meas[b, i] - yd[i])
+    return e + ed * (req.t_start - req.t_request), ed
 
 
 def _jump_trusted(tj: float, t_start: float, s: PlannerSettings, trusted: np.ndarray) -> bool:
