@@ -203,10 +203,14 @@ class AnticipationConfig:
                            'extrapolation beyond its data')
     linearise_at_plan: bool = _p(True, 'predict the demand along the plan in force (false: '
                                  'along the reference)')
-    anchor: bool = _p(True, 'a plan made while none is in force starts from the measured '
-                      'deviation of the arm, not from the reference')
-    stiffness: bool = _p(False, "the plan accounts for how the torque changes with the joint's "
-                         'own position and velocity deviation (state-and-time model)')
+    return_torque: float = _p(0.25, 'without a credible model a plan returns to the reference '
+                              'asking at most this fraction of the torque range beyond what '
+                              'the reference needs (0: unlimited)', '', lo=0.0)
+    refit_period: float = _p(0.1, 'new data after which a demand model is fitted again (at most '
+                             'one model per plan; plans in between reuse it)', 's', lo=0.0,
+                             lo_open=True)
+    identify_period: float = _p(0.5, 'new data after which the disturbance frequencies are '
+                                'identified again', 's', lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True)

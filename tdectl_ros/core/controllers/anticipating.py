@@ -485,12 +485,6 @@ class AnticipatingTDE(Controller):
         out.flags.writeable = False
         return out
 
-    def _measured(self, q: np.ndarray) -> np.ndarray:
-        """Return a read-only ``(B, n)`` copy of a measured quantity."""
-        out = np.array(q, dtype=float).reshape(self._zeros_bn.shape)
-        out.flags.writeable = False
-        return out
-
     def _request(self, t: float) -> None:
         st = self.state
         install = st.k + self._install_steps
@@ -508,8 +502,6 @@ class AnticipatingTDE(Controller):
             e0=e0, ed0=ed0, w0=w0, cell_t=self._log_copy(st.log_t),
             cell_u=self._log_copy(st.log_u), cell_acc=self._log_copy(st.log_a),
             cell_q=self._log_copy(st.log_q), cell_qd=self._log_copy(st.log_qd),
-            t_request=t, q_meas=self._measured(st.q_1),
-            qd_meas=self._measured((st.q_1 - st.q_2) / max(st.t_1 - st.t_2, 1e-300)),
             references=self._references, periods=self._periods, mbar=self._mbar_bn,
             lower=self.limits.lower_array, upper=self.limits.upper_array,
             settings=self.params.planner, constants=self._constants,

@@ -35,11 +35,12 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from .disturbance import estimate_frequencies, sinusoid_basis
-from .features import feature_blocks, inertia_rows, state_features
+from .features import feature_blocks, inertia_rows, inertia_trig, state_features
 
 __all__ = ['DemandModel', 'fourier_basis', 'fit_demand', 'predict_demand', 'n_columns',
            'BASES', 'base_features', 'base_inertia', 'time_features', 'StateDemand', 'design',
-           'fit_state_demand', 'state_rows', 'predict_state', 'leverage', 'state_inertia']
+           'fit_state_demand', 'state_rows', 'predict_state', 'leverage', 'state_inertia',
+           'state_inertias']
 
 
 def n_columns(n_joints: int, harmonics: int) -> int:
@@ -298,7 +299,7 @@ class StateDemand:
         Per joint, the inverse of the regularised normal matrix of the
         leverage columns (scaled).
     leverage_max:
-        ``(n,)`` largest leverage of the data rows.
+        ``(n,)`` largest leverage of the data rows (every second row).
     validation_rms:
         ``(n,)`` forward-validation RMS error, N m (``inf``: no model).
     residual_rms:
@@ -360,6 +361,7 @@ def _ridge_solve(G: np.ndarray, b: np.ndarray, idx: np.ndarray, lam: float) -> n
 def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarray,
                      u: np.ndarray, *, base: str, period: Optional[float], harmonics: int,
                      max_frequencies: int, max_frequency: float, lead: float, ridge: float,
+                     frequencies: Optional[Sequence[float]] = None,
                      min_rows_per_coef: float = 2.0) -> Optional[StateDemand]:
     """
     Fit the state-and-time demand model of one robot to logged cell averages.
@@ -393,6 +395,9 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
         Forward-validation window, s.
     ridge:
         Ridge weight per data row on the equilibrated columns.
+    frequencies:
+        Disturbance frequencies to use instead of identifying them (rad/s;
+        at most ``max_frequencies`` are used).
     min_rows_per_coef:
         A candidate needs this many training rows per coefficient.
 
@@ -420,7 +425,11 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
     lam_tr = ridge * n_tr
     freqs: Tuple[float, ...] = ()
     resolution = math.inf
-    if max_frequencies > 0:
+    if frequencies is not None:
+        freqs = tuple(float(w) for w in frequencies)[:max_frequencies]
+        span = float(t[train][-1] - t[train][0])
+        resolution = 2.0 * math.pi / span if span > 0.0 else math.inf
+    elif max_frequencies > 0:
         est = estimate_frequencies(t[train], u[train], max_frequencies,
                                    max_frequency=max_frequency, basis=Z0[train, :n_base])
         freqs, resolution = est.frequencies, est.resolution
@@ -490,7 +499,7 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
         A = G_all[np.ix_(jdx, jdx)].copy()
         A[np.diag_indices(jdx.size)] += lam
         A_inv = np.linalg.inv(A)
-        Zi = Z[:, jdx]
+        Zi = Z[::2, jdx]
         hmax[i] = float(np.max(np.sum((Zi @ A_inv) * Zi, axis=1)))
         columns.append(idx)
         bias_cols.append(jdx)
@@ -543,6 +552,29 @@ def leverage(model: StateDemand, joint: int, rows: np.ndarray) -> np.ndarray:
         return np.full(rows.shape[0], np.inf)
     Zi = rows[:, idx]
     return np.sum((Zi @ model.gram_inv[joint]) * Zi, axis=1)
+
+
+def state_inertias(model: StateDemand, q: np.ndarray) -> np.ndarray:
+    """Return the identified effective inertia ``M_jj(q)`` of every joint, ``(K, n)``, kg m^2."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    n = q.shape[1]
+    out = np.full(q.shape, np.nan)
+    if model.base == 'state':
+        T = inertia_trig(q)
+        m = T.shape[1]
+        g = feature_blocks(n)[0]
+        for j in range(n):
+            idx = model.columns[j]
+            if idx.size == 0:
+                continue
+            coef = np.zeros(model.scale.size)
+            coef[idx] = model.coef[j]
+            coef = coef / model.scale
+            out[:, j] = T @ coef[g + j * m:g + (j + 1) * m]
+        return out
+    for j in range(n):
+        out[:, j] = state_inertia(model, j, q)
+    return out
 
 
 def state_inertia(model: StateDemand, joint: int, q: np.ndarray) -> np.ndarray:

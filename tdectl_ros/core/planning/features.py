@@ -35,12 +35,11 @@ Nothing here knows a robot: the coefficients are fitted from logged data
 (:mod:`.demand`).
 """
 
-import math
 from typing import List, Tuple
 
 import numpy as np
 
-__all__ = ['feature_count', 'state_features', 'inertia_rows', 'COULOMB_SPEED',
+__all__ = ['feature_count', 'state_features', 'inertia_rows', 'inertia_trig', 'COULOMB_SPEED',
            'feature_blocks']
 
 #: Velocity scale of the smoothed Coulomb friction ``tanh(qd / v_c)``, rad/s.
@@ -112,6 +111,12 @@ def state_features(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray
     return out
 
 
+def inertia_trig(q: np.ndarray) -> np.ndarray:
+    """Return ``T'(q)``, the factor of each acceleration in the inertia block, ``(K, m)``."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    return _trig(q, _angle_terms(q.shape[1], True))
+
+
 def inertia_rows(q: np.ndarray, joint: int) -> np.ndarray:
     """
     Return ``d features / d qdd_joint`` at each row of ``q``, ``(K, F)``.
@@ -128,6 +133,3 @@ def inertia_rows(q: np.ndarray, joint: int) -> np.ndarray:
     out[:, g + joint * m:g + (joint + 1) * m] = t_in
     return out
 
-
-def _check() -> None:     # pragma: no cover - documentation of the two-joint layout
-    assert feature_count(2) == 28 and math.isfinite(COULOMB_SPEED)

@@ -47,7 +47,7 @@ import numpy as np
 
 from .boxqp import solve_box_qp
 from .demand import (DemandModel, fit_demand, fit_state_demand, leverage, predict_demand,
-                     predict_state, state_inertia, state_rows, StateDemand)
+                     predict_state, state_inertias, state_rows, StateDemand)
 from ..errors import ConfigError
 from ..reference import Reference
 
@@ -116,14 +116,15 @@ class PlannerSettings:
     ridge: float = 1e-6
     band_growth: bool = True
     linearise_at_plan: bool = True
-    stiffness: bool = False
-    anchor: bool = True
+    refit_period: float = 0.1
+    return_torque: float = 0.25
+    identify_period: float = 0.5
     sub_samples: int = 5
 
     def __post_init__(self):
         positive = ('grid', 'horizon', 'replan_period', 'install_delay', 'lead',
                     'max_memory', 'memory_periods', 'max_deviation', 'state_memory',
-                    'max_frequency')
+                    'max_frequency', 'refit_period', 'identify_period')
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
@@ -189,13 +190,9 @@ class PlannerConstants:
         self.H = 0.5 * (H + H.T)
         self.steps = steps
         self.n_cells = N
-        # e and e_dot at the cell centres: e0 + mid e_dot0 + Gm w, e_dot0 + Gvm w
-        jj = np.arange(N)[:, None]
-        self.Gm = np.where(i < jj, dl * dl * (jj - i), 0.0) + np.eye(N) * (dl * dl / 8.0)
-        self.Gvm = np.where(i < jj, dl, 0.0) + np.eye(N) * (0.5 * dl)
-        self.mid = (np.arange(N) + 0.5) * dl
-        for arr in (self.Ge, self.Gv, self.H, self.f_e, self.f_v, self.f_w, self.steps, self.Gm,
-                    self.Gvm, self.mid):
+        self.mid = (np.arange(N) + 0.5) * dl       # cell centres after the start
+        for arr in (self.Ge, self.Gv, self.H, self.f_e, self.f_v, self.f_w, self.steps,
+                    self.mid):
             arr.flags.writeable = False
 
 
@@ -221,9 +218,6 @@ class PlanRequest:
     cell_acc: np.ndarray         # (C, B, n) mean measured acceleration, rad/s^2
     cell_q: np.ndarray           # (C, B, n) mean measured position, rad
     cell_qd: np.ndarray          # (C, B, n) mean measured velocity, rad/s
-    t_request: float             # time of the step that made the request, s
-    q_meas: np.ndarray           # (B, n) position measured then, rad
-    qd_meas: np.ndarray          # (B, n) velocity estimated then (backward difference), rad/s
     references: Tuple[Reference, ...]
     periods: Tuple[Optional[float], ...]
     mbar: np.ndarray             # (B, n) TDE inertia, kg m^2
@@ -262,6 +256,7 @@ class Plan:
     rejected: np.ndarray         # (B, n) a plan needing more than max_deviation was dropped
     active: Tuple[Tuple[object, ...], ...]   # per member, per joint: the model in use
     jumps: Tuple[Tuple[Tuple[Tuple[float, float, float], ...], ...], ...]  # per member, joint
+    models: Tuple['MemberModels', ...]      # per member: the fitted models, for reuse
     prior: np.ndarray            # (B, n, n) inertia prior for the next fit
     ever_active: np.ndarray      # (B, n) a credible model has been used since reset
     iterations: int              # QP linear solves
@@ -313,8 +308,26 @@ def evaluate_plan(plan: Plan, t: np.ndarray):
     return (np.where(inside, e, 0.0), np.where(inside, ed, 0.0), np.where(inside, w, 0.0))
 
 
-def _unconstrained(c: PlannerConstants, f: np.ndarray) -> np.ndarray:
-    return np.linalg.solve(c.H, -f)
+def _return(req: PlanRequest, b: int, i: int, f: np.ndarray) -> Tuple[np.ndarray, int]:
+    """
+    Return the plan of a joint without a credible model: back to the reference.
+
+    Its acceleration is capped so that it asks at most ``return_torque``
+    times the torque range beyond what the reference needs, with the last
+    inertia identified (``Mbar`` before any): a return from a large
+    deviation takes the time the arm needs, and the tracker is not driven
+    into saturation by the plan itself.
+    """
+    s = req.settings
+    c = req.constants
+    prev = req.previous
+    inertia = float(prev.prior[b, i, i]) if prev is not None else float(req.mbar[b, i])
+    inertia = max(inertia, float(req.mbar[b, i]))
+    if s.return_torque <= 0.0:
+        return np.linalg.solve(c.H, -f), 1
+    cap = np.full(c.n_cells, s.return_torque * (req.upper[i] - req.lower[i]) / inertia)
+    res = solve_box_qp(c.H, f, -cap, cap)
+    return res.x, res.iterations
 
 
 def _window(req: PlanRequest, b: int, seconds: float):
@@ -345,7 +358,8 @@ def _fit_fourier(req: PlanRequest, b: int, period: float, prior: np.ndarray
                        fit.t_start)
 
 
-def _fit_state(req: PlanRequest, b: int, period: Optional[float]) -> Optional[StateDemand]:
+def _fit_state(req: PlanRequest, b: int, period: Optional[float],
+               frequencies: Optional[Tuple[float, ...]]) -> Optional[StateDemand]:
     """Fit the state-and-time model (:func:`~.demand.fit_state_demand`), or None."""
     s = req.settings
     t, q, qd, acc, u = _window(req, b, min(s.state_memory, s.max_memory))
@@ -354,7 +368,58 @@ def _fit_state(req: PlanRequest, b: int, period: Optional[float]) -> Optional[St
     return fit_state_demand(t, q, qd, acc, u, base='state' if s.state_model else 'acc',
                             period=period, harmonics=s.state_harmonics,
                             max_frequencies=s.max_frequencies, max_frequency=s.max_frequency,
-                            lead=s.lead, ridge=s.ridge)
+                            lead=s.lead, ridge=s.ridge, frequencies=frequencies)
+
+
+@dataclass(frozen=True)
+class MemberModels:
+    """
+    The fitted models of one member, kept in a plan for the next requests.
+
+    ``fourier_time``, ``state_time``: the newest logged cell each was fitted
+    to (``-inf``: never); ``frequency_time``: that of the last frequency
+    identification.
+    """
+
+    fourier: Optional[DemandModel] = None
+    state: Optional[StateDemand] = None
+    fourier_time: float = -math.inf
+    state_time: float = -math.inf
+    frequency_time: float = -math.inf
+
+
+def _models(req: PlanRequest, b: int, prior: np.ndarray) -> MemberModels:
+    """
+    Return the models of member ``b`` for this request: refitted, or the previous plan's.
+
+    A model is refitted once ``refit_period`` of new data has been logged
+    since its fit, at most one of the two per request (the older first): a
+    plan costs one fit, not two.  The disturbance frequencies are identified
+    again with a refit of the state model once ``identify_period`` has passed
+    since the last identification; in between that refit keeps them.
+    """
+    s = req.settings
+    period = req.periods[b]
+    prev = req.previous.models[b] if req.previous is not None else MemberModels()
+    if not req.cell_t.size:
+        return MemberModels()
+    now = float(req.cell_t[-1])
+    tol = 0.5 * s.grid
+    want_f = period is not None and s.fourier_model
+    stale_f = want_f and now - prev.fourier_time >= s.refit_period - tol
+    stale_s = now - prev.state_time >= s.refit_period - tol
+    out = prev if want_f else MemberModels(None, prev.state, -math.inf, prev.state_time,
+                                           prev.frequency_time)
+    if stale_s and (not stale_f or prev.state_time <= prev.fourier_time):
+        identify = now - prev.frequency_time >= s.identify_period - tol or prev.state is None
+        freqs = None if identify else prev.state.frequencies  # type: ignore[union-attr]
+        state = _fit_state(req, b, period, freqs)
+        out = MemberModels(out.fourier, state, out.fourier_time, now,
+                           now if identify else prev.frequency_time)
+    elif stale_f:
+        fourier = _fit_fourier(req, b, period, prior)  # type: ignore[arg-type]
+        out = MemberModels(fourier, out.state, now, out.state_time, out.frequency_time)
+    return out
 
 
 class _Path:
@@ -392,19 +457,18 @@ class _Demand:
 
     ``d_mid`` is the torque along the path at the cell centres, ``spread_hi``
     and ``spread_lo`` how far above and below it the torque goes within each
-    cell (sub-samples), ``inertia``, ``stiffness``, ``damping`` its
-    derivatives with respect to the joint's acceleration, position and
-    velocity there.
+    cell (sub-samples), ``inertia`` its derivative with respect to the
+    joint's acceleration there, ``uncertainty`` that of the prediction
+    (``sigma`` times ``growth``), ``trusted`` the cells where it may bound
+    the plan.
     """
 
-    def __init__(self, d_mid, spread_hi, spread_lo, inertia, stiffness, damping, trusted,
-                 sigma, growth, model, kind: int):
+    def __init__(self, d_mid, spread_hi, spread_lo, inertia, trusted, sigma, growth, model,
+                 kind: int):
         self.d_mid = d_mid
         self.spread_hi = spread_hi
         self.spread_lo = spread_lo
         self.inertia = inertia
-        self.stiffness = stiffness
-        self.damping = damping
         self.trusted = trusted
         self.sigma = sigma
         self.growth = growth
@@ -459,13 +523,22 @@ def _fourier_demand(req: PlanRequest, b: int, i: int, model: DemandModel, path: 
     hi, lo = _spreads(d_fine - m_ii * path.w[:, i], d_mid - m_ii * path.w_mid[:, i],
                       s.sub_samples)
     trusted = trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
-    zero = np.zeros(path.t_mid.size)
-    return _Demand(d_mid, hi, lo, np.full(path.t_mid.size, m_ii), zero, zero, trusted, sigma,
+    return _Demand(d_mid, hi, lo, np.full(path.t_mid.size, m_ii), trusted, sigma,
                    _growth(s, path.t_mid, model.t_start, model.t_end), model, MODEL_FOURIER)
 
 
+class _StateRows:
+    """The state model's design rows and inertias along a :class:`_Path` (all joints)."""
+
+    def __init__(self, model: StateDemand, path: _Path):
+        self.fine = state_rows(model, path.t_fine, path.q, path.qd, path.qdd)
+        self.mid = state_rows(model, path.t_mid, path.q_mid, path.qd_mid, path.qdd_mid)
+        self.inertia_fine = state_inertias(model, path.q)
+        self.inertia_mid = state_inertias(model, path.q_mid)
+
+
 def _state_demand(req: PlanRequest, b: int, i: int, model: StateDemand, path: _Path,
-                  period: Optional[float]) -> Optional[_Demand]:
+                  rows: _StateRows, period: Optional[float]) -> Optional[_Demand]:
     s = req.settings
     if model.columns[i].size == 0:
         return None
@@ -478,52 +551,32 @@ def _state_demand(req: PlanRequest, b: int, i: int, model: StateDemand, path: _P
         return None
     N = path.t_mid.size
     if s.learn_inertia:
-        m_mid = state_inertia(model, i, path.q_mid)
+        m_mid = rows.inertia_mid[:, i]
+        m_fine = rows.inertia_fine[:, i]
     else:
         m_mid = np.full(N, req.mbar[b, i])
+        m_fine = np.full(path.t_fine.size, req.mbar[b, i])
     if not np.all(m_mid >= 0.5 * req.mbar[b, i]):
         return None
-    rows = state_rows(model, path.t_fine, path.q, path.qd, path.qdd)
-    d_fine = predict_state(model, i, rows)
-    d_mid = predict_state(model, i, state_rows(model, path.t_mid, path.q_mid, path.qd_mid,
-                                               path.qdd_mid))
-    m_fine = state_inertia(model, i, path.q) if s.learn_inertia \
-        else np.full(path.t_fine.size, req.mbar[b, i])
+    d_fine = predict_state(model, i, rows.fine)
+    d_mid = predict_state(model, i, rows.mid)
     hi, lo = _spreads(d_fine - m_fine * path.w[:, i], d_mid - m_mid * path.w_mid[:, i],
                       s.sub_samples)
-    # the torque's sensitivity to the joint's own position and velocity (gravity,
-    # Coriolis, friction), by central differences of the model
-    stiff = np.zeros(N)
-    damp = np.zeros(N)
-    if s.stiffness:
-        h = 1e-4
-        for k, out in ((0, stiff), (1, damp)):
-            args = [path.q_mid, path.qd_mid]
-            plus, minus = args[k].copy(), args[k].copy()
-            plus[:, i] += h
-            minus[:, i] -= h
-            up = list(args)
-            dn = list(args)
-            up[k], dn[k] = plus, minus
-            dp = state_rows(model, path.t_mid, up[0], up[1], path.qdd_mid)
-            dm = state_rows(model, path.t_mid, dn[0], dn[1], path.qdd_mid)
-            out[:] = (predict_state(model, i, dp) - predict_state(model, i, dm)) / (2.0 * h)
     # the uncertainty of the prediction: the validation error, grown with the
     # extrapolation in time (time terms) and with the novelty of the state (leverage
     # relative to the most outlying data row); a cell is trusted while it stays
     # within the credibility threshold
     sub = s.sub_samples
-    lev = leverage(model, i, rows)
+    lev = leverage(model, i, rows.fine)
     segs = lev[:N * sub].reshape(N, sub)
     lev_cell = np.maximum(segs.max(axis=1), lev[sub::sub])
     growth = _growth(s, path.t_mid, model.t_start, model.t_end) if model.uses_time(i) \
         else np.ones(N)
-    growth = growth * np.sqrt(1.0 + lev_cell / max(model.leverage_max[i], 1e-300))
+    growth = growth * np.sqrt(np.maximum(1.0, lev_cell / max(model.leverage_max[i], 1e-300)))
     trusted = sigma * growth <= s.max_model_error * rng
     if model.harmonics_used(i) and period is not None:
         trusted &= trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
-    return _Demand(d_mid, hi, lo, m_mid, stiff, damp, trusted, sigma, growth, model,
-                   MODEL_STATE)
+    return _Demand(d_mid, hi, lo, m_mid, trusted, sigma, growth, model, MODEL_STATE)
 
 
 def _merge(options: List[_Demand]) -> Optional[_Demand]:
@@ -548,8 +601,7 @@ def _merge(options: List[_Demand]) -> Optional[_Demand]:
     main = options[int(np.argmax(np.bincount(pick[np.isfinite(u.min(axis=0))],
                                              minlength=len(options))))]
     out = _Demand(take('d_mid'), take('spread_hi'), take('spread_lo'), take('inertia'),
-                  take('stiffness'), take('damping'), np.isfinite(u.min(axis=0)), 1.0,
-                  take('uncertainty'), main.model, main.kind)
+                  np.isfinite(u.min(axis=0)), 1.0, take('uncertainty'), main.model, main.kind)
     out.sigma = main.sigma
     return out
 
@@ -571,33 +623,6 @@ def jump_offsets(jumps, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return J, Jd
 
 
-def _torque_qp(c: PlannerConstants, f: np.ndarray, d: _Demand, e0: float, ed0: float,
-               Jm: np.ndarray, Jdm: np.ndarray, path: _Path, i: int, lo_tau: np.ndarray,
-               hi_tau: np.ndarray, x0: Optional[np.ndarray]):
-    """
-    Solve the plan QP with the planned torque as the variable; return ``(w, tau, iterations)``.
-
-    To first order along the path ``r_bar`` of the plan in force, the torque
-    of cell ``j`` is ``tau = D_j + M_j (w_j - w_bar_j) + K_j (e_j - e_bar_j) +
-    B_j (e_dot_j - e_dot_bar_j)`` at the cell centre, with ``e``, ``e_dot``
-    there linear in ``w`` (``Gm``, ``Gvm``): ``tau = A w + a`` with ``A``
-    lower triangular.  With ``w = A^-1 (tau - a)`` the bounds on ``tau``
-    are bounds on the variable, so the QP stays bound-constrained.
-    """
-    A = np.diag(d.inertia) + d.stiffness[:, None] * c.Gm + d.damping[:, None] * c.Gvm
-    a = d.d_mid - d.inertia * path.w_mid[:, i] \
-        + d.stiffness * (e0 + c.mid * ed0 - Jm - path.e_mid[:, i]) \
-        + d.damping * (ed0 - Jdm - path.ed_mid[:, i])
-    Ainv = np.linalg.inv(A)
-    Hv = Ainv.T @ c.H @ Ainv
-    Hv = 0.5 * (Hv + Hv.T)
-    fv = Ainv.T @ (f - c.H @ (Ainv @ a))
-    v0 = None if x0 is None else A @ x0 + a
-    res = solve_box_qp(Hv, fv, lo_tau, hi_tau, v0)
-    w = Ainv @ (res.x - a)
-    return w, res.x, res.iterations
-
-
 def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     """Plan member ``b`` into the arrays of ``out``; return the QP iterations used."""
     s = req.settings
@@ -608,18 +633,16 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     period = req.periods[b]
     rng = req.upper - req.lower
     margin = s.margin * rng
-    e0, ed0, w0 = req.e0[b].copy(), req.ed0[b].copy(), req.w0[b]
+    e0, ed0, w0 = req.e0[b], req.ed0[b], req.w0[b]
     mbar = req.mbar[b]
     ever = prev.ever_active[b].copy() if prev is not None else np.zeros(n, dtype=bool)
     prior = prev.prior[b] if prev is not None else np.diag(mbar)
     active: list = [None] * n
     mode = np.full(n, MODE_LEARNING)
-    fourier = state = None
-    if req.cell_t.size:
-        if period is not None and s.fourier_model:
-            fourier = _fit_fourier(req, b, period, prior)
-        state = _fit_state(req, b, period)
+    models = _models(req, b, prior)
+    fourier, state = models.fourier, models.state
     path = _Path(req, b)
+    rows = _StateRows(state, path) if state is not None else None
     boundaries = req.t_start + c.steps
     iterations = 0
     new_prior = prior.copy()
@@ -628,8 +651,8 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
         options = []
         if fourier is not None and period is not None:
             options.append(_fourier_demand(req, b, i, fourier, path, period))
-        if state is not None:
-            options.append(_state_demand(req, b, i, state, path, period))
+        if state is not None and rows is not None:
+            options.append(_state_demand(req, b, i, state, path, rows, period))
         plausible = [o for o in options if o is not None and o.trusted.any()
                      and np.all((o.d_mid[o.trusted] > req.lower[i] - rng[i])
                                 & (o.d_mid[o.trusted] < req.upper[i] + rng[i]))]
@@ -665,15 +688,17 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
                 jumps_used[i] = planned
                 J, Jd = jump_offsets(planned, np.concatenate([[req.t_start], boundaries]))
                 Jm, Jdm = jump_offsets(planned, path.t_mid)
-            if s.anchor and e0[i] == 0.0 and ed0[i] == 0.0 and w0[i] == 0.0:
-                # no plan in force: start where the arm is (its measured deviation,
-                # carried to the start at its measured velocity), not at the reference
-                e0[i], ed0[i] = _measured_deviation(req, b, i)
+            # the torque of cell j is d_j + M_j (w_j - w_bar_j) to first order along the
+            # path of the plan in force: bounds on the torque are bounds on w
+            base = chosen.d_mid - chosen.inertia * path.w_mid[:, i]
+            lo_w = (lo_tau - base) / chosen.inertia
+            hi_w = (hi_tau - base) / chosen.inertia
             f = _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:], Jd[-1])
             x0 = _warm_start(prev, b, i, req.t_start, N, s.grid)
-            w, tau, its = _torque_qp(c, f, chosen, e0[i], ed0[i], Jm, Jdm, path, i, lo_tau,
-                                     hi_tau, x0)
-            iterations += its
+            res = solve_box_qp(c.H, f, lo_w, hi_w, x0)
+            iterations += res.iterations
+            w = res.x
+            tau = base + chosen.inertia * w
             e_path = e0[i] + c.steps * ed0[i] + c.Ge @ w - J[1:]
             if np.max(np.abs(e_path)) > s.max_deviation + np.max(np.abs(J)):
                 out['rejected'][b, i] = True
@@ -684,16 +709,18 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
                 J = np.zeros(N + 1)
                 jumps_used[i] = ()
                 tau = np.full(N, np.nan)
-                w = _unconstrained(c, _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:], 0.0))
-                iterations += 1
+                w, its = _return(req, b, i, _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:],
+                                                         0.0))
+                iterations += its
         else:
             if ever[i]:
                 mode[i] = MODE_FALLBACK
             if e0[i] == 0.0 and ed0[i] == 0.0 and w0[i] == 0.0:
                 w = np.zeros(N)
             else:
-                w = _unconstrained(c, _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:], 0.0))
-                iterations += 1
+                w, its = _return(req, b, i, _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:],
+                                                         0.0))
+                iterations += its
         out['w'][b, i] = w
         out['e'][b, i, 0] = e0[i]
         out['e'][b, i, 1:] = e0[i] + c.steps * ed0[i] + c.Ge @ w
@@ -705,15 +732,8 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     out['jumps'].append(tuple(jumps_used))
     out['prior'][b] = new_prior
     out['ever_active'][b] = ever
+    out['models'].append(models)
     return iterations
-
-
-def _measured_deviation(req: PlanRequest, b: int, i: int) -> Tuple[float, float]:
-    """Return joint ``i``'s measured deviation and its rate, carried to the plan's start."""
-    y, yd, _ = req.references[b].evaluate(req.t_request)
-    e = float(req.q_meas[b, i] - y[i])
-    ed = float(req.qd_meas[b, i] - yd[i])
-    return e + ed * (req.t_start - req.t_request), ed
 
 
 def _jump_trusted(tj: float, t_start: float, s: PlannerSettings, trusted: np.ndarray) -> bool:
@@ -769,7 +789,7 @@ def compute_plan(req: PlanRequest) -> Plan:
            'w': np.zeros((B, n, N)), 'tau': nan3.copy(), 'demand': nan3.copy(),
            'mode': np.zeros((B, n), dtype=int), 'model_error': np.full((B, n), np.nan),
            'inertia': np.full((B, n), np.nan), 'kind': np.zeros((B, n), dtype=int),
-           'rejected': np.zeros((B, n), dtype=bool), 'active': [], 'jumps': [],
+           'rejected': np.zeros((B, n), dtype=bool), 'active': [], 'jumps': [], 'models': [],
            'prior': np.zeros((B, n, n)), 'ever_active': np.zeros((B, n), dtype=bool)}
     iterations = 0
     for b in range(B):
@@ -778,5 +798,5 @@ def compute_plan(req: PlanRequest) -> Plan:
     for arr in arrays.values():
         arr.flags.writeable = False
     return Plan(req.request_id, req.t_start, req.settings.grid, active=tuple(out['active']),
-                jumps=tuple(out['jumps']), iterations=iterations,
+                jumps=tuple(out['jumps']), models=tuple(out['models']), iterations=iterations,
                 compute_seconds=time.perf_counter() - start, **arrays)
