@@ -34,22 +34,22 @@
       u_prev: measured
     anticipation:
       grid: 0.01
-      horizon: 0.8
+      horizon: 1.2
       replan_period: 0.05
       install_delay: 0.02
       first_plan: 0.5
-      min_data: 0.8
+      min_data: 1.1
       memory_periods: 2.0
       max_memory: 20.0
       max_harmonics: 8
       lead: 0.3
       max_model_error: 0.03
-      deadband: 3.0
+      deadband: 2.0
       margin: 0.005
-      max_deviation: 0.25
+      max_deviation: 1.0
       accel_weight: 1.0e-8
       jerk_weight: 1.0e-9
-      terminal_weight: 0.0
+      terminal_weight: 0.3
       terminal_time: 0.3
       inertia_weight: 1.0e-3
       extrapolate: true

@@ -147,14 +147,14 @@ class AnticipationConfig:
 
     grid: float = _p(0.01, 'plan grid: length of a plan cell and of a logged-data cell', 's',
                      lo=0.0, lo_open=True)
-    horizon: float = _p(0.8, 'length of each plan', 's', lo=0.0, lo_open=True)
+    horizon: float = _p(1.2, 'length of each plan', 's', lo=0.0, lo_open=True)
     replan_period: float = _p(0.05, 'time between plan requests (> install_delay)', 's',
                               lo=0.0, lo_open=True)
     install_delay: float = _p(0.02, 'a plan requested at step k is installed at '
                               'k + install_delay / L (a worker has this long)', 's', lo=0.0,
                               lo_open=True)
     first_plan: float = _p(0.5, 'time after a reset of the first plan request', 's', lo=0.0)
-    min_data: float = _p(0.8, 'logged data needed before a demand model is fitted', 's',
+    min_data: float = _p(1.1, 'logged data needed before a demand model is fitted', 's',
                          lo=0.0)
     memory_periods: float = _p(2.0, 'fit window, in reference periods', '', lo=0.0,
                                lo_open=True)
@@ -165,17 +165,17 @@ class AnticipationConfig:
                      'model is trusted', 's', lo=0.0, lo_open=True)
     max_model_error: float = _p(0.03, 'largest validation RMS error of a usable model, as a '
                                 'fraction of the torque range of the joint', '', lo=0.0)
-    deadband: float = _p(3.0, 'the plan ignores predicted limit violations smaller than '
+    deadband: float = _p(2.0, 'the plan ignores predicted limit violations smaller than '
                          'this many validation RMS errors', '', lo=0.0)
     margin: float = _p(0.005, 'torque left free for feedback while following a plan, as a '
                        'fraction of the torque range', '', lo=0.0, hi=0.49)
-    max_deviation: float = _p(0.25, 'a plan deviating more than this from the reference is '
+    max_deviation: float = _p(1.0, 'a plan deviating more than this from the reference is '
                               'not used (fallback)', 'rad', lo=0.0, lo_open=True)
     accel_weight: float = _p(1e-8, 'plan cost weight of the squared deviation acceleration',
                              's^4', lo=0.0)
     jerk_weight: float = _p(1e-9, 'plan cost weight of the squared deviation jerk', 's^6',
                             lo=0.0)
-    terminal_weight: float = _p(0.0, 'plan cost weight of the final deviation', 's', lo=0.0)
+    terminal_weight: float = _p(0.3, 'plan cost weight of the final deviation', 's', lo=0.0)
     terminal_time: float = _p(0.3, 'time scale of the final deviation velocity in that cost',
                               's', lo=0.0)
     inertia_weight: float = _p(1e-3, 'pull of the inertia estimate towards its previous '

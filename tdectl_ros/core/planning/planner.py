@@ -87,22 +87,22 @@ class PlannerSettings:
     """
 
     grid: float = 0.01
-    horizon: float = 0.8
+    horizon: float = 1.2
     replan_period: float = 0.05
     install_delay: float = 0.02
     first_plan: float = 0.5
-    min_data: float = 0.8
+    min_data: float = 1.1
     memory_periods: float = 2.0
     max_memory: float = 20.0
     max_harmonics: int = 8
     lead: float = 0.3
     max_model_error: float = 0.03
-    deadband: float = 3.0
+    deadband: float = 2.0
     margin: float = 0.005
-    max_deviation: float = 0.25
+    max_deviation: float = 1.0
     accel_weight: float = 1e-8
     jerk_weight: float = 1e-9
-    terminal_weight: float = 0.0
+    terminal_weight: float = 0.3
     terminal_time: float = 0.3
     inertia_weight: float = 1e-3
     extrapolate: bool = True
@@ -482,14 +482,19 @@ def _growth(s: PlannerSettings, t_cell: np.ndarray, t_first: float, t_last: floa
     """
     Return the factor by which the validation error grows at ``t_cell``.
 
-    A model with time columns is validated ``lead / 2`` ahead on average,
-    from data centred ``T / 2`` back; extrapolated ``D`` beyond its data an
-    error of its phase grows like ``(D + T / 2) / (lead / 2 + T / 2)``.
+    A model with identified frequencies is validated ``lead / 2`` ahead on
+    average, from data centred ``T / 2`` back; extrapolated ``D`` beyond
+    its data an error of a frequency shifts the phase in proportion to
+    ``(D + T / 2) / (lead / 2 + T / 2)``.  The factor is that ratio
+    squared: with the ratio alone, plans in the first seconds (short ``T``)
+    rested on extrapolations that the validation does not see (measured on
+    the design cases), and the square is the simplest stronger growth.
     """
     if not s.band_growth:
         return np.ones_like(t_cell)
     half = 0.5 * (t_last - t_first)
-    return np.maximum(1.0, (np.maximum(t_cell - t_last, 0.0) + half) / (0.5 * s.lead + half))
+    ratio = (np.maximum(t_cell - t_last, 0.0) + half) / (0.5 * s.lead + half)
+    return np.maximum(1.0, ratio) ** 2
 
 
 def _spreads(d_fine: np.ndarray, d_mid: np.ndarray, sub: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -523,8 +528,10 @@ def _fourier_demand(req: PlanRequest, b: int, i: int, model: DemandModel, path: 
     hi, lo = _spreads(d_fine - m_ii * path.w[:, i], d_mid - m_ii * path.w_mid[:, i],
                       s.sub_samples)
     trusted = trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
+    # no growth: a Fourier series in the period predicts a phase it has seen
+    # (trusted cells are within lead of one), an interpolation in phase
     return _Demand(d_mid, hi, lo, np.full(path.t_mid.size, m_ii), trusted, sigma,
-                   _growth(s, path.t_mid, model.t_start, model.t_end), model, MODEL_FOURIER)
+                   np.ones(path.t_mid.size), model, MODEL_FOURIER)
 
 
 class _StateRows:
@@ -662,8 +669,11 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
         if chosen is not None:
             band = s.deadband * chosen.uncertainty
             tr = chosen.trusted
-            hi_tau = np.where(tr, req.upper[i] - margin[i] + band - chosen.spread_hi, np.inf)
-            lo_tau = np.where(tr, req.lower[i] + margin[i] - band + chosen.spread_lo, -np.inf)
+            hi_tau = np.where(tr, req.upper[i] - margin[i] - chosen.spread_hi, np.inf)
+            lo_tau = np.where(tr, req.lower[i] + margin[i] + chosen.spread_lo, -np.inf)
+            # a predicted violation within the band is left to the tracker
+            hi_tau = hi_tau + np.where(tr, band, 0.0)
+            lo_tau = lo_tau - np.where(tr, band, 0.0)
             crossed = lo_tau > hi_tau
             if crossed.any():
                 mid = 0.5 * (lo_tau[crossed] + hi_tau[crossed])
@@ -678,6 +688,8 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
             ever[i] = True
             if chosen.kind == MODEL_FOURIER:
                 new_prior[i] = chosen.model.inertia[i]
+            else:
+                new_prior[i, i] = float(np.mean(chosen.inertia))
             planned = tuple((tj, float(dy[i]), float(dv[i])) for tj, dy, dv in path.jumps
                             if _jump_trusted(tj, req.t_start, s, tr)
                             and (dy[i] != 0.0 or dv[i] != 0.0))
@@ -693,6 +705,12 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
             base = chosen.d_mid - chosen.inertia * path.w_mid[:, i]
             lo_w = (lo_tau - base) / chosen.inertia
             hi_w = (hi_tau - base) / chosen.inertia
+            if s.return_torque > 0.0:
+                # where the model is not trusted the plan may ask only the extra torque
+                # of a return (it does not know what the arm can do there)
+                cap = s.return_torque * rng[i] / chosen.inertia
+                lo_w = np.where(tr, lo_w, -cap)
+                hi_w = np.where(tr, hi_w, cap)
             f = _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:], Jd[-1])
             x0 = _warm_start(prev, b, i, req.t_start, N, s.grid)
             res = solve_box_qp(c.H, f, lo_w, hi_w, x0)
