@@ -206,6 +206,10 @@ class AnticipationConfig:
     return_torque: float = _p(0.25, 'without a credible model a plan returns to the reference '
                               'asking at most this fraction of the torque range beyond what '
                               'the reference needs (0: unlimited)', '', lo=0.0)
+    coarse_after: float = _p(0.4, 'plan cells are grid long up to this time after the plan '
+                             'start, coarse_grid long beyond', 's', lo=0.0)
+    coarse_grid: float = _p(0.02, 'length of the plan cells after coarse_after', 's', lo=0.0,
+                            lo_open=True)
     refit_period: float = _p(0.1, 'new data after which a demand model is fitted again (at most '
                              'one model per plan; plans in between reuse it)', 's', lo=0.0,
                              lo_open=True)

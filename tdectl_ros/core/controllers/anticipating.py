@@ -128,6 +128,7 @@ the plan expects), ``demand_hat`` (learned demand along ``yd``),
 signals are the tracker's (relative to ``r``).
 """
 
+import bisect
 from dataclasses import dataclass, field
 import math
 from typing import Any, Optional, Sequence, Tuple
@@ -208,6 +209,8 @@ class AnticipatingState:
     log_qd: np.ndarray = field(default_factory=lambda: np.zeros(0))
     scratch: np.ndarray = field(default_factory=lambda: np.zeros(0))
     plan: Optional[Plan] = None
+    plan_edges: list = field(default_factory=list)   # the plan's cell boundaries after its start
+    plan_jumps: list = field(default_factory=list)   # (member, joint, jumps) with jumps
     pending: Optional[Tuple[int, int]] = None        # (request id, install step)
     queued: Optional[PlanRequest] = None             # for take_plan_request()
     forget: bool = False
@@ -445,6 +448,9 @@ class AnticipatingTDE(Controller):
         plan = self._offered
         if plan is not None and plan.request_id == rid:
             st.plan = plan
+            st.plan_edges = plan.edges.tolist()
+            st.plan_jumps = [(b, i, jumps) for b, member in enumerate(plan.jumps)
+                             for i, jumps in enumerate(member) if jumps]
             st.forget = False
             st.stats.installed += 1
             st.stats.seconds_total += plan.compute_seconds
@@ -457,19 +463,19 @@ class AnticipatingTDE(Controller):
         plan = self.state.plan
         if plan is None:
             return None
-        j = int(math.floor((t - plan.t_start) / plan.grid + 1e-9))
-        if j < 0 or j >= plan.w.shape[-1]:
+        rel = t - plan.t_start
+        j = bisect.bisect_right(self.state.plan_edges, rel + 1e-9) - 1
+        if rel < -1e-9 or j >= plan.w.shape[-1]:
             return None
-        tau = t - plan.t_start - j * plan.grid
+        tau = rel - self.state.plan_edges[j]
         w = plan.w[:, :, j]
         e = plan.e[:, :, j] + plan.ed[:, :, j] * tau + 0.5 * w * tau * tau
         ed = plan.ed[:, :, j] + w * tau
-        for b, member in enumerate(plan.jumps):       # a step of the reference in the plan
-            for i, jumps in enumerate(member):
-                for tj, dy, dv in jumps:
-                    if t >= tj:
-                        e[b, i] -= dy + dv * (t - tj)
-                        ed[b, i] -= dv
+        for b, i, jumps in self.state.plan_jumps:     # a step of the reference in the plan
+            for tj, dy, dv in jumps:
+                if t >= tj:
+                    e[b, i] -= dy + dv * (t - tj)
+                    ed[b, i] -= dv
         if self.batch is None:
             return e[0], ed[0], w[0], j
         return e, ed, w, j

@@ -467,14 +467,32 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
     best = np.full(n, np.inf)
     best_idx: list = [None] * n
     best_lam = np.full(n, ridge)
-    for idx in candidates:
-        for factor in RIDGE_FACTORS:
-            theta = _ridge_solve(G, b, idx, lam_tr * factor)
-            err = Z[valid][:, idx] @ theta - u[valid]
-            score = np.sqrt(np.mean(err * err, axis=0))
-            for i in range(n):
-                if score[i] < best[i]:
-                    best[i], best_idx[i], best_lam[i] = float(score[i]), idx, ridge * factor
+    if candidates:
+        # the ridge weight is chosen on the largest candidate of each base, then every
+        # candidate is scored at its base's weight; all in two batched solves (a
+        # candidate's unused columns get an identity block and a zero right-hand side)
+        p = Z.shape[1]
+        widest = [max((c for c in candidates if set(bc) <= set(c.tolist())), key=len)
+                  for bc in bases]
+        first = [c for c in widest for _ in RIDGE_FACTORS]
+        lams = np.tile(np.asarray(RIDGE_FACTORS) * lam_tr, len(widest))
+        scores = _batched_scores(G, b, Z[valid], u[valid], first, lams)     # (C, n)
+        pick = [int(np.argmin(scores[k * len(RIDGE_FACTORS):(k + 1) * len(RIDGE_FACTORS)]
+                              .sum(axis=1))) for k in range(len(widest))]
+        lam_of = []
+        for idx in candidates:
+            k = next(k for k, bc in enumerate(bases) if set(bc) <= set(idx.tolist())
+                     and len(bc) == _base_size(idx, bases))
+            lam_of.append(RIDGE_FACTORS[pick[k]])
+        scores = _batched_scores(G, b, Z[valid], u[valid], candidates,
+                                 np.asarray(lam_of) * lam_tr)
+        for i in range(n):
+            c = int(np.argmin(scores[:, i]))
+            if np.isfinite(scores[c, i]):
+                best[i] = float(scores[c, i])
+                best_idx[i] = candidates[c]
+                best_lam[i] = ridge * lam_of[c]
+        del p
     G_all = Z.T @ Z
     b_all = Z.T @ u
     inertia_cols = _inertia_columns(base, n, X0.shape[1])
@@ -508,6 +526,27 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
     return StateDemand(base, period, N, freqs, scale, tuple(columns), tuple(coefs),
                        tuple(bias_cols), tuple(invs), hmax, best, resid_rms, float(t[0]),
                        float(t[-1]))
+
+
+def _base_size(idx: np.ndarray, bases: Sequence[Sequence[int]]) -> int:
+    """Return the size of the largest base contained in the candidate ``idx``."""
+    cols = set(idx.tolist())
+    return max(len(bc) for bc in bases if set(bc) <= cols)
+
+
+def _batched_scores(G: np.ndarray, b: np.ndarray, Zv: np.ndarray, uv: np.ndarray,
+                    candidates: Sequence[np.ndarray], lams: np.ndarray) -> np.ndarray:
+    """Return the validation RMS of each candidate's ridge fit, ``(C, n)`` (one batched solve)."""
+    p = G.shape[0]
+    masks = np.zeros((len(candidates), p))
+    for c, idx in enumerate(candidates):
+        masks[c, idx] = 1.0
+    A = G[None, :, :] * (masks[:, :, None] * masks[:, None, :])
+    diag = np.arange(p)
+    A[:, diag, diag] += masks * lams[:, None] + (1.0 - masks)
+    theta = np.linalg.solve(A, b[None, :, :] * masks[:, :, None])          # (C, p, n)
+    err = np.matmul(Zv[None], theta) - uv[None]
+    return np.sqrt(np.mean(err * err, axis=1))
 
 
 def _acceleration_columns(n: int) -> np.ndarray:

@@ -116,6 +116,8 @@ class PlannerSettings:
     ridge: float = 1e-6
     band_growth: bool = True
     linearise_at_plan: bool = True
+    coarse_after: float = 0.4
+    coarse_grid: float = 0.02
     refit_period: float = 0.1
     return_torque: float = 0.25
     identify_period: float = 0.5
@@ -124,14 +126,14 @@ class PlannerSettings:
     def __post_init__(self):
         positive = ('grid', 'horizon', 'replan_period', 'install_delay', 'lead',
                     'max_memory', 'memory_periods', 'max_deviation', 'state_memory',
-                    'max_frequency', 'refit_period', 'identify_period')
+                    'max_frequency', 'refit_period', 'identify_period', 'coarse_grid')
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ConfigError(f'anticipation.{name}: expected a finite value > 0, got {v}')
         non_negative = ('first_plan', 'min_data', 'max_model_error', 'deadband', 'margin',
                         'accel_weight', 'jerk_weight', 'terminal_weight',
-                        'terminal_time', 'inertia_weight', 'ridge')
+                        'terminal_time', 'inertia_weight', 'ridge', 'coarse_after')
         for name in non_negative:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -145,6 +147,9 @@ class PlannerSettings:
         if self.state_harmonics < 0 or self.max_frequencies < 0:
             raise ConfigError(f'anticipation.state_harmonics/max_frequencies: expected >= 0, '
                               f'got {self.state_harmonics} and {self.max_frequencies}')
+        if self.coarse_grid < self.grid:
+            raise ConfigError(f'anticipation.coarse_grid: expected at least grid ({self.grid} s), '
+                              f'got {self.coarse_grid} s')
         if self.horizon < 2.0 * self.grid:
             raise ConfigError(f'anticipation.horizon: expected at least two cells of '
                               f'{self.grid} s, got {self.horizon} s')
@@ -153,9 +158,23 @@ class PlannerSettings:
                               'at least one > 0 (the plan QP must be strictly convex)')
 
     @property
+    def cell_lengths(self) -> np.ndarray:
+        """
+        Return the lengths of a plan's cells, s.
+
+        ``grid`` up to ``coarse_after`` after the start, ``coarse_grid``
+        beyond (the far part of the plan needs less resolution), up to
+        ``horizon``.
+        """
+        fine = int(round(min(self.coarse_after, self.horizon) / self.grid))
+        rest = self.horizon - fine * self.grid
+        coarse = max(int(round(rest / self.coarse_grid)), 0)
+        return np.concatenate([np.full(fine, self.grid), np.full(coarse, self.coarse_grid)])
+
+    @property
     def cells(self) -> int:
         """Return the number of cells of a plan."""
-        return int(round(self.horizon / self.grid))
+        return int(self.cell_lengths.size)
 
 
 class PlannerConstants:
@@ -168,31 +187,42 @@ class PlannerConstants:
 
     def __init__(self, settings: PlannerSettings):
         s = settings
-        N = s.cells
-        dl = s.grid
-        j = np.arange(1, N + 1)[:, None]
+        dl = s.cell_lengths                    # (N,) cell lengths
+        N = dl.size
+        edges = np.concatenate([[0.0], np.cumsum(dl)])
+        steps = edges[1:]                      # boundary k + 1 after the start
+        j = np.arange(N)[:, None]
         i = np.arange(N)[None, :]
-        self.Ge = np.where(i < j, dl * dl * (j - i - 0.5), 0.0)    # e_j from w
-        self.Gv = np.where(i < j, dl, 0.0)                         # e_dot_j from w
-        steps = np.arange(1, N + 1) * dl
+        # boundary k + 1: w_i (i <= k) adds dl_i (T_k+1 - T_i+1) + dl_i^2 / 2
+        self.Ge = np.where(i <= j, dl[None, :] * (steps[:, None] - steps[None, :])
+                           + 0.5 * dl[None, :] ** 2, 0.0)
+        self.Gv = np.where(i <= j, dl[None, :], 0.0)
         Dm = np.eye(N) - np.eye(N, k=-1)
+        gap = np.concatenate([[dl[0]], 0.5 * (dl[1:] + dl[:-1])])      # between cell centres
         T2 = s.terminal_time ** 2
-        H = dl * self.Ge.T @ self.Ge + s.accel_weight * dl * np.eye(N) \
-            + (s.jerk_weight / dl) * Dm.T @ Dm \
+        W = np.diag(dl)
+        H = self.Ge.T @ W @ self.Ge + s.accel_weight * W \
+            + s.jerk_weight * Dm.T @ np.diag(1.0 / gap) @ Dm \
             + s.terminal_weight * (np.outer(self.Ge[-1], self.Ge[-1])
                                    + T2 * np.outer(self.Gv[-1], self.Gv[-1]))
         # f = e0 f_e + e_dot0 f_v + w_prev f_w
-        self.f_e = dl * self.Ge.T @ np.ones(N) + s.terminal_weight * self.Ge[-1]
-        self.f_v = dl * self.Ge.T @ steps + s.terminal_weight * (
+        self.f_e = self.Ge.T @ dl + s.terminal_weight * self.Ge[-1]
+        self.f_v = self.Ge.T @ (dl * steps) + s.terminal_weight * (
             self.Ge[-1] * steps[-1] + T2 * self.Gv[-1])
         self.f_w = np.zeros(N)
-        self.f_w[0] = -s.jerk_weight / dl
+        self.f_w[0] = -s.jerk_weight / gap[0]
         self.H = 0.5 * (H + H.T)
         self.steps = steps
+        self.edges = edges
+        self.lengths = dl
         self.n_cells = N
-        self.mid = (np.arange(N) + 0.5) * dl       # cell centres after the start
+        self.n_fine = int(np.sum(dl == s.grid))
+        self.mid = edges[:-1] + 0.5 * dl       # cell centres after the start
+        sub = s.sub_samples
+        self.fine = np.concatenate([(edges[:-1, None] + dl[:, None] * (np.arange(sub) / sub)
+                                     ).ravel(), [edges[-1]]])
         for arr in (self.Ge, self.Gv, self.H, self.f_e, self.f_v, self.f_w, self.steps,
-                    self.mid):
+                    self.edges, self.lengths, self.mid, self.fine):
             arr.flags.writeable = False
 
 
@@ -243,7 +273,8 @@ class Plan:
 
     request_id: int
     t_start: float
-    grid: float
+    grid: float                  # length of the first cells, s
+    edges: np.ndarray            # (N + 1,) cell boundaries after t_start, s
     e: np.ndarray                # (B, n, N + 1), rad
     ed: np.ndarray               # (B, n, N + 1), rad/s
     w: np.ndarray                # (B, n, N), rad/s^2
@@ -290,12 +321,12 @@ def evaluate_plan(plan: Plan, t: np.ndarray):
     ``e`` and ``ed`` are the deviation from the reference itself (its jumps
     included).
     """
-    dl = plan.grid
     N = plan.w.shape[-1]
-    j = np.floor((t - plan.t_start) / dl + 1e-9).astype(int)
-    inside = (j >= 0) & (j < N)
+    rel = np.asarray(t, dtype=float) - plan.t_start
+    j = np.searchsorted(plan.edges, rel + 1e-9, side='right') - 1
+    inside = (rel >= -1e-9) & (j < N)
     jj = np.clip(j, 0, N - 1)
-    tau = t - plan.t_start - jj * dl
+    tau = rel - plan.edges[jj]
     w = plan.w[..., jj]
     e = plan.e[..., jj] + plan.ed[..., jj] * tau + 0.5 * w * tau * tau
     ed = plan.ed[..., jj] + w * tau
@@ -429,24 +460,23 @@ class _Path:
         s = req.settings
         c = req.constants
         N = c.n_cells
-        dl = s.grid
-        sub = s.sub_samples
-        self.t_fine = req.t_start + np.arange(N * sub + 1) * (dl / sub)
+        self.t_fine = req.t_start + c.fine
         self.t_mid = req.t_start + c.mid
         ref = req.references[b]
-        y, yd, ydd = ref.evaluate(self.t_fine)
-        ym, ydm, yddm = ref.evaluate(self.t_mid)
+        nf = self.t_fine.size
+        t_all = np.concatenate([self.t_fine, self.t_mid])
+        y, yd, ydd = ref.evaluate(t_all)
         prev = req.previous
         if prev is not None and s.linearise_at_plan:
-            e, ed, w = (a[b].T for a in evaluate_plan(prev, self.t_fine))
-            em, edm, wm = (a[b].T for a in evaluate_plan(prev, self.t_mid))
+            e, ed, w = (a[b].T for a in evaluate_plan(prev, t_all))
         else:
             e = ed = w = np.zeros_like(y)
-            em = edm = wm = np.zeros_like(ym)
-        self.q, self.qd, self.qdd, self.w = y + e, yd + ed, ydd + w, w
-        self.q_mid, self.qd_mid, self.qdd_mid = ym + em, ydm + edm, yddm + wm
+        q, qd, qdd = y + e, yd + ed, ydd + w
+        self.q, self.qd, self.qdd, self.w = q[:nf], qd[:nf], qdd[:nf], w[:nf]
+        self.q_mid, self.qd_mid, self.qdd_mid = q[nf:], qd[nf:], qdd[nf:]
+        em, edm, wm = e[nf:], ed[nf:], w[nf:]
         self.e_mid, self.ed_mid, self.w_mid = em, edm, wm      # the plan in force's, (N, n)
-        t_end = req.t_start + N * dl
+        t_end = req.t_start + float(c.edges[-1])
         self.jumps = tuple((float(tj), np.asarray(dy, dtype=float), np.asarray(dv, dtype=float))
                            for tj, dy, dv in ref.jumps(req.t_start, t_end))
 
@@ -523,8 +553,10 @@ def _fourier_demand(req: PlanRequest, b: int, i: int, model: DemandModel, path: 
     m_ii = float(model.inertia[i, i])
     if not (sigma <= s.max_model_error * rng and m_ii >= 0.5 * req.mbar[b, i]):
         return None
-    d_fine = predict_demand(model, path.t_fine, path.qdd, (i,))[:, i]
-    d_mid = predict_demand(model, path.t_mid, path.qdd_mid, (i,))[:, i]
+    nf = path.t_fine.size
+    d_all = predict_demand(model, np.concatenate([path.t_fine, path.t_mid]),
+                           np.vstack([path.qdd, path.qdd_mid]), (i,))[:, i]
+    d_fine, d_mid = d_all[:nf], d_all[nf:]
     hi, lo = _spreads(d_fine - m_ii * path.w[:, i], d_mid - m_ii * path.w_mid[:, i],
                       s.sub_samples)
     trusted = trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
@@ -538,10 +570,13 @@ class _StateRows:
     """The state model's design rows and inertias along a :class:`_Path` (all joints)."""
 
     def __init__(self, model: StateDemand, path: _Path):
-        self.fine = state_rows(model, path.t_fine, path.q, path.qd, path.qdd)
-        self.mid = state_rows(model, path.t_mid, path.q_mid, path.qd_mid, path.qdd_mid)
-        self.inertia_fine = state_inertias(model, path.q)
-        self.inertia_mid = state_inertias(model, path.q_mid)
+        nf = path.t_fine.size
+        rows = state_rows(model, np.concatenate([path.t_fine, path.t_mid]),
+                          np.vstack([path.q, path.q_mid]), np.vstack([path.qd, path.qd_mid]),
+                          np.vstack([path.qdd, path.qdd_mid]))
+        inertia = state_inertias(model, np.vstack([path.q, path.q_mid]))
+        self.fine, self.mid = rows[:nf], rows[nf:]
+        self.inertia_fine, self.inertia_mid = inertia[:nf], inertia[nf:]
 
 
 def _state_demand(req: PlanRequest, b: int, i: int, model: StateDemand, path: _Path,
@@ -712,7 +747,7 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
                 lo_w = np.where(tr, lo_w, -cap)
                 hi_w = np.where(tr, hi_w, cap)
             f = _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:], Jd[-1])
-            x0 = _warm_start(prev, b, i, req.t_start, N, s.grid)
+            x0 = _warm_start(prev, b, i, req.t_start + c.mid)
             res = solve_box_qp(c.H, f, lo_w, hi_w, x0)
             iterations += res.iterations
             w = res.x
@@ -756,8 +791,9 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
 
 def _jump_trusted(tj: float, t_start: float, s: PlannerSettings, trusted: np.ndarray) -> bool:
     """Return True when the cells from a jump to ``lead`` after it are all trusted."""
-    j0 = int(math.floor((tj - t_start) / s.grid + 1e-9))
-    j1 = int(math.ceil((tj + s.lead - t_start) / s.grid - 1e-9))
+    edges = t_start + np.cumsum(np.concatenate([[0.0], s.cell_lengths]))
+    j0 = int(np.searchsorted(edges, tj + 1e-9, side='right')) - 1
+    j1 = int(np.searchsorted(edges, tj + s.lead - 1e-9, side='left'))
     cells = trusted[max(j0, 0):min(j1, trusted.size)]
     return bool(cells.size) and bool(np.all(cells))
 
@@ -773,17 +809,16 @@ def _linear_term(c: PlannerConstants, s: PlannerSettings, e0: float, ed0: float,
     """
     f = e0 * c.f_e + ed0 * c.f_v + w0 * c.f_w
     if J.any() or Jd_end != 0.0:
-        f = f - s.grid * (c.Ge.T @ J) - s.terminal_weight * (
+        f = f - c.Ge.T @ (c.lengths * J) - s.terminal_weight * (
             c.Ge[-1] * J[-1] + s.terminal_time ** 2 * c.Gv[-1] * Jd_end)
     return f
 
 
-def _warm_start(prev: Optional[Plan], b: int, i: int, t_start: float, N: int,
-                dl: float) -> Optional[np.ndarray]:
+def _warm_start(prev: Optional[Plan], b: int, i: int, t_mid: np.ndarray
+                ) -> Optional[np.ndarray]:
     if prev is None:
         return None
-    t = t_start + (np.arange(N) + 0.5) * dl
-    _, _, w = evaluate_plan(prev, t)
+    _, _, w = evaluate_plan(prev, t_mid)
     return w[b, i]
 
 
@@ -815,6 +850,7 @@ def compute_plan(req: PlanRequest) -> Plan:
     arrays = {k: v for k, v in out.items() if isinstance(v, np.ndarray)}
     for arr in arrays.values():
         arr.flags.writeable = False
-    return Plan(req.request_id, req.t_start, req.settings.grid, active=tuple(out['active']),
+    return Plan(req.request_id, req.t_start, req.settings.grid, req.constants.edges,
+                active=tuple(out['active']),
                 jumps=tuple(out['jumps']), models=tuple(out['models']), iterations=iterations,
                 compute_seconds=time.perf_counter() - start, **arrays)
