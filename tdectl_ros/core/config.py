@@ -210,6 +210,8 @@ class AnticipationConfig:
                              'start, coarse_grid long beyond', 's', lo=0.0)
     coarse_grid: float = _p(0.02, 'length of the plan cells after coarse_after', 's', lo=0.0,
                             lo_open=True)
+    coupling: bool = _p(True, "a joint's plan may not push another joint whose model is "
+                        'trusted past its limits (through the coupling of the inertia)')
     refit_period: float = _p(0.1, 'new data after which a demand model is fitted again (at most '
                              'one model per plan; plans in between reuse it)', 's', lo=0.0,
                              lo_open=True)

@@ -40,7 +40,7 @@ from .features import feature_blocks, inertia_rows, inertia_trig, state_features
 __all__ = ['DemandModel', 'fourier_basis', 'fit_demand', 'predict_demand', 'n_columns',
            'BASES', 'base_features', 'base_inertia', 'time_features', 'StateDemand', 'design',
            'fit_state_demand', 'state_rows', 'predict_state', 'leverage', 'state_inertia',
-           'state_inertias']
+           'state_inertias', 'state_inertia_matrix']
 
 
 def n_columns(n_joints: int, harmonics: int) -> int:
@@ -468,31 +468,16 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
     best_idx: list = [None] * n
     best_lam = np.full(n, ridge)
     if candidates:
-        # the ridge weight is chosen on the largest candidate of each base, then every
-        # candidate is scored at its base's weight; all in two batched solves (a
-        # candidate's unused columns get an identity block and a zero right-hand side)
-        p = Z.shape[1]
-        widest = [max((c for c in candidates if set(bc) <= set(c.tolist())), key=len)
-                  for bc in bases]
-        first = [c for c in widest for _ in RIDGE_FACTORS]
-        lams = np.tile(np.asarray(RIDGE_FACTORS) * lam_tr, len(widest))
+        # every candidate at every ridge weight, in one batched solve
+        first = [c for c in candidates for _ in RIDGE_FACTORS]
+        lams = np.tile(np.asarray(RIDGE_FACTORS) * lam_tr, len(candidates))
         scores = _batched_scores(G, b, Z[valid], u[valid], first, lams)     # (C, n)
-        pick = [int(np.argmin(scores[k * len(RIDGE_FACTORS):(k + 1) * len(RIDGE_FACTORS)]
-                              .sum(axis=1))) for k in range(len(widest))]
-        lam_of = []
-        for idx in candidates:
-            k = next(k for k, bc in enumerate(bases) if set(bc) <= set(idx.tolist())
-                     and len(bc) == _base_size(idx, bases))
-            lam_of.append(RIDGE_FACTORS[pick[k]])
-        scores = _batched_scores(G, b, Z[valid], u[valid], candidates,
-                                 np.asarray(lam_of) * lam_tr)
         for i in range(n):
             c = int(np.argmin(scores[:, i]))
             if np.isfinite(scores[c, i]):
                 best[i] = float(scores[c, i])
-                best_idx[i] = candidates[c]
-                best_lam[i] = ridge * lam_of[c]
-        del p
+                best_idx[i] = first[c]
+                best_lam[i] = ridge * RIDGE_FACTORS[c % len(RIDGE_FACTORS)]
     G_all = Z.T @ Z
     b_all = Z.T @ u
     inertia_cols = _inertia_columns(base, n, X0.shape[1])
@@ -526,12 +511,6 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
     return StateDemand(base, period, N, freqs, scale, tuple(columns), tuple(coefs),
                        tuple(bias_cols), tuple(invs), hmax, best, resid_rms, float(t[0]),
                        float(t[-1]))
-
-
-def _base_size(idx: np.ndarray, bases: Sequence[Sequence[int]]) -> int:
-    """Return the size of the largest base contained in the candidate ``idx``."""
-    cols = set(idx.tolist())
-    return max(len(bc) for bc in bases if set(bc) <= cols)
 
 
 def _batched_scores(G: np.ndarray, b: np.ndarray, Zv: np.ndarray, uv: np.ndarray,
@@ -613,6 +592,23 @@ def state_inertias(model: StateDemand, q: np.ndarray) -> np.ndarray:
         return out
     for j in range(n):
         out[:, j] = state_inertia(model, j, q)
+    return out
+
+
+def state_inertia_matrix(model: StateDemand, q: np.ndarray) -> np.ndarray:
+    """Return ``d tau_k / d qdd_j`` of the model at each ``q``, ``(K, n, n)`` (``[k, j]``)."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    K, n = q.shape
+    out = np.zeros((K, n, n))
+    for j in range(n):
+        d = base_inertia(model.base, q, j)
+        full = np.zeros((K, model.scale.size))
+        full[:, :d.shape[1]] = d
+        full /= model.scale
+        for k in range(n):
+            idx = model.columns[k]
+            if idx.size:
+                out[:, k, j] = full[:, idx] @ model.coef[k]
     return out
 
 

@@ -47,7 +47,8 @@ import numpy as np
 
 from .boxqp import solve_box_qp
 from .demand import (DemandModel, fit_demand, fit_state_demand, leverage, predict_demand,
-                     predict_state, state_inertias, state_rows, StateDemand)
+                     predict_state, state_inertia_matrix, state_inertias, state_rows,
+                     StateDemand)
 from ..errors import ConfigError
 from ..reference import Reference
 
@@ -119,6 +120,7 @@ class PlannerSettings:
     coarse_after: float = 0.4
     coarse_grid: float = 0.02
     refit_period: float = 0.1
+    coupling: bool = True
     return_torque: float = 0.25
     identify_period: float = 0.5
     sub_samples: int = 5
@@ -488,17 +490,18 @@ class _Demand:
     ``d_mid`` is the torque along the path at the cell centres, ``spread_hi``
     and ``spread_lo`` how far above and below it the torque goes within each
     cell (sub-samples), ``inertia`` its derivative with respect to the
-    joint's acceleration there, ``uncertainty`` that of the prediction
+    joint's acceleration there, ``cross`` with respect to every joint's, ``uncertainty`` that of the prediction
     (``sigma`` times ``growth``), ``trusted`` the cells where it may bound
     the plan.
     """
 
     def __init__(self, d_mid, spread_hi, spread_lo, inertia, trusted, sigma, growth, model,
-                 kind: int):
+                 kind: int, cross=None):
         self.d_mid = d_mid
         self.spread_hi = spread_hi
         self.spread_lo = spread_lo
         self.inertia = inertia
+        self.cross = cross                 # (N, n): d torque / d acceleration of each joint
         self.trusted = trusted
         self.sigma = sigma
         self.growth = growth
@@ -562,8 +565,10 @@ def _fourier_demand(req: PlanRequest, b: int, i: int, model: DemandModel, path: 
     trusted = trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
     # no growth: a Fourier series in the period predicts a phase it has seen
     # (trusted cells are within lead of one), an interpolation in phase
+    n = req.lower.size
+    cross = np.broadcast_to(model.inertia[i], (path.t_mid.size, n)).copy()
     return _Demand(d_mid, hi, lo, np.full(path.t_mid.size, m_ii), trusted, sigma,
-                   np.ones(path.t_mid.size), model, MODEL_FOURIER)
+                   np.ones(path.t_mid.size), model, MODEL_FOURIER, cross)
 
 
 class _StateRows:
@@ -577,6 +582,7 @@ class _StateRows:
         inertia = state_inertias(model, np.vstack([path.q, path.q_mid]))
         self.fine, self.mid = rows[:nf], rows[nf:]
         self.inertia_fine, self.inertia_mid = inertia[:nf], inertia[nf:]
+        self.matrix_mid = state_inertia_matrix(model, path.q_mid)       # (N, n, n)
 
 
 def _state_demand(req: PlanRequest, b: int, i: int, model: StateDemand, path: _Path,
@@ -618,7 +624,8 @@ def _state_demand(req: PlanRequest, b: int, i: int, model: StateDemand, path: _P
     trusted = sigma * growth <= s.max_model_error * rng
     if model.harmonics_used(i) and period is not None:
         trusted &= trust_distance(path.t_mid, model.t_start, model.t_end, period) <= s.lead
-    return _Demand(d_mid, hi, lo, m_mid, trusted, sigma, growth, model, MODEL_STATE)
+    return _Demand(d_mid, hi, lo, m_mid, trusted, sigma, growth, model, MODEL_STATE,
+                   rows.matrix_mid[:, i, :])
 
 
 def _merge(options: List[_Demand]) -> Optional[_Demand]:
@@ -643,7 +650,8 @@ def _merge(options: List[_Demand]) -> Optional[_Demand]:
     main = options[int(np.argmax(np.bincount(pick[np.isfinite(u.min(axis=0))],
                                              minlength=len(options))))]
     out = _Demand(take('d_mid'), take('spread_hi'), take('spread_lo'), take('inertia'),
-                  np.isfinite(u.min(axis=0)), 1.0, take('uncertainty'), main.model, main.kind)
+                  np.isfinite(u.min(axis=0)), 1.0, take('uncertainty'), main.model, main.kind,
+                  take('cross'))
     out.sigma = main.sigma
     return out
 
@@ -689,6 +697,7 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     iterations = 0
     new_prior = prior.copy()
     jumps_used: list = [()] * n
+    demands: List[Optional[_Demand]] = []
     for i in range(n):
         options = []
         if fourier is not None and period is not None:
@@ -698,22 +707,17 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
         plausible = [o for o in options if o is not None and o.trusted.any()
                      and np.all((o.d_mid[o.trusted] > req.lower[i] - rng[i])
                                 & (o.d_mid[o.trusted] < req.upper[i] + rng[i]))]
-        chosen = _merge(plausible)
+        demands.append(_merge(plausible))
+    limits = [_torque_limits(req, d, i) if d is not None else None
+              for i, d in enumerate(demands)]
+    change = np.zeros((N, n))              # w - w_bar of the joints planned so far
+    for i in range(n):
+        chosen = demands[i]
         J = np.zeros(N + 1)
         tau = np.full(N, np.nan)
         if chosen is not None:
-            band = s.deadband * chosen.uncertainty
             tr = chosen.trusted
-            hi_tau = np.where(tr, req.upper[i] - margin[i] - chosen.spread_hi, np.inf)
-            lo_tau = np.where(tr, req.lower[i] + margin[i] + chosen.spread_lo, -np.inf)
-            # a predicted violation within the band is left to the tracker
-            hi_tau = hi_tau + np.where(tr, band, 0.0)
-            lo_tau = lo_tau - np.where(tr, band, 0.0)
-            crossed = lo_tau > hi_tau
-            if crossed.any():
-                mid = 0.5 * (lo_tau[crossed] + hi_tau[crossed])
-                lo_tau[crossed] = mid
-                hi_tau[crossed] = mid
+            lo_tau, hi_tau = limits[i]  # type: ignore[misc]
             out['demand'][b, i] = chosen.d_mid - chosen.inertia * path.w_mid[:, i]
             out['inertia'][b, i] = float(np.mean(chosen.inertia))
             out['model_error'][b, i] = chosen.sigma
@@ -738,8 +742,13 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
             # the torque of cell j is d_j + M_j (w_j - w_bar_j) to first order along the
             # path of the plan in force: bounds on the torque are bounds on w
             base = chosen.d_mid - chosen.inertia * path.w_mid[:, i]
+            if s.coupling:
+                base = base + np.sum(np.delete(chosen.cross, i, axis=1)
+                                     * np.delete(change, i, axis=1), axis=1)
             lo_w = (lo_tau - base) / chosen.inertia
             hi_w = (hi_tau - base) / chosen.inertia
+            if s.coupling:
+                lo_w, hi_w = _coupling_bounds(demands, limits, change, path, i, lo_w, hi_w)
             if s.return_torque > 0.0:
                 # where the model is not trusted the plan may ask only the extra torque
                 # of a return (it does not know what the arm can do there)
@@ -774,6 +783,7 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
                 w, its = _return(req, b, i, _linear_term(c, s, e0[i], ed0[i], w0[i], J[1:],
                                                          0.0))
                 iterations += its
+        change[:, i] = w - path.w_mid[:, i]
         out['w'][b, i] = w
         out['e'][b, i, 0] = e0[i]
         out['e'][b, i, 1:] = e0[i] + c.steps * ed0[i] + c.Ge @ w
@@ -787,6 +797,64 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     out['ever_active'][b] = ever
     out['models'].append(models)
     return iterations
+
+
+def _torque_limits(req: PlanRequest, d: _Demand, i: int) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return the bounds of joint ``i``'s torque at the cell centres for a plan.
+
+    The limits minus the margin and the cell's spread, relaxed by the band
+    (a predicted violation within it is left to the tracker); unbounded
+    where the model is not trusted.
+    """
+    s = req.settings
+    margin = s.margin * (req.upper[i] - req.lower[i])
+    band = s.deadband * d.uncertainty
+    tr = d.trusted
+    hi = np.where(tr, req.upper[i] - margin - d.spread_hi + band, np.inf)
+    lo = np.where(tr, req.lower[i] + margin + d.spread_lo - band, -np.inf)
+    crossed = lo > hi
+    if crossed.any():
+        mid = 0.5 * (lo[crossed] + hi[crossed])
+        lo[crossed] = mid
+        hi[crossed] = mid
+    return lo, hi
+
+
+def _coupling_bounds(demands, limits, change, path: _Path, i: int, lo_w: np.ndarray,
+                     hi_w: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Narrow joint ``i``'s bounds so that its plan does not push another joint past its limits.
+
+    Joint ``k``'s torque changes by ``M_ki (w_i - w_bar_i)`` when joint ``i``
+    changes its acceleration (coupling); where ``k``'s model is trusted that
+    change may use what is left of ``k``'s torque range after its own plan
+    and the joints planned before, and never make a violation worse.
+    """
+    w_bar = path.w_mid[:, i]
+    for k, d in enumerate(demands):
+        if k == i or d is None:
+            continue
+        lo_k, hi_k = limits[k]
+        base = d.d_mid + np.sum(np.delete(d.cross, [i, k], axis=1)
+                                * np.delete(change, [i, k], axis=1), axis=1)
+        if not np.any(change[:, k]):
+            base = base + d.cross[:, k] * change[:, k]
+        m = d.cross[:, i]
+        room_hi = np.maximum(hi_k - base, 0.0)
+        room_lo = np.minimum(lo_k - base, 0.0)
+        use = d.trusted & (np.abs(m) > 1e-9)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            a = np.where(m > 0.0, room_lo / m, room_hi / m)
+            z = np.where(m > 0.0, room_hi / m, room_lo / m)
+        lo_w = np.where(use, np.maximum(lo_w, w_bar + a), lo_w)
+        hi_w = np.where(use, np.minimum(hi_w, w_bar + z), hi_w)
+    crossed = lo_w > hi_w
+    if crossed.any():
+        mid = 0.5 * (lo_w + hi_w)
+        lo_w = np.where(crossed, mid, lo_w)
+        hi_w = np.where(crossed, mid, hi_w)
+    return lo_w, hi_w
 
 
 def _jump_trusted(tj: float, t_start: float, s: PlannerSettings, trusted: np.ndarray) -> bool:
