@@ -159,7 +159,7 @@ def test_render_quick_has_every_section_and_the_study_numbers(quick_study):
     v = paper.laws['proposed'].rmse['from_2s'][0]
     assert f'| paper (tuned) | joint 1 | {b:.4g} |' in doc
     assert f'{v:.4g} ({v / b:.3g}x)' in doc
-    assert '| - |' not in doc and 'None' not in doc
+    assert '| - |' not in doc and 'None' not in doc.replace('**None of the above**', '')
 
 
 def test_render_without_figures(quick_study):
@@ -291,11 +291,12 @@ def test_method_is_the_law_docstring():
     doc = anticipating.__doc__
     # every equation of the docstring is in a fenced block of the method section
     fenced = re.findall(r'```text\n(.*?)\n *```', md, re.DOTALL)
-    for eq in ('u_i = sum_j M_ij a_j + c_i0', 'D_i(t) = sum_j M_ij yd_ddot_j(t)',
-               'effort_min + m - (D_min - b) <= M_ii w_j <= effort_max - m - (D_max - b)'):
+    for eq in ('u_i = phi(q, qd, qdd) theta_i + sum_k (a_ik cos(w_k t) + b_ik sin(w_k t))',
+               'sum_j Delta_j e_j^2 + rho_a sum_j Delta_j w_j^2',
+               'effort_min + m - b <= D(path) + M_ii (w_j - w_bar_j) <= effort_max - m + b'):
         assert eq in doc
         assert any(eq in block for block in fenced), eq
-    assert len(fenced) == doc.count('::\n') == 4
+    assert len(fenced) == doc.count('::\n') == 3
     prose = md.replace('```', '')
     for leftover in ('::', ':class:', ':mod:', '``', '======'):
         assert leftover not in prose

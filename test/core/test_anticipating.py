@@ -2,7 +2,7 @@
 Law ``anticipating``: the targets on config/anticipating.yaml, its fallbacks, the batch.
 
 The optimal-control bound of the paper case (torques within the limits, perfect knowledge,
-10 ms grid) is 0.0245 / 0.0062 rad over t >= 2 s; the targets are 2x and 1.3x of it on
+10 ms grid) is 0.0244 / 0.0062 rad over t >= 2 s; the targets are 1.6x and 1.3x of it on
 joint 1 and 0.003 rad on joint 2.
 """
 
@@ -18,7 +18,7 @@ from tdectl_ros.core.build import build_controller, build_disturbance, build_mod
 from tdectl_ros.core.config import param_table
 from tdectl_ros.core.controllers.base import DIAGNOSTIC_SIGNALS
 from tdectl_ros.core.laws import LAW_NAMES as LAWS, law_params
-from tdectl_ros.core.planning.planner import MODE_ACTIVE, MODE_LEARNING, MODE_REACTIVE
+from tdectl_ros.core.planning.planner import MODE_ACTIVE, MODE_LEARNING
 from tdectl_ros.core.reference import SinusoidReference
 from tdectl_ros.core.simulate import Plant
 from tdectl_ros.core.stability import check_lemma1
@@ -43,8 +43,8 @@ def test_the_targets_on_the_paper_case(paper_run):
     cfg, ctrl, res = paper_run
     after2 = _rmse(res, 2.0)
     late = _rmse(res, 4.0, 10.0)
-    assert after2[0] <= 0.049, after2            # 2 x the bound 0.0245 rad
-    assert late[0] <= 0.032, late                # 1.3 x the bound
+    assert after2[0] <= 0.039, after2            # 1.6 x the bound 0.0244 rad
+    assert late[0] <= 0.0316, late               # 1.3 x the bound 0.0243 rad
     assert after2[1] <= 0.003 and late[1] <= 0.003
     lim = cfg.torque_limits
     assert np.all(res.u >= lim.lower_array) and np.all(res.u <= lim.upper_array)
@@ -93,37 +93,55 @@ def test_the_diagnostics_say_what_was_learned(paper_run):
     assert np.sqrt(np.nanmean((d['tau_plan'][later, 0] - res.u[later, 0]) ** 2)) < 1.0
 
 
-def test_a_non_periodic_reference_is_the_reactive_law_exactly():
-    cfg = load_config(CONFIG).with_params({'reference.omega': [PI, math.sqrt(2.0) * PI],
-                                           'simulation.duration': 3.0})
+def _first_plan_step(res):
+    """Return the first sample at which a plan acts (its acceleration one sample earlier)."""
+    off = np.any(res.diagnostics['plan_offset'] != 0.0, axis=1)
+    return int(np.argmax(off)) - 1 if off.any() else res.t.size
+
+
+def test_a_non_periodic_reference_is_anticipated():
+    # Joint 2 at sqrt(2) pi rad/s: no period.  Until its first plan deviates the law is the
+    # reactive one bit for bit; then the state-and-time model plans, joint 1 gains and no
+    # joint loses more than 5 %.
+    cfg = load_config(CONFIG).with_params({'reference.omega': [PI, math.sqrt(2.0) * PI]})
     res = simulate(cfg)
     ref = simulate(cfg.with_params({'law': 'proposed'}))
-    assert np.all(res.diagnostics['anticipation_mode'] == MODE_REACTIVE)
-    np.testing.assert_array_equal(res.u, ref.u)
-    np.testing.assert_array_equal(res.q, ref.q)
+    k = _first_plan_step(res)
+    assert 1000 < k < res.t.size
+    np.testing.assert_array_equal(res.u[:k], ref.u[:k])
+    assert np.any(res.diagnostics['anticipation_mode'][:, 0] == MODE_ACTIVE)
+    assert _rmse(res, 2.0)[0] < 0.9 * _rmse(ref, 2.0)[0]
+    for t0 in (0.0, 2.0):
+        assert np.all(_rmse(res, t0) <= 1.05 * _rmse(ref, t0))
 
 
-def test_a_step_reference_is_the_reactive_law_exactly():
+def test_a_step_reference_is_the_reactive_law_until_its_first_plan():
     cfg = load_config(CONFIG).with_params({
         'reference.type': 'step', 'reference.offset': [0.3, 0.6],
         'reference.step_height': [0.5, -0.5], 'reference.step_time': 1.0,
-        'simulation.q0': [0.3, 0.6], 'simulation.duration': 2.0})
+        'simulation.q0': [0.3, 0.6], 'simulation.duration': 6.0})
     res = simulate(cfg)
-    np.testing.assert_array_equal(res.u, simulate(cfg.with_params({'law': 'proposed'})).u)
-    assert np.all(res.diagnostics['anticipation_mode'] == MODE_REACTIVE)
+    ref = simulate(cfg.with_params({'law': 'proposed'}))
+    k = _first_plan_step(res)
+    assert k > 1500                               # after the step: its region was unknown
+    np.testing.assert_array_equal(res.u[:k], ref.u[:k])
+    assert np.all(res.diagnostics['anticipation_mode'][res.t < 0.5] == MODE_LEARNING)
+    assert _rmse(res, 4.0)[0] < 0.5 * _rmse(ref, 4.0)[0]
 
 
-def test_a_disturbance_not_periodic_with_the_reference_turns_anticipation_off():
-    # Reference at 1.2 pi rad/s (P = 5/3 s); the disturbance's periods (1, 2/3, 0.4 s) do
-    # not divide P: the lumped term does not repeat, the validation error stays large, and
-    # the law tracks like the reactive one (within 5 %).
+def test_a_disturbance_not_periodic_with_the_reference_is_identified():
+    # Reference at 1.2 pi rad/s (P = 5/3 s); the disturbance's periods (1, 2/3, 0.4 s) do not
+    # divide P: today's Fourier model cannot carry it, the state-and-time model identifies
+    # its frequencies, and the law anticipates (joint 1 at least 25 % below proposed over
+    # t >= 2 s, no joint more than 5 % worse).
     cfg = load_config(CONFIG).with_params({'reference.omega': [1.2 * PI, 1.2 * PI]})
     res = simulate(cfg)
     ref = simulate(cfg.with_params({'law': 'proposed'}))
     mode = res.diagnostics['anticipation_mode'][res.t >= 2.0]
-    assert np.mean(mode == MODE_ACTIVE, axis=0).max() < 0.1
-    assert np.all(_rmse(res, 2.0) <= 1.05 * _rmse(ref, 2.0))
-    assert np.all(_rmse(res, 0.0) <= 1.05 * _rmse(ref, 0.0))
+    assert np.mean(mode[:, 0] == MODE_ACTIVE) > 0.4
+    assert _rmse(res, 2.0)[0] <= 0.75 * _rmse(ref, 2.0)[0]
+    for t0 in (0.0, 2.0):
+        assert np.all(_rmse(res, t0) <= 1.05 * _rmse(ref, t0))
 
 
 def test_batch_equals_single_runs():
@@ -186,7 +204,9 @@ def test_set_params_swaps_tracker_gains_and_planner_settings():
 def test_config_and_gains():
     assert 'anticipating' in LAWS
     names = {s.name for s in param_table()}
-    assert {'anticipation.grid', 'anticipation.deadband', 'anticipation.max_deviation'} <= names
+    assert {'anticipation.grid', 'anticipation.deadband', 'anticipation.max_deviation',
+            'anticipation.state_model', 'anticipation.max_frequencies',
+            'anticipation.state_memory', 'anticipation.coarse_grid'} <= names
     cfg = load_config(CONFIG)
     assert cfg.law == 'anticipating' and cfg.control_period == 0.001
     assert cfg.simulation.duration == 10.0

@@ -7,77 +7,113 @@ Method
 A reactive law (every TDE law, the proposed one included) learns that the
 torque is short only once the actuator saturates; the error then builds up
 during the saturation and is recovered afterwards.  When the reference is
-known in advance and repeats, the shortfall can be seen coming: this law
-plans a reference ``r`` that the actuators can follow, spreading the
-unavoidable error over the time around the saturation, and lets the TDE
-backstepping law (:class:`~.proposed.BacksteppingTDE`, unchanged) track
-``r`` instead of ``yd``.
+known in advance, the shortfall can be seen coming: this law plans a
+reference ``r`` that the actuators can follow, spreading the unavoidable
+error over the time around the saturation, and lets the TDE backstepping
+law (:class:`~.proposed.BacksteppingTDE`, unchanged) track ``r`` instead of
+``yd``.
 
 What it uses.  Only what a model-free user has: the TDE inertia ``Mbar``,
 the torque limits, the measured positions (and the efforts the robot
 reports), the reference (evaluated at future times) and the data it logs
 itself.  No ``M(q)``, ``C``, ``G``, disturbance model or optimal trajectory.
 
-1. *Logging.*  Every step adds the measured acceleration (second difference
-   of the positions, centred at ``t - L``) and the torque applied around it
-   (mean of the two intervals, the reported effort when the tracker uses it)
-   to cells of ``Delta`` seconds (``anticipation.grid``).
+1. *Logging.*  Every step adds the measured position, velocity and
+   acceleration (centred differences of the positions at ``t - L``) and the
+   torque applied around them (mean of the two intervals, the reported
+   effort when the tracker uses it) to cells of ``Delta`` seconds
+   (``anticipation.grid``), in place (no allocation in the control step).
 
-2. *Demand model* (:mod:`~tdectl_ros.core.planning.demand`).  Per joint, a
-   linear least-squares regression of the applied torque on the accelerations
-   of all joints and a Fourier series in time with the reference period ``P``
-   (``w = 2 pi / P``)::
+2. *Demand models* (:mod:`~tdectl_ros.core.planning.demand`).  The torque
+   the arm needs is learned per joint by linear regression on the logged
+   cells, and separated into what depends on the arm's state and what
+   depends on time::
 
-       u_i = sum_j M_ij a_j + c_i0 + sum_{k=1..N_i} (c_ik cos(k w t) + s_ik sin(k w t))
+       u_i = phi(q, qd, qdd) theta_i + sum_k (a_ik cos(w_k t) + b_ik sin(w_k t))
 
-   over the last ``memory_periods`` periods of cells.  ``M`` is an effective
-   inertia (identified from whatever in the accelerations is not periodic:
-   the start-up transient, saturation episodes, changes of plan; pulled
-   weakly towards its previous estimate where the data do not excite it).
-   The Fourier series carries everything else that repeats with the
-   reference: gravity, Coriolis and friction along the path, and disturbances
-   whose periods divide ``P``.  The torque that following ``yd`` needs, the
-   *demand*, is then::
+   * *State* (:mod:`~tdectl_ros.core.planning.features`): ``phi`` are
+     features that span rigid-body dynamics and friction (gravity terms in
+     the sines and cosines of the joint angles and their neighbouring sums
+     and differences, inertia and Coriolis terms in those of all joints but
+     the first times the accelerations and the products of velocities,
+     viscous and Coulomb friction; 28 for two joints), the regressor form of
+     Slotine and Li (1987) without its model.  Valid along any path once the
+     region has been visited.
+   * *Time* (:mod:`~tdectl_ros.core.planning.disturbance`): persistent
+     periodic disturbances, their frequencies ``w_k`` (up to
+     ``max_frequencies``, below ``max_frequency``) identified from the data
+     beside the state features by separable least squares (a projected
+     periodogram, then parabolic refinement), not assumed to divide any
+     reference period; identified again every ``identify_period``.  For a
+     periodic reference the harmonics of its period (``state_harmonics``)
+     are candidates too.
 
-       D_i(t) = sum_j M_ij yd_ddot_j(t) + c_i0 + sum_k (c_ik cos(k w t) + s_ik sin(k w t))
+   The candidates (all state features or only the accelerations and a
+   constant, with ``0 .. max_frequencies`` frequencies, with or without the
+   harmonics, three ridge weights around ``ridge``) are fitted on the last
+   ``state_memory`` seconds; the one with the smallest forward-validation
+   error ``sigma_i`` (fit on the data older than ``lead``, predict the last
+   ``lead`` seconds from their measured states) is kept per joint.  For a
+   periodic reference today's model is fitted as well (``fourier_model``:
+   the accelerations and a Fourier series in the period ``P``, over
+   ``memory_periods`` periods, ``N_i`` harmonics chosen by the same forward
+   validation).  A model is refitted every ``refit_period`` of new data, one
+   model per plan, and kept in the plan for the requests in between.
 
-   ``N_i`` (0 .. ``max_harmonics``) is chosen by forward validation: fit on
-   the cells older than ``lead`` seconds, predict the torque of the last
-   ``lead`` seconds from their accelerations, keep the ``N`` with the smallest
-   RMS error ``sigma_i`` (N m).  The model of joint ``i`` is *credible* when
-   at least ``min_data`` seconds are logged, ``sigma_i <= max_model_error``
-   times the joint's torque range, ``M_ii >= Mbar_i / 2`` and the predicted
-   demand stays within one torque range of the limits.
+   A model of joint ``i`` is *credible* when at least ``min_data`` seconds
+   are logged, ``sigma_i <= max_model_error`` times the joint's torque range
+   and its inertia ``M_ii >= Mbar_i / 2``.  Its prediction has the
+   uncertainty ``sigma_i g``: ``g = 1`` for today's model (a Fourier series
+   in ``P`` predicts a phase it has seen), and for the state-and-time model
+   the growth of a frequency error with the extrapolation ``D`` beyond the
+   data of span ``T``, ``((D + T/2) / (lead/2 + T/2))^2`` (``band_growth``),
+   times ``sqrt(h / h_max)`` where the leverage ``h`` of the state (its
+   columns that do not multiply an acceleration, against the data's normal
+   matrix) exceeds the largest of the data, ``h_max``: a state far from those
+   visited is uncertain.  A cell is *trusted* by a model when that
+   uncertainty is within the credibility threshold (and, for the Fourier
+   series, some logged time with the same phase lies within ``lead`` of it);
+   each cell takes its predicted torque from the trusted model with the
+   smallest uncertainty.
 
 3. *Plan* (:mod:`~tdectl_ros.core.planning.planner`).  A deviation
    ``e = r - yd`` per joint with piecewise-constant acceleration ``w_j`` on
-   cells of ``Delta`` over ``horizon`` seconds, starting from the deviation,
-   velocity and acceleration of the plan in force (plans join continuously)
-   and minimising::
+   cells of ``grid`` up to ``coarse_after`` and of ``coarse_grid`` beyond,
+   over ``horizon`` seconds, starting from the deviation, velocity and
+   acceleration of the plan in force (plans join continuously) and
+   minimising::
 
-       Delta sum_j e_j^2 + rho_a Delta sum_j w_j^2 + rho_j / Delta sum_j (w_j - w_{j-1})^2
+       sum_j Delta_j e_j^2 + rho_a sum_j Delta_j w_j^2 + rho_j sum_j (w_j - w_j-1)^2 / g_j
+           + kappa_T (e_N^2 + T_T^2 e_dot_N^2)
 
-   (``accel_weight``, ``jerk_weight``; the end is free), subject, in every
-   cell where the model of a credible joint is trusted, to::
+   (``accel_weight``, ``jerk_weight``, ``terminal_weight``,
+   ``terminal_time``), subject, in every cell that some model trusts, to::
 
-       effort_min + m - (D_min - b) <= M_ii w_j <= effort_max - m - (D_max - b)
+       effort_min + m - b <= D(path) + M_ii (w_j - w_bar_j) <= effort_max - m + b
 
-   where ``D_min``, ``D_max`` bound the demand over the cell (sampled
-   ``sub_samples`` times), ``m`` is ``margin`` times the torque range and
-   ``b = deadband * sigma_i``: the plan acts only on limit violations the
-   model is sure of, and leaves the smaller ones to the tracker, which
-   handles them as it would without a plan.  A cell is *trusted* when some
-   logged time with the same phase (modulo ``P``) lies within ``lead``
-   seconds of it; in the first period this restricts the plan to where the
-   extrapolation of the Fourier series has been validated, afterwards every
-   cell is trusted.  Each joint is one bound-constrained strictly convex QP
-   (:mod:`~tdectl_ros.core.planning.boxqp`, solved exactly).  A joint without
-   a credible model gets no bounds: its plan returns smoothly to ``yd`` (and
-   is exactly zero once there).
+   where ``D(path)`` is the torque the model predicts along the path of the
+   plan in force (its deviation ``e_bar``, acceleration ``w_bar``;
+   ``linearise_at_plan``) over the cell (sampled ``sub_samples`` times), so
+   that a deviation that changes gravity, coupling or the other joints'
+   motion is seen by the next plan; ``m`` is ``margin`` times the torque
+   range and ``b = deadband`` times the uncertainty: the plan acts only on
+   limit violations the model is sure of, and leaves the smaller ones to the
+   tracker.  Where no model is trusted, and for a joint without a credible
+   model, the plan may ask at most ``return_torque`` of the torque range
+   beyond the path (it returns to ``yd``, exactly zero once there).  Joints
+   are planned in order; each sees the changes the ones before made, and may
+   not push a joint whose model is trusted past that joint's limits through
+   the coupling of the inertia (``coupling``).  Each joint is one
+   bound-constrained strictly convex QP (:mod:`~tdectl_ros.core.planning.boxqp`,
+   solved exactly).  Any reference that can be evaluated ahead is planned
+   (periodic or not, multi-sines, incommensurate joints, constants); where a
+   step of the reference (:meth:`~tdectl_ros.core.reference.Reference.jumps`)
+   falls in a trusted part of the plan, ``r`` stays continuous across it and
+   the plan moves the arm across the step within the limits.
 
 4. *Tracking.*  The TDE law tracks ``r``, ``r_dot``, ``r_ddot``.  Its torque
    is ``u(t - L)`` plus a correction, so an error of the learned demand acts
-   like a disturbance it corrects.  The model is refitted on data logged
+   like a disturbance it corrects.  The models are refitted on data logged
    while following earlier plans, which corrects an inertia error: with a
    demand reconstructed as ``u + M_hat (yd_ddot - a)`` the plan's torque
    error after a period is ``(M - M_hat) w``; at the fixed point of this
@@ -92,40 +128,42 @@ cells, the state of the plan in force at the install time, the previous
 plan), computed by the pure function :func:`compute_plan`, and installed
 exactly ``install_delay`` later, at a defined step.  Offline the plan is
 computed inline (``inline_planning``); in a node a
-:class:`~tdectl_ros.core.planning.worker.PlannerWorker` computes it in a
-thread and offers it back (:meth:`AnticipatingTDE.offer_plan`, one reference
-assignment); a plan that has not arrived at its install step is counted as
-late and dropped, and the plan in force stays.  When the worker is on time
-the numbers are identical to the inline ones.
+:class:`~tdectl_ros.core.planning.worker.PlannerWorker` (or a planner
+process receiving the pickled request) computes it and offers it back
+(:meth:`AnticipatingTDE.offer_plan`, one reference assignment); a plan that
+has not arrived at its install step is counted as late and dropped, and the
+plan in force stays.  When the planner is on time the numbers are identical
+to the inline ones.
 
 Assumptions, and when the law falls back to the reactive tracker:
 
-* The reference has a period (:attr:`Reference.period`: sinusoids with
-  commensurate frequencies).  Otherwise the law *is* the tracker (mode
-  ``reactive``: the same torques, bit for bit).
-* The lumped term repeats with ``P``: the plant along the path, and
-  disturbances whose periods divide ``P``.  If it does not, the validation
-  error stays large, the model is not credible and the law does not
-  anticipate (mode ``learning``, or ``fallback`` once a model had been
-  credible); a plan in progress returns smoothly to ``yd``.  In the first
-  period this cannot be told yet: early plans rest on the extrapolation
-  having been validated over the last ``lead`` seconds.
-* The demand along ``r`` is the demand along ``yd`` plus ``M_ii w``: valid
-  for small deviations (gravity and coupling change with ``e``).  A plan
-  that would need ``|e| > max_deviation`` is not used (``fallback``).
-* Joints are planned independently: the plan of joint ``i`` trades only its
-  own error (the optimal-control bound also moves the other joints to help
-  a saturated one; this law does not, so that it never degrades a joint
-  that does not saturate).
+* No model is credible yet (mode ``learning``), or none is any longer
+  (``fallback``, e.g. a lumped term the models do not carry, or a region
+  never visited): the plan in progress returns to ``yd`` with a capped
+  acceleration; without a plan the law *is* the tracker (the same torques,
+  bit for bit).
+* The state features span the arm's dynamics to the first harmonic of its
+  joint angles (joints numbered from the base); terms they miss show in the
+  validation error.  Disturbances are persistent sums of sinusoids; others
+  (steps, drifts) are left to the tracker.
+* The demand along ``r`` is that along the plan in force plus
+  ``M_ii (w - w_bar)``: valid for deviations that change slowly from plan to
+  plan.  A plan that would need ``|e| > max_deviation`` (beyond the jumps
+  of the reference) is not used (``fallback``).
+* Joints are planned one after the other: the plan of joint ``i`` trades
+  only its own error (the optimal-control bound also moves the other joints
+  to help a saturated one; this law does not, so that it never degrades a
+  joint that does not saturate).
 * Lemma 1 must hold for the tracker (``tdectl check-gains``), as for the
   proposed law.
 
 Diagnostics (per joint): ``plan_offset`` (``r - yd``), ``tau_plan`` (torque
-the plan expects), ``demand_hat`` (learned demand along ``yd``),
-``inertia_hat`` (learned ``M_ii``), ``model_error`` (``sigma_i``) and
-``anticipation_mode`` (0 reactive, 1 learning, 2 active, 3 fallback);
-``yd``, ``yd_dot`` and ``error`` refer to the desired trajectory, the other
-signals are the tracker's (relative to ``r``).
+the plan expects), ``demand_hat`` (learned demand along the path without the
+joint's own plan acceleration), ``inertia_hat`` (learned ``M_ii``),
+``model_error`` (``sigma_i``) and ``anticipation_mode`` (0 reactive, 1
+learning, 2 active, 3 fallback); ``yd``, ``yd_dot`` and ``error`` refer to
+the desired trajectory, the other signals are the tracker's (relative to
+``r``).
 """
 
 import bisect
@@ -393,7 +431,7 @@ class AnticipatingTDE(Controller):
     def _log(self, t: float, q: np.ndarray, u_meas: Optional[np.ndarray]) -> None:
         st = self.state
         reported = u_meas is not None and self.params.tracker.u_prev_source == 'measured'
-        u_now = u_meas if reported else st.u_applied
+        u_now: np.ndarray = u_meas if reported and u_meas is not None else st.u_applied
         if self._capacity and st.k >= 2:
             h1 = t - st.t_1
             h2 = st.t_1 - st.t_2

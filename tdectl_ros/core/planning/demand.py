@@ -258,7 +258,7 @@ def base_inertia(base: str, q: np.ndarray, joint: int) -> np.ndarray:
 
 def time_features(t: np.ndarray, period: Optional[float], harmonics: int,
                   frequencies: Sequence[float]) -> np.ndarray:
-    """Return ``[Fourier(P, N) without its constant, sinusoids(frequencies)]``, ``(K, 2N + 2F)``."""
+    """Return ``[Fourier(P, N) without its constant, sinusoids(frequencies)]``, ``(K, .)``."""
     t = np.asarray(t, dtype=float)
     parts = []
     if harmonics > 0 and period is not None:
@@ -452,7 +452,7 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
     freq_cols = [list(range(n_base + 2 * N + 2 * k, n_base + 2 * N + 2 * k + 2))
                  for k in range(K)]
     times = [sum(freq_cols[:k], []) for k in range(K + 1)]
-    if N:
+    if N and period is not None:
         other = [c for k, c in enumerate(freq_cols)
                  if min(abs(freqs[k] - 2.0 * math.pi * h / period) for h in range(1, N + 1))
                  >= resolution]

@@ -142,8 +142,8 @@ class _Sums:
         if float(np.max(np.abs(h - dt))) <= 1e-6 * dt and grid.size > 1:
             nfft = int(round(2.0 * math.pi / (dt * (grid[1] - grid[0]))))
             k = np.rint(grid * dt * nfft / (2.0 * math.pi)).astype(int)
-            if 2 * k[-1] <= nfft // 2 and np.allclose(2.0 * math.pi * k / (dt * nfft), grid,
-                                                       rtol=1e-9, atol=0.0):
+            on_grid = np.allclose(2.0 * math.pi * k / (dt * nfft), grid, rtol=1e-9, atol=0.0)
+            if 2 * k[-1] <= nfft // 2 and on_grid:
                 self.fft = True
                 self.nfft, self.k = nfft, k
                 self.rot = np.exp(-1j * grid * t[0])

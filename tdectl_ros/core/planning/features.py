@@ -132,4 +132,3 @@ def inertia_rows(q: np.ndarray, joint: int) -> np.ndarray:
     out = np.zeros((K, feature_count(n)))
     out[:, g + joint * m:g + (joint + 1) * m] = t_in
     return out
-

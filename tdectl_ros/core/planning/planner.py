@@ -2,13 +2,15 @@
 The feasible-reference planner of the anticipating law (pure functions).
 
 A plan is a *deviation* ``e(t) = r(t) - yd(t)`` of the planned reference
-``r`` from the desired one, per joint, piecewise quadratic on a grid of
-cells of length ``Delta`` starting at the plan's start time ``t_s``: in cell
-``j`` the deviation acceleration is the constant ``w_j`` and ``e``, ``e_dot``
-are continuous.  With ``w`` the decision variables (one per cell)::
+``r`` from the desired one, per joint, piecewise quadratic on cells starting
+at the plan's start time ``t_s``: ``grid`` long up to ``coarse_after``, then
+``coarse_grid`` long up to ``horizon`` (the far part needs less resolution).
+In cell ``j`` (length ``Delta_j``) the deviation acceleration is the constant
+``w_j``; ``e`` and ``e_dot`` are continuous, linear in ``w`` at the cell
+boundaries (``PlannerConstants.Ge``, ``Gv``)::
 
-    e_j    = e_0 + j Delta e_dot_0 + sum_{i<j} Delta^2 (j - i - 1/2) w_i   (cell boundaries)
-    e_dot_j = e_dot_0 + Delta sum_{i<j} w_i
+    e_k     = e_0 + T_k e_dot_0 + sum_{i<k} (Delta_i (T_k - T_i+1) + Delta_i^2 / 2) w_i
+    e_dot_k = e_dot_0 + sum_{i<k} Delta_i w_i
 
 Following ``r`` instead of ``yd`` needs, to first order, the torque
 ``D_i(t) + M_ii (w_i(t) - w_bar_i(t))`` where ``D_i`` is the learned demand
@@ -16,26 +18,41 @@ Following ``r`` instead of ``yd`` needs, to first order, the torque
 (``e_bar``, its deviation, zero without one; ``linearise_at_plan: false``:
 along ``yd``) and ``M_ii`` the learned effective inertia there.  Each new plan
 is one step of a fixed-point iteration: a deviation that changes gravity or
-coupling is seen by the next plan.  The plan keeps that torque inside the
-limits minus a margin wherever the demand model is trusted, and minimises::
+coupling is seen by the next plan.  The demand of each cell comes from the
+most certain of the models (today's Fourier model in the reference period,
+the state-and-time model), where one is trusted.  The plan keeps that torque
+inside the limits minus a margin, relaxed by a band of ``deadband`` times the
+prediction's uncertainty (a smaller predicted violation is left to the
+tracker), and minimises::
 
-    J = Delta sum_j e_j^2 + rho_a Delta sum_j w_j^2 + rho_j / Delta sum_j (w_j - w_{j-1})^2
+    J = sum_k Delta_k-1 e_k^2 + rho_a sum_j Delta_j w_j^2 + rho_j sum_j (w_j - w_j-1)^2 / g_j
         + kappa_T (e_N^2 + T_T^2 e_dot_N^2)
 
-(``w_{-1}`` is the current plan's ``w`` at ``t_s``, so a new plan joins the
-old one smoothly).  A reference that jumps (a step: :meth:`Reference.jumps`)
-jumps inside a trusted part of the plan by ``dy`` (and its velocity by
-``dv``); there ``e`` is the deviation from the reference with its jumps
-removed, ``e - J(t)`` that from the reference itself, ``J`` what the jumps
-add since ``t_s`` (:func:`jump_offsets`), so ``r`` stays continuous and the
-plan moves the arm across the step within the limits.  The only constraints are bounds on each ``w_j``, so
-every joint's plan is one strictly convex bound-constrained QP
-(:mod:`.boxqp`).  Joints are planned independently: each plan trades only
-that joint's own error.
+(``g_j`` the distance between cell centres; ``w_-1`` is the current plan's
+``w`` at ``t_s``, so a new plan joins the old one smoothly).  The only
+constraints are bounds on each ``w_j``, so every joint's plan is one strictly
+convex bound-constrained QP (:mod:`.boxqp`).  Where no model is trusted the
+bound is that of a return: at most ``return_torque`` of the torque range
+beyond what the path needs; a joint without a credible model gets only that
+bound, and returns to ``yd`` (exactly zero once there).  Joints are planned
+one after the other (from the first): the plan of joint ``i`` sees the
+changes of the joints planned before it, and may not push a joint whose model
+is trusted past that joint's limits through the coupling of the inertia
+(``coupling``); each plan trades only its own joint's error.
 
-Everything here is a pure function of a :class:`PlanRequest` (an immutable
-snapshot the law takes at a defined step), so a plan computed inline and
-one computed by a worker thread from the same request are identical.
+A reference that jumps (a step: :meth:`Reference.jumps`) jumps inside a
+trusted part of the plan by ``dy`` (and its velocity by ``dv``); there ``e``
+is the deviation from the reference with its jumps removed, ``e - J(t)`` that
+from the reference itself, ``J`` what the jumps add since ``t_s``
+(:func:`jump_offsets`), so ``r`` stays continuous and the plan moves the arm
+across the step within the limits.
+
+Everything here is a pure function of a :class:`PlanRequest` (an immutable,
+picklable snapshot the law takes at a defined step: the logged cells, the
+references, the settings and the previous plan, whose fitted models are
+reused until ``refit_period`` of new data has been logged), so a plan
+computed inline and one computed by a worker thread or process from the same
+request are identical.
 """
 
 from dataclasses import dataclass, field
@@ -461,7 +478,6 @@ class _Path:
     def __init__(self, req: PlanRequest, b: int):
         s = req.settings
         c = req.constants
-        N = c.n_cells
         self.t_fine = req.t_start + c.fine
         self.t_mid = req.t_start + c.mid
         ref = req.references[b]
@@ -490,9 +506,9 @@ class _Demand:
     ``d_mid`` is the torque along the path at the cell centres, ``spread_hi``
     and ``spread_lo`` how far above and below it the torque goes within each
     cell (sub-samples), ``inertia`` its derivative with respect to the
-    joint's acceleration there, ``cross`` with respect to every joint's, ``uncertainty`` that of the prediction
-    (``sigma`` times ``growth``), ``trusted`` the cells where it may bound
-    the plan.
+    joint's acceleration there, ``cross`` with respect to every joint's,
+    ``uncertainty`` that of the prediction (``sigma`` times ``growth``),
+    ``trusted`` the cells where it may bound the plan.
     """
 
     def __init__(self, d_mid, spread_hi, spread_lo, inertia, trusted, sigma, growth, model,
@@ -682,7 +698,6 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     prev = req.previous
     period = req.periods[b]
     rng = req.upper - req.lower
-    margin = s.margin * rng
     e0, ed0, w0 = req.e0[b], req.ed0[b], req.w0[b]
     mbar = req.mbar[b]
     ever = prev.ever_active[b].copy() if prev is not None else np.zeros(n, dtype=bool)

@@ -84,3 +84,82 @@ def test_the_inertia_prior_decides_only_unexcited_directions():
     np.testing.assert_allclose(model.inertia, prior, atol=1e-6)
     # ... while the demand along the path is still right (the Fourier part absorbs it).
     np.testing.assert_allclose(predict_demand(model, t, acc), u, atol=1e-6)
+
+
+# --------------------------------------------------------------------------- state and time
+
+def _path(t, shift=0.0, scale=1.0):
+    """Return a two-frequency path per joint and its analytic derivatives."""
+    amp = scale * np.array([[0.5, 0.2], [0.6, 0.15]])
+    w = np.array([[3.1, 4.7], [3.7, 5.9]])
+    ph = np.array([[0.0, 1.0], [0.5, 0.0]]) + shift
+    arg = w[None] * t[:, None, None] + ph[None]
+    q = np.sum(amp * np.sin(arg), axis=2)
+    qd = np.sum(amp * w * np.cos(arg), axis=2)
+    qdd = -np.sum(amp * w * w * np.sin(arg), axis=2)
+    return q, qd, qdd
+
+
+def _arm_data(duration, disturbance, rng, noise=0.0):
+    """Cells of an arm moving along a two-frequency path, torque = dynamics - disturbance."""
+    from tdectl_ros.core.model import TwoLinkArm
+    arm = TwoLinkArm()
+    t = np.arange(0.005, duration, 0.01)
+    q, qd, qdd = _path(t)
+    u = arm.inverse_dynamics(q, qd, qdd) - disturbance(t)
+    return arm, t, q, qd, qdd, u + noise * rng.normal(size=u.shape)
+
+
+def _sec6(t):
+    t = np.asarray(t, dtype=float)
+    return np.stack([3.0 * np.sin(2.0 * t + 0.785)] * 2, axis=-1)
+
+
+def test_the_state_and_time_model_separates_the_arm_from_a_disturbance():
+    from tdectl_ros.core.planning.demand import (fit_state_demand, predict_state,
+                                                 state_inertias, state_rows)
+    rng = np.random.default_rng(8)
+    arm, t, q, qd, qdd, u = _arm_data(8.0, _sec6, rng, noise=0.02)
+    model = fit_state_demand(t, q, qd, qdd, u, base='state', period=None, harmonics=0,
+                             max_frequencies=2, max_frequency=20.0, lead=0.3, ridge=1e-6)
+    assert model is not None
+    assert min(abs(w - 2.0) for w in model.frequencies) < 2e-3
+    assert np.all(model.validation_rms < 0.1)
+    # a path through the visited region, 1 s after the data: the arm from the state part,
+    # the disturbance extrapolated in time
+    tf = np.arange(8.0, 9.0, 0.01)
+    qf, qdf, qddf = _path(tf, shift=0.3, scale=0.8)
+    truth = arm.inverse_dynamics(qf, qdf, qddf) - _sec6(tf)
+    rows = state_rows(model, tf, qf, qdf, qddf)
+    for i in range(2):
+        err = predict_state(model, i, rows) - truth[:, i]
+        assert np.sqrt(np.mean(err * err)) < 0.15, i
+    np.testing.assert_allclose(state_inertias(model, qf),
+                               np.stack([arm.mass_matrix(qf)[:, 0, 0],
+                                         arm.mass_matrix(qf)[:, 1, 1]], 1), rtol=0.05)
+
+
+def test_without_a_time_model_the_disturbance_shows_in_validation():
+    from tdectl_ros.core.planning.demand import fit_state_demand
+    rng = np.random.default_rng(9)
+    _, t, q, qd, qdd, u = _arm_data(6.0, _sec6, rng)
+    with_time = fit_state_demand(t, q, qd, qdd, u, base='state', period=None, harmonics=0,
+                                 max_frequencies=1, max_frequency=20.0, lead=0.3, ridge=1e-6)
+    without = fit_state_demand(t, q, qd, qdd, u, base='state', period=None, harmonics=0,
+                               max_frequencies=0, max_frequency=20.0, lead=0.3, ridge=1e-6)
+    assert np.all(with_time.validation_rms < 0.05)
+    assert np.all(without.validation_rms > 5.0 * with_time.validation_rms)
+    assert without.frequencies == ()
+
+
+def test_given_frequencies_are_used_and_too_few_data_give_no_model():
+    from tdectl_ros.core.planning.demand import fit_state_demand
+    rng = np.random.default_rng(10)
+    _, t, q, qd, qdd, u = _arm_data(4.0, _sec6, rng)
+    model = fit_state_demand(t, q, qd, qdd, u, base='acc', period=None, harmonics=0,
+                             max_frequencies=2, max_frequency=20.0, lead=0.3, ridge=1e-6,
+                             frequencies=(2.0, 7.0, 9.0))
+    assert model.frequencies == (2.0, 7.0) and model.base == 'acc'
+    assert fit_state_demand(t[:20], q[:20], qd[:20], qdd[:20], u[:20], base='state',
+                            period=None, harmonics=0, max_frequencies=1, max_frequency=20.0,
+                            lead=0.3, ridge=1e-6) is None
