@@ -45,21 +45,26 @@ PI = math.pi
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'anticipating.yaml'
 
 
-#: How a case relates to the law's design: ``tuned`` (its settings were chosen on
-#: it), ``design`` (looked at while choosing them: the deadband, ``min_data`` and the
-#: removal of a model hold were decided after seeing these cases hurt), ``untuned``
-#: (evaluated only), ``fresh`` (added and run once after the settings were frozen).
+#: How a case relates to the law's design: ``tuned`` (its settings were chosen on it),
+#: ``design`` (looked at while designing the law's method and choosing its settings),
+#: ``untuned`` (evaluated only), ``fresh`` (added and run once after the design was frozen).
 ROLES = ('tuned', 'design', 'untuned', 'fresh')
 
 
 @dataclass(frozen=True)
 class Case:
-    """One evaluation case: overrides of ``config/anticipating.yaml``."""
+    """
+    One evaluation case: overrides of ``config/anticipating.yaml``.
+
+    ``bound_case`` names the case whose bound an ablation is measured against
+    (its own name for a case).
+    """
 
     name: str
     description: str
     overrides: Mapping[str, object]
-    role: str = 'untuned'
+    role: str = 'design'
+    bound_case: str = ''
 
 
 def _amp(scale: float) -> Dict[str, object]:
@@ -67,19 +72,20 @@ def _amp(scale: float) -> Dict[str, object]:
             'reference.cos_amplitude': [0.4 * scale, 0.6 * scale]}
 
 
-#: The cases (see :data:`ROLES`).
+#: The cases (see :data:`ROLES`).  Every case before the fresh ones was looked at while
+#: the method was designed.
 CASES: Sequence[Case] = (
     Case('paper', 'paper case 1 (config/anticipating.yaml)', {}, 'tuned'),
     Case('amp0.8', 'reference amplitude x 0.8', _amp(0.8)),
     Case('amp1.2', 'reference amplitude x 1.2', _amp(1.2)),
     Case('offset', 'reference offset (+0.3, -0.2) rad',
-         {'reference.offset': [0.3, -0.2], 'simulation.q0': [0.85, 0.35]}, 'design'),
+         {'reference.offset': [0.3, -0.2], 'simulation.q0': [0.85, 0.35]}),
     Case('w1.2', 'reference at 1.2 pi rad/s (disturbance periods not shared)',
-         {'reference.omega': [1.2 * PI, 1.2 * PI]}, 'design'),
+         {'reference.omega': [1.2 * PI, 1.2 * PI]}),
     Case('w0.8', 'reference at 0.8 pi rad/s (disturbance periods not shared)',
-         {'reference.omega': [0.8 * PI, 0.8 * PI]}, 'design'),
+         {'reference.omega': [0.8 * PI, 0.8 * PI]}),
     Case('w0.5', 'reference at 0.5 pi rad/s, amplitude x 1.5 (P = 4 s)',
-         {'reference.omega': [0.5 * PI, 0.5 * PI], **_amp(1.5)}, 'design'),
+         {'reference.omega': [0.5 * PI, 0.5 * PI], **_amp(1.5)}),
     Case('j2at2pi', 'joint 2 at 2 pi rad/s (P = 2 s)',
          {'reference.omega': [PI, 2.0 * PI], 'reference.sin_amplitude': [0.4, 0.3],
           'reference.cos_amplitude': [0.4, 0.3]}),
@@ -87,7 +93,7 @@ CASES: Sequence[Case] = (
     Case('lim17', 'limits +-17 N m',
          {'limits.effort_max': [17.0, 17.0], 'limits.effort_min': [-17.0, -17.0]}),
     Case('dist_sec6', 'disturbance of Sec. 6, 3 sin(2 t + 0.785) (period pi s, not shared)',
-         {'disturbance.type': 'paper_experiment'}, 'design'),
+         {'disturbance.type': 'paper_experiment'}),
     Case('dist0', 'no disturbance', {'disturbance.type': 'none'}),
     Case('dist0.5', 'disturbance x 0.5', {'disturbance.scale': 0.5}),
     Case('dist1.5', 'disturbance x 1.5', {'disturbance.scale': 1.5}),
@@ -98,34 +104,75 @@ CASES: Sequence[Case] = (
          {'reference.type': 'step', 'reference.offset': [0.3, 0.6],
           'reference.step_height': [0.5, -0.5], 'reference.step_time': 1.0,
           'simulation.q0': [0.3, 0.6]}),
-    # Added after the law's settings were frozen, run once:
     Case('w1.1', 'reference at 1.1 pi rad/s (disturbance periods not shared)',
-         {'reference.omega': [1.1 * PI, 1.1 * PI]}, 'fresh'),
+         {'reference.omega': [1.1 * PI, 1.1 * PI]}),
     Case('w0.5a', 'reference at 0.5 pi rad/s (P = 4 s, disturbance periods divide it)',
-         {'reference.omega': [0.5 * PI, 0.5 * PI]}, 'fresh'),
+         {'reference.omega': [0.5 * PI, 0.5 * PI]}),
     Case('lim_asym', 'limits [-13, 17] and [-12, 12] N m',
-         {'limits.effort_min': [-13.0, -12.0], 'limits.effort_max': [17.0, 12.0]}, 'fresh'),
-    Case('mass0.8', 'plant masses x 0.8 (same gains)', {'plant.masses': [1.6, 0.68]}, 'fresh'),
-    Case('len1.1', 'link lengths x 1.1 (same gains)', {'plant.lengths': [0.418, 0.341]}, 'fresh'),
+         {'limits.effort_min': [-13.0, -12.0], 'limits.effort_max': [17.0, 12.0]}),
+    Case('mass0.8', 'plant masses x 0.8 (same gains)', {'plant.masses': [1.6, 0.68]}),
+    Case('len1.1', 'link lengths x 1.1 (same gains)', {'plant.lengths': [0.418, 0.341]}),
     Case('dist_printed', 'disturbance as printed (4 sin(3 pi) = 0)',
-         {'disturbance.type': 'paper_simulation_as_printed'}, 'fresh'),
+         {'disturbance.type': 'paper_simulation_as_printed'}),
     Case('j2const', 'joint 2 held at 0.5 rad',
          {'reference.offset': [0.0, 0.5], 'reference.sin_amplitude': [0.4, 0.0],
-          'reference.cos_amplitude': [0.4, 0.0], 'simulation.q0': [0.55, 0.5]}, 'fresh'),
+          'reference.cos_amplitude': [0.4, 0.0], 'simulation.q0': [0.55, 0.5]}),
     Case('amp1.1_dist0.8', 'amplitude x 1.1, disturbance x 0.8',
-         {**_amp(1.1), 'disturbance.scale': 0.8}, 'fresh'),
+         {**_amp(1.1), 'disturbance.scale': 0.8}),
+    # Added after the design was frozen, run once (non-periodic references and
+    # disturbances with periods of their own):
+    Case('incomm_sec6', 'joints at 0.9 pi and sqrt(3) pi rad/s, disturbance of Sec. 6 x 1.5',
+         {'reference.omega': [0.9 * PI, math.sqrt(3.0) * PI],
+          'disturbance.type': 'paper_experiment', 'disturbance.scale': 1.5}, 'fresh'),
+    Case('step_sec6', 'step 0.2 -> 0.7, 0.5 -> 0.2 rad at 1.5 s, disturbance of Sec. 6 x 3',
+         {'reference.type': 'step', 'reference.offset': [0.2, 0.5],
+          'reference.step_height': [0.5, -0.3], 'reference.step_time': 1.5,
+          'simulation.q0': [0.2, 0.5], 'disturbance.type': 'paper_experiment',
+          'disturbance.scale': 3.0}, 'fresh'),
+    Case('w1.3_dist1.2', 'reference at 1.3 pi rad/s, disturbance x 1.2 (periods not shared)',
+         {'reference.omega': [1.3 * PI, 1.3 * PI], 'disturbance.scale': 1.2}, 'fresh'),
+    Case('incomm_offset', 'joint 1 at e rad/s, joint 2 at pi rad/s, offset (0.2, -0.1) rad',
+         {'reference.omega': [math.e, PI], 'reference.offset': [0.2, -0.1],
+          'simulation.q0': [0.6, 0.5]}, 'fresh'),
+    Case('const_dist1.3', 'constant reference (0.5, 0.3) rad held against the disturbance x 1.3',
+         {'reference.type': 'constant', 'reference.offset': [0.5, 0.3],
+          'simulation.q0': [0.5, 0.3], 'disturbance.scale': 1.3}, 'fresh'),
+    Case('lim13_w0.9_sec6', 'limits [-14, 13] N m, reference at 0.9 pi rad/s, disturbance of '
+         'Sec. 6', {'limits.effort_min': [-14.0, -14.0], 'limits.effort_max': [13.0, 13.0],
+                    'reference.omega': [0.9 * PI, 0.9 * PI],
+                    'disturbance.type': 'paper_experiment'}, 'fresh'),
 )
 
-#: Ablations of the law's parts on the paper case (overrides of anticipation.*).
+_W12 = {'reference.omega': [1.2 * PI, 1.2 * PI]}
+
+#: Ablations of the law's parts on the paper case and on w1.2 (a disturbance whose periods
+#: the reference does not share), overrides of anticipation.* on top of the case's.
 ABLATIONS: Sequence[Case] = (
     Case('full', 'the law as configured', {}),
+    Case('state_off', 'state model off: regression on the accelerations (and time terms)',
+         {'anticipation.state_model': False}),
+    Case('time_off', 'time model off: no disturbance frequencies identified',
+         {'anticipation.max_frequencies': 0}),
+    Case('todays_model', "today's demand model only: accelerations and a Fourier series in P",
+         {'anticipation.state_model': False, 'anticipation.max_frequencies': 0}),
+    Case('no_fourier', "the state-and-time model alone (no Fourier model in P)",
+         {'anticipation.fourier_model': False}),
+    Case('no_coupling', 'no coupling bounds between the joints', {'anticipation.coupling': False}),
     Case('no_first_period', 'no plan before a whole period is logged',
          {'anticipation.extrapolate': False}),
     Case('inertia_mbar', 'inertia not learned: the planner uses Mbar',
          {'anticipation.learn_inertia': False}),
     Case('no_deadband', 'plan acts on every predicted violation', {'anticipation.deadband': 0.0}),
-    Case('no_jerk_weight', 'no jerk penalty', {'anticipation.jerk_weight': 0.0}),
-    Case('margin_0.02', 'margin 2 % of the torque range', {'anticipation.margin': 0.02}),
+    Case('no_return_cap', 'returns without a model not capped',
+         {'anticipation.return_torque': 0.0}),
+    Case('w1.2/full', 'w1.2: the law as configured', _W12, bound_case='w1.2'),
+    Case('w1.2/state_off', 'w1.2: state model off',
+         {**_W12, 'anticipation.state_model': False}, bound_case='w1.2'),
+    Case('w1.2/time_off', 'w1.2: time model off',
+         {**_W12, 'anticipation.max_frequencies': 0}, bound_case='w1.2'),
+    Case('w1.2/todays_model', "w1.2: today's demand model only",
+         {**_W12, 'anticipation.state_model': False, 'anticipation.max_frequencies': 0},
+         bound_case='w1.2'),
 )
 
 

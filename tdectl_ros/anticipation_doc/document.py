@@ -43,6 +43,9 @@ BLOCKS = ('document', 'quick_note', 'check', 'summary', 'active_range', 'active_
 
 _LABEL = {w.name: w.label for w in WINDOWS}
 
+#: The commit that froze the law's design before the fresh cases were added.
+FROZEN_COMMIT = '0534537'
+
 #: The windows in the order of the tables' columns.
 TABLE_WINDOWS = ('from_2s', 'from_4s', 'whole')
 
@@ -228,12 +231,55 @@ def verdict(study: Study) -> List[Check]:
                      '`proposed` on any joint and window',
                      worst <= 1.0 + s.worse_tolerance,
                      f'the largest ratio to `proposed` is {fmt(worst, ".3f")} ({where})'))
+    for w, label, target, stat in (('from_2s', 'median', s.median_after2, np.median),
+                                   ('from_2s', 'largest', s.worst_after2, np.max),
+                                   ('from_4s', 'median', s.median_late, np.median)):
+        ratios = _bound_ratios(study, w)
+        value = float(stat(ratios)) if ratios.size else math.nan
+        where = ''
+        if label == 'largest' and ratios.size:
+            where = f' ({study.cases[int(np.argmax(ratios))].case.name})'
+        out.append(Check(f'every case, joint 1, {_LABEL[w]}: the {label} RMSE at most '
+                         f'{fmt(target, "g")} times the case\'s bound', value <= target,
+                         f'{fmt(value, ".3g")} times{where}'))
+    hard = [c for c in study.cases if c.case.name in s.hard_cases]
+    if hard:
+        failed, parts = [], []
+        for c in hard:
+            law, base = c.laws[LAW].rmse['from_2s'][0], c.laws['proposed'].rmse['from_2s'][0]
+            bound = c.bound.rmse['from_2s'][0]
+            ok = law <= (1.0 - s.hard_gain) * base or law <= s.hard_bound * bound
+            parts.append(f'{c.case.name} {fmt(law / base, ".3f")} of `proposed`, '
+                         f'{_ratio(law, bound)} times the bound')
+            if not ok:
+                failed.append(c.case.name)
+        out.append(Check(f'the cases where the previous law stayed reactive, joint 1, '
+                         f'{_LABEL["from_2s"]}: at least {_pct(s.hard_gain)} % below '
+                         f'`proposed` or within {fmt(s.hard_bound, "g")} times the bound',
+                         not failed, '; '.join(parts)
+                         + (f' (missed: {", ".join(failed)})' if failed else '')))
+    mc = study.monte_carlo
+    sel = material_draws(mc, s.material_bound)
+    if sel.any():
+        med = float(np.median(mc.law['from_2s'][sel, 0] / mc.bound['from_2s'][sel, 0]))
+        out.append(Check(f'Monte Carlo, joint 1, {_LABEL["from_2s"]}: the median RMSE as a '
+                         "multiple of the draw's bound below the previous version of the law's "
+                         'on the same draws', med < s.previous_mc_median,
+                         f'{fmt(med, ".3g")} times against {fmt(s.previous_mc_median, ".3g")}'
+                         f' over {fmt(int(sel.sum()), ".0f")} draws'))
     low, at = _lowest_combined(study)
     claim = ('the bound is never beaten: every law on every case and draw has a whole-run '
              "RMSE of both joints at least the bound's")
     out.append(Check(claim, low >= 1.0,
                      f'the lowest ratio is {fmt(low, ".4f")} ({at})'))
     return out
+
+
+def _bound_ratios(study: Study, window: str) -> np.ndarray:
+    """Return joint 1's RMSE of the law as a multiple of its case's bound, per case."""
+    out = [c.laws[LAW].rmse[window][0] / c.bound.rmse[window][0] for c in study.cases]
+    arr = np.array(out, dtype=float)
+    return arr[np.isfinite(arr)]
 
 
 def _lowest_combined(study: Study) -> Tuple[float, str]:
@@ -304,7 +350,8 @@ def _law_rows(study: Study) -> List[List[str]]:
             *(_pair(law.rmse[w] / base.rmse[w], '.3f') for w in TABLE_WINDOWS),
             _pair(law.chattering, '.0f'), _pair(base.chattering, '.0f'),
             _pair(c.ideal_chattering, '.0f'), 'yes' if law.within_limits else '**NO**',
-            _pair(c.active_share, '.2f'), fmt(c.plans, '.0f'),
+            _pair(c.active_share, '.2f'), fmt(c.first_saturation, '.2f'),
+            fmt(c.first_active, '.2f'), fmt(c.first_plan, '.2f'), fmt(c.plans, '.0f'),
             f'{fmt(c.plan_ms_mean, ".1f")}, {fmt(c.plan_ms_max, ".1f")}',
             fmt(c.late_plans, '.0f'), fmt(c.lemma1_radius, '.2f')])
     return rows
@@ -312,15 +359,17 @@ def _law_rows(study: Study) -> List[List[str]]:
 
 _LAW_HEAD = ('case', f'/ proposed {_LABEL["from_2s"]}', f'/ proposed {_LABEL["from_4s"]}',
              f'/ proposed {_LABEL["whole"]}', 'chattering [N m/s]', 'proposed',
-             'clipped ideal', 'in limits', 'active share', 'plans', 'plan ms (mean, max)',
-             'late', 'Lemma 1 rho')
+             'clipped ideal', 'in limits', 'active share', 'first saturation [s]',
+             'first credible [s]', 'first plan [s]', 'plans', 'plan ms (mean, max)', 'late',
+             'Lemma 1 rho')
 
 
 def _ablation_rows(study: Study) -> List[List[str]]:
     rows = []
     for c in study.ablation:
         law, base, b = c.laws[LAW], c.laws['proposed'], c.bound
-        rows.append([f'`{c.case.name}`', c.case.description, _overrides(c.case.overrides),
+        rows.append([f'`{c.case.name}`', c.case.bound_case or 'paper', c.case.description,
+                     _overrides(c.case.overrides),
                      _cell(law.rmse['from_2s'][0], b.rmse['from_2s'][0]),
                      _cell(law.rmse['from_4s'][0], b.rmse['from_4s'][0]),
                      _g(law.rmse['from_2s'][1]),
@@ -330,7 +379,7 @@ def _ablation_rows(study: Study) -> List[List[str]]:
     return rows
 
 
-_ABLATION_HEAD = ('ablation', 'what', 'overrides', f'joint 1 {_LABEL["from_2s"]}',
+_ABLATION_HEAD = ('ablation', 'case', 'what', 'overrides', f'joint 1 {_LABEL["from_2s"]}',
                   f'joint 1 {_LABEL["from_4s"]}', f'joint 2 {_LABEL["from_2s"]}',
                   f'/ proposed {_LABEL["from_2s"]}', 'chattering [N m/s]', 'active share',
                   'late plans')
@@ -635,6 +684,9 @@ def render_doc(study: Study, *, figures_rel: str = 'anticipation') -> str:
         n_bounds=fmt(len(bounds), '.0f'),
         iterations=_span([float(b.iterations) for b in bounds], '.0f'), shooting=shoot,
         solve_times=_span([b.solve_time for b in bounds], '.1f'),
+        frozen=FROZEN_COMMIT,
+        ablation_cases=', '.join(sorted({c.case.bound_case for c in study.ablation
+                                         if c.case.bound_case})) or 'none in this run',
         cases_table=markdown_table(
             [[f'`{c.case.name}`', c.case.role, c.case.description, _overrides(c.case.overrides)]
              for c in study.cases], ('case', 'role', 'what', 'overrides')),

@@ -42,6 +42,7 @@ from ..core import load_config
 from ..core.build import build_disturbance, build_model
 from ..core.config import Config
 from ..core.laws import get_law
+from ..core.planning.planner import MODE_ACTIVE
 from ..core.simulate import Plant, SimResult
 from ..machine import cpu_model
 
@@ -96,6 +97,21 @@ class Settings:
     target_after2, target_late : float
         Paper case, joint 1: RMSE targets over ``t >= 2 s`` and
         ``4 <= t < T`` as multiples of the bound.
+    median_after2, worst_after2, median_late : float
+        Every case, joint 1: targets of the median and the largest RMSE over
+        ``t >= 2 s`` and of the median over ``4 <= t < T``, as multiples of
+        each case's bound.
+    hard_cases : tuple of str
+        The cases where the previous version of the law stayed reactive for
+        much of the run; on each, joint 1 over ``t >= 2 s`` must be
+        ``hard_gain`` below ``proposed`` or within ``hard_bound`` times the
+        bound.
+    previous_mc_median : float
+        The Monte-Carlo study's median joint-1 RMSE over ``t >= 2 s`` as a
+        multiple of each draw's bound, over the draws where the limits cost
+        tracking, of the previous version of the law on the same draws (seed
+        0, 200 draws; ``docs/anticipation.md`` of commit 25da74a); the
+        study's must be lower.
     joint2_max : float
         Paper case, joint 2: RMSE target, rad.
     chatter_max : float
@@ -116,7 +132,7 @@ class Settings:
     cases: Tuple[str, ...] = _case_names(CASES)
     ablations: Tuple[str, ...] = _case_names(ABLATIONS)
     reactive: Tuple[str, ...] = ('tde_backstepping', 'tdc', 'proposed')
-    figure_cases: Tuple[str, ...] = ('paper', 'len1.1')
+    figure_cases: Tuple[str, ...] = ('paper', 'w1.2', 'step')
     draws: int = 200
     seed: int = 0
     draw_spec: DrawSpec = field(default_factory=DrawSpec)
@@ -124,8 +140,16 @@ class Settings:
     material_bound: float = 1e-3
     bound_gap_max: float = 1e-4
     worse_tolerance: float = 0.05
-    target_after2: float = 2.0
+    target_after2: float = 1.6
     target_late: float = 1.3
+    median_after2: float = 2.5
+    worst_after2: float = 5.0
+    median_late: float = 1.5
+    hard_cases: Tuple[str, ...] = ('w1.2', 'w0.8', 'w1.1', 'dist_sec6', 'dist1.5',
+                                   'incommensurate', 'step')
+    hard_gain: float = 0.25
+    hard_bound: float = 1.3
+    previous_mc_median: float = 4.33
     joint2_max: float = 0.003
     chatter_max: float = 2.0
     active_min: float = 0.5
@@ -144,6 +168,11 @@ class Settings:
         unknown = set(self.ablations) - set(_case_names(ABLATIONS))
         if unknown:
             raise ValueError(f'ablations: expected names of ABLATIONS, got {sorted(unknown)}')
+        abl = {c.name: c for c in ABLATIONS}
+        missing = {abl[a].bound_case or 'paper' for a in self.ablations} - set(self.cases)
+        if missing:
+            raise ValueError(f'ablations: their bound cases {sorted(missing)} must be cases of '
+                             'the study')
         if not self.reactive or self.reactive[-1] != 'proposed':
             raise ValueError(f'reactive: expected proposed last, got {list(self.reactive)}')
         for law in self.reactive:
@@ -203,10 +232,13 @@ class CaseRecord:
     ``laws`` holds the reactive laws and ``anticipating``; the remaining
     fields describe the anticipating run (``active_share``: share of samples
     in mode active, per joint; plan times in ms; ``late_plans``: plans that
-    missed their install step) and the case (``lemma1_radius`` along the
-    reference, ``demand_outside``: share of time the inverse-dynamics torque
-    along the reference is outside the limits, ``ideal_chattering``: the
-    chattering index of that torque clipped).
+    missed their install step; ``first_plan``, ``first_active``: when a plan
+    first moves the reference, and when a model is first credible on joint
+    1; ``first_saturation``: when ``proposed``'s command is first clipped on
+    joint 1) and the case (``lemma1_radius`` along the reference,
+    ``demand_outside``: share of time the inverse-dynamics torque along the
+    reference is outside the limits, ``ideal_chattering``: the chattering
+    index of that torque clipped).
     """
 
     case: Case
@@ -221,6 +253,9 @@ class CaseRecord:
     lemma1_radius: float
     demand_outside: np.ndarray
     seconds: float
+    first_plan: float = math.nan          # first time a plan moves the reference, s
+    first_saturation: float = math.nan    # first time proposed's command on joint 1 is clipped
+    first_active: float = math.nan        # first time a model is credible on joint 1, s
 
 
 @dataclass(frozen=True)
@@ -387,15 +422,24 @@ def _series(name: str, runs, bound, q_bound: np.ndarray) -> CaseSeries:
                       lim.upper_array.copy())
 
 
+def _first(t: np.ndarray, mask: np.ndarray) -> float:
+    return float(t[int(np.argmax(mask))]) if mask.any() else math.nan
+
+
 def _case_record(runs, bound: BoundRecord, seconds: float) -> CaseRecord:
     summary = summarize_case(runs)
     laws = {law: _law_record(runs.config, res) for law, res in runs.reactive.items()}
     laws[LAW] = _law_record(runs.config, runs.result)
     t = runs.result.t
     ideal = chattering(t, clipped_ideal_torque(runs.config, t))
+    d = runs.result.diagnostics
+    first_plan = _first(t, np.any(d['plan_offset'] != 0.0, axis=1))
+    first_active = _first(t, d['anticipation_mode'][:, 0] == MODE_ACTIVE)
+    first_sat = _first(t, runs.reactive['proposed'].saturated[:, 0])
     return CaseRecord(runs.case, bound, laws, ideal, summary.active_share,
                       summary.plan_ms_mean, summary.plan_ms_max, summary.plans, summary.late,
-                      summary.lemma1_radius, demand_outside(runs.config, t), seconds)
+                      summary.lemma1_radius, demand_outside(runs.config, t), seconds,
+                      first_plan, first_sat, first_active)
 
 
 def _mc_record(mc: MonteCarloResult, bounds: List[BoundRecord], seconds: float
@@ -492,11 +536,14 @@ def run_study(settings: Settings, *, log: Callable[[str], None] = lambda msg: No
             f'({t1 - t0:.1f} s runs, {t2 - t1:.1f} s bound)')
 
     ablation: List[CaseRecord] = []
+    bounds_by_case = {c.case.name: c.bound for c in cases}
     for name in s.ablations:
         t0 = time.perf_counter()
-        runs = case_runs(abl_by_name[name], base=cfg0, duration=T, laws=('proposed',))
+        abl = abl_by_name[name]
+        runs = case_runs(abl, base=cfg0, duration=T, laws=('proposed',))
         assert paper_bound is not None     # Settings: the paper case is always first
-        ablation.append(_case_record(runs, paper_bound, time.perf_counter() - t0))
+        ablation.append(_case_record(runs, bounds_by_case[abl.bound_case or 'paper'],
+                                     time.perf_counter() - t0))
         sim_seconds += time.perf_counter() - t0
         log(f'ablation {name}: {time.perf_counter() - t0:.1f} s')
 

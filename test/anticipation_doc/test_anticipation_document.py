@@ -43,6 +43,7 @@ ALLOWED = [
     r'\b(?:joint|Joint)[ -]\d\b',
     r'(?m)^\d\. ',                # markdown list items
     r'\b1/s\b',                   # the unit
+    r'commit [0-9a-f]{7,40}\b',    # the commit that froze the design
 ]
 
 SENTINEL_INFO = RunInfo(command='COMMAND', wall_time=math.nan, cpu='CPU',
@@ -232,15 +233,24 @@ def _with_paper(study, *, after2, late, bound_after2, bound_late, joint2=0.001):
 
 
 def test_verdict_against_hand_numbers(quick_study):
-    # targets 2x (t >= 2 s) and 1.3x (4 <= t < T) the bound, joint 2 <= 0.003 rad
-    ok = _with_paper(quick_study, after2=0.049, late=0.0318, bound_after2=0.0245,
+    # targets 1.6x (t >= 2 s) and 1.3x (4 <= t < T) the bound, joint 2 <= 0.003 rad
+    ok = _with_paper(quick_study, after2=0.0392, late=0.0318, bound_after2=0.0245,
                      bound_late=0.0245)
     checks = verdict(ok)
-    assert [c.holds for c in checks[:3]] == [True, True, True]   # 2.0x, 1.298x, 0.001 rad
-    assert '0.049 rad = 2 times the bound (0.0245 rad' in checks[0].evidence
-    bad = _with_paper(quick_study, after2=0.0491, late=0.0319, bound_after2=0.0245,
+    assert [c.holds for c in checks[:3]] == [True, True, True]   # 1.6x, 1.298x, 0.001 rad
+    assert '0.0392 rad = 1.6 times the bound (0.0245 rad' in checks[0].evidence
+    bad = _with_paper(quick_study, after2=0.0393, late=0.0319, bound_after2=0.0245,
                       bound_late=0.0245, joint2=0.0031)
-    assert [c.holds for c in verdict(bad)[:3]] == [False, False, False]   # 2.004x, 1.302x
+    assert [c.holds for c in verdict(bad)[:3]] == [False, False, False]   # 1.604x, 1.302x
+    # every case: the median and largest ratio to the case's bound (the quick run: paper and
+    # step), the largest named
+    worst = _with_paper(quick_study, after2=2.0, late=0.0318, bound_after2=0.0245,
+                        bound_late=0.0245)
+    by_claim = {c.claim: c for c in verdict(worst)}
+    largest = next(c for k, c in by_claim.items() if 'the largest RMSE' in k)
+    assert not largest.holds and largest.evidence == '81.6 times (paper)'
+    hard = next(c for k, c in by_claim.items() if 'stayed reactive' in k)
+    assert 'step' in hard.evidence
     doc = render_doc(bad)
     assert doc.count('**does not hold**') >= 3
 
