@@ -155,7 +155,7 @@ ABLATIONS: Sequence[Case] = (
          {'anticipation.max_frequencies': 0}),
     Case('todays_model', "today's demand model only: accelerations and a Fourier series in P",
          {'anticipation.state_model': False, 'anticipation.max_frequencies': 0}),
-    Case('no_fourier', "the state-and-time model alone (no Fourier model in P)",
+    Case('no_fourier', 'the state-and-time model alone (no Fourier model in P)',
          {'anticipation.fourier_model': False}),
     Case('no_coupling', 'no coupling bounds between the joints', {'anticipation.coupling': False}),
     Case('no_first_period', 'no plan before a whole period is logged',
