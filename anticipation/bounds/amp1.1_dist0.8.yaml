@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.236558206999689
+  solve_time: 1.3724883580007372
   build_time: 0.0
 on_limit_fraction:
 - 0.381

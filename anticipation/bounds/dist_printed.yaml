@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 21
-  solve_time: 1.184531839000556
+  solve_time: 1.188985808000325
   build_time: 0.0
 on_limit_fraction:
 - 0.456

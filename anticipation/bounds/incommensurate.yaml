@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.3322325940007431
+  solve_time: 1.3840736149995791
   build_time: 0.0
 on_limit_fraction:
 - 0.613

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 22
-  solve_time: 1.4646190240000578
+  solve_time: 1.2709470340005282
   build_time: 0.0
 on_limit_fraction:
 - 0.259

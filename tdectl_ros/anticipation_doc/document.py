@@ -35,7 +35,8 @@ __all__ = ['TEMPLATE', 'BLOCKS', 'template_blocks', 'method_markdown', 'render_d
 TEMPLATE = 'template.md'
 
 #: The blocks the template must define.
-BLOCKS = ('document', 'quick_note', 'check', 'summary', 'active_range', 'active_none', 'draw_spec',
+BLOCKS = ('document', 'quick_note', 'check', 'summary', 'passive', 'worse_cases_none',
+          'worse_cases', 'active_range', 'active_none', 'draw_spec',
           'shooting_none', 'shooting_some',
           'figures', 'no_figures', 'mc_bound_section', 'not_converged', 'mc_figure',
           'worse_none', 'worse_intro', 'worse_lemma1', 'worse_joint2', 'worse_nonperiodic',
@@ -606,6 +607,9 @@ def _summary(study: Study, fill: Filler) -> str:
         block = fill('active_none')
     ratios = [float(v) for c in passive for w in TABLE_WINDOWS
               for v in c.laws[LAW].rmse[w] / c.laws['proposed'].rmse[w]]
+    passive_text = fill('passive', n_passive=fmt(len(passive), '.0f'),
+                        passive_names=', '.join(c.case.name for c in passive),
+                        passive_range=_span(ratios, '.3f')) if passive else ''
     return fill(
         'summary',
         paper_after2=_g(law.rmse['from_2s'][0]),
@@ -618,10 +622,32 @@ def _summary(study: Study, fill: Filler) -> str:
         paper_bound_late=_g(b.rmse['from_4s'][0]),
         paper_base_late_ratio=_ratio(base.rmse['from_4s'][0], b.rmse['from_4s'][0]),
         n_cases=fmt(len(study.cases), '.0f'), active_min=_pct(s.active_min),
-        n_active=fmt(len(active), '.0f'), active_range=block,
-        n_passive=fmt(len(passive), '.0f'),
-        passive_names=', '.join(c.case.name for c in passive) or 'none',
-        passive_range=_span(ratios, '.3f'))
+        n_active=fmt(len(active), '.0f'), active_range=block, passive=passive_text,
+        worse_cases=_worse_cases(study, fill))
+
+
+def _worse_cases(study: Study, fill) -> str:
+    """Return the cases where the law is worse than ``proposed``, and what the bound does."""
+    s = study.settings
+    tol = _pct(s.worse_tolerance)
+    items = []
+    for c in study.cases:
+        law, base = c.laws[LAW], c.laws['proposed']
+        worst, where = -math.inf, ''
+        for w in TABLE_WINDOWS:
+            r = law.rmse[w] / base.rmse[w]
+            for j, v in enumerate(r):
+                if np.isfinite(v) and v > worst:
+                    worst, where = float(v), f'joint {j + 1}, {_LABEL[w]}'
+        if not worst > 1.0 + s.worse_tolerance:
+            continue
+        helper = c.bound.rmse['from_2s'][1] / base.rmse['from_2s'][1]
+        items.append(f'{c.case.name} ({fmt(worst, ".3f")} times on {where}; joint 2 outside its '
+                     f'limits {fmt(100.0 * c.demand_outside[1], ".1f")} % of the time; the '
+                     f"bound's joint 2 {fmt(helper, '.3g')} times `proposed`'s)")
+    if not items:
+        return fill('worse_cases_none', tolerance=tol)
+    return fill('worse_cases', n=fmt(len(items), '.0f'), tolerance=tol, items='; '.join(items))
 
 
 # --------------------------------------------------------------------------- the document

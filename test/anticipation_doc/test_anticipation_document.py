@@ -84,7 +84,8 @@ def _strip_counts(doc, study):
         (r'\): (\d+) of (\d+) hold\.', [sum(c.holds for c in checks), len(checks)]),
         (r'Of the (\d+) cases', [len(study.cases)]),
         (r'of the time on (\d+);', [active]),
-        (r'On the (\d+) others', [passive]),
+        (r'On the (\d+) others', [passive] if passive else None),
+        (r'On (\d+) of the cases the law is more than', None),
         (r'Case bounds: (\d+) of (\d+) converged',
          [sum(c.bound.converged for c in study.cases), len(study.cases)]),
         (r'(\d+) draws \(seed', [mc.n_draws]),
@@ -94,6 +95,9 @@ def _strip_counts(doc, study):
     ]
     for pattern, values in expected:
         found = re.findall(pattern, doc)
+        if values is None:                 # a sentence only some runs have
+            assert not found, pattern
+            continue
         assert len(found) == 1, pattern
         got = found[0] if isinstance(found[0], tuple) else (found[0],)
         assert [int(v) for v in got] == values, pattern

@@ -866,9 +866,10 @@ def _coupling_bounds(demands, limits, change, path: _Path, i: int, lo_w: np.ndar
         hi_w = np.where(use, np.minimum(hi_w, w_bar + z), hi_w)
     crossed = lo_w > hi_w
     if crossed.any():
-        mid = 0.5 * (lo_w + hi_w)
-        lo_w = np.where(crossed, mid, lo_w)
-        hi_w = np.where(crossed, mid, hi_w)
+        lo_w, hi_w = lo_w.copy(), hi_w.copy()
+        mid = 0.5 * (lo_w[crossed] + hi_w[crossed])      # both finite where they cross
+        lo_w[crossed] = mid
+        hi_w[crossed] = mid
     return lo_w, hi_w
 
 
