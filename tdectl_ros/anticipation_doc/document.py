@@ -642,12 +642,17 @@ def _worse_cases(study: Study, fill) -> str:
         if not worst > 1.0 + s.worse_tolerance:
             continue
         helper = c.bound.rmse['from_2s'][1] / base.rmse['from_2s'][1]
-        items.append(f'{c.case.name} ({fmt(worst, ".3f")} times on {where}; joint 2 outside its '
-                     f'limits {fmt(100.0 * c.demand_outside[1], ".1f")} % of the time; the '
-                     f"bound's joint 2 {fmt(helper, '.3g')} times `proposed`'s)")
+        reasons = [label for label, holds in (
+            ('joint 2 must saturate', c.demand_outside[1] > 0.0),
+            ('the bound moves joint 2', helper >= s.helper_factor)) if holds]
+        items.append(f'{c.case.name} ({fmt(worst, ".3f")} times on {where}; '
+                     f'{" and ".join(reasons) or "none of these"}: joint 2 outside its limits '
+                     f'{fmt(100.0 * c.demand_outside[1], ".1f")} % of the time, the bound\'s '
+                     f"joint 2 {fmt(helper, '.3g')} times `proposed`'s)")
     if not items:
         return fill('worse_cases_none', tolerance=tol)
-    return fill('worse_cases', n=fmt(len(items), '.0f'), tolerance=tol, items='; '.join(items))
+    return fill('worse_cases', n=fmt(len(items), '.0f'), tolerance=tol, items='; '.join(items),
+                factor=fmt(s.helper_factor, 'g'))
 
 
 # --------------------------------------------------------------------------- the document

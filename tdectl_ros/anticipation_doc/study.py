@@ -112,6 +112,10 @@ class Settings:
         tracking, of the previous version of the law on the same draws (seed
         0, 200 draws; ``docs/anticipation.md`` of commit 25da74a); the
         study's must be lower.
+    helper_factor : float
+        A case where the law is worse than ``proposed`` counts as one where the
+        bound moves joint 2 to help joint 1 when the bound's joint-2 RMSE over
+        ``t >= 2 s`` is at least this many times ``proposed``'s.
     joint2_max : float
         Paper case, joint 2: RMSE target, rad.
     chatter_max : float
@@ -150,6 +154,7 @@ class Settings:
     hard_gain: float = 0.25
     hard_bound: float = 1.3
     previous_mc_median: float = 4.33
+    helper_factor: float = 3.0
     joint2_max: float = 0.003
     chatter_max: float = 2.0
     active_min: float = 0.5
