@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.7307221230003051
+  solve_time: 1.3302555289992597
   build_time: 0.0
 on_limit_fraction:
 - 0.295

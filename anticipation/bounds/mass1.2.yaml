@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.2960752620001585
+  solve_time: 1.2670729649998975
   build_time: 0.0
 on_limit_fraction:
 - 0.879

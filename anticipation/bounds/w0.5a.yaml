@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 22
-  solve_time: 1.2862841959995421
+  solve_time: 1.2134556680011883
   build_time: 0.0
 on_limit_fraction:
 - 0.422

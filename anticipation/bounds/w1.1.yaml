@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.3874221180003588
+  solve_time: 1.4102610030004143
   build_time: 0.0
 on_limit_fraction:
 - 0.602
