@@ -146,14 +146,14 @@ class AnticipationConfig:
 
     grid: float = _p(0.01, 'plan grid: length of a plan cell and of a logged-data cell', 's',
                      lo=0.0, lo_open=True)
-    horizon: float = _p(0.8, 'length of each plan', 's', lo=0.0, lo_open=True)
+    horizon: float = _p(1.2, 'length of each plan', 's', lo=0.0, lo_open=True)
     replan_period: float = _p(0.05, 'time between plan requests (> install_delay)', 's',
                               lo=0.0, lo_open=True)
     install_delay: float = _p(0.02, 'a plan requested at step k is installed at '
                               'k + install_delay / L (a worker has this long)', 's', lo=0.0,
                               lo_open=True)
     first_plan: float = _p(0.5, 'time after a reset of the first plan request', 's', lo=0.0)
-    min_data: float = _p(0.8, 'logged data needed before a demand model is fitted', 's',
+    min_data: float = _p(1.1, 'logged data needed before a demand model is fitted', 's',
                          lo=0.0)
     memory_periods: float = _p(2.0, 'fit window, in reference periods', '', lo=0.0,
                                lo_open=True)
@@ -164,17 +164,17 @@ class AnticipationConfig:
                      'model is trusted', 's', lo=0.0, lo_open=True)
     max_model_error: float = _p(0.03, 'largest validation RMS error of a usable model, as a '
                                 'fraction of the torque range of the joint', '', lo=0.0)
-    deadband: float = _p(3.0, 'the plan ignores predicted limit violations smaller than '
+    deadband: float = _p(2.0, 'the plan ignores predicted limit violations smaller than '
                          'this many validation RMS errors', '', lo=0.0)
     margin: float = _p(0.005, 'torque left free for feedback while following a plan, as a '
                        'fraction of the torque range', '', lo=0.0, hi=0.49)
-    max_deviation: float = _p(0.25, 'a plan deviating more than this from the reference is '
+    max_deviation: float = _p(1.0, 'a plan deviating more than this from the reference is '
                               'not used (fallback)', 'rad', lo=0.0, lo_open=True)
     accel_weight: float = _p(1e-8, 'plan cost weight of the squared deviation acceleration',
                              's^4', lo=0.0)
     jerk_weight: float = _p(1e-9, 'plan cost weight of the squared deviation jerk', 's^6',
                             lo=0.0)
-    terminal_weight: float = _p(0.0, 'plan cost weight of the final deviation', 's', lo=0.0)
+    terminal_weight: float = _p(0.3, 'plan cost weight of the final deviation', 's', lo=0.0)
     terminal_time: float = _p(0.3, 'time scale of the final deviation velocity in that cost',
                               's', lo=0.0)
     inertia_weight: float = _p(1e-3, 'pull of the inertia estimate towards its previous '
@@ -183,6 +183,39 @@ class AnticipationConfig:
                            'ablation)')
     learn_inertia: bool = _p(True, 'identify the effective inertia (false: use Mbar; '
                              'ablation)')
+    fourier_model: bool = _p(True, "periodic reference: also fit today's demand model "
+                             '(accelerations and a Fourier series in the reference period)')
+    state_model: bool = _p(True, 'regress the torque on features of the state that span '
+                           'rigid-body dynamics and friction (false: on the accelerations '
+                           'only; ablation)')
+    state_memory: float = _p(8.0, 'fit window of the state-and-time model', 's', lo=0.0,
+                             lo_open=True)
+    state_harmonics: int = _p(4, 'periodic reference: Fourier harmonics of its period in the '
+                              'state-and-time model', '', lo=0)
+    max_frequencies: int = _p(3, 'largest number of disturbance frequencies identified from '
+                              'the residual (0: no time model; ablation)', '', lo=0)
+    max_frequency: float = _p(20.0, 'highest disturbance frequency searched', 'rad/s', lo=0.0,
+                              lo_open=True)
+    ridge: float = _p(1e-6, 'ridge weight of the state-and-time regression, per data row on '
+                      'columns scaled to unit RMS', '', lo=0.0)
+    band_growth: bool = _p(True, 'the deadband of a model with time terms grows with the '
+                           'extrapolation beyond its data')
+    linearise_at_plan: bool = _p(True, 'predict the demand along the plan in force (false: '
+                                 'along the reference)')
+    return_torque: float = _p(0.25, 'without a credible model a plan returns to the reference '
+                              'asking at most this fraction of the torque range beyond what '
+                              'the reference needs (0: unlimited)', '', lo=0.0)
+    coarse_after: float = _p(0.4, 'plan cells are grid long up to this time after the plan '
+                             'start, coarse_grid long beyond', 's', lo=0.0)
+    coarse_grid: float = _p(0.02, 'length of the plan cells after coarse_after', 's', lo=0.0,
+                            lo_open=True)
+    coupling: bool = _p(True, "a joint's plan may not push another joint whose model is "
+                        'trusted past its limits (through the coupling of the inertia)')
+    refit_period: float = _p(0.1, 'new data after which a demand model is fitted again (at most '
+                             'one model per plan; plans in between reuse it)', 's', lo=0.0,
+                             lo_open=True)
+    identify_period: float = _p(0.5, 'new data after which the disturbance frequencies are '
+                                'identified again', 's', lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True)

@@ -79,6 +79,16 @@ class Reference(ABC):
         """
         return None
 
+    def jumps(self, t0: float, t1: float) -> Tuple[Tuple[float, np.ndarray, np.ndarray], ...]:
+        """
+        Return the discontinuities in ``t0 < t <= t1``: ``(time, dy [rad], dv [rad/s])``.
+
+        At ``time`` the value jumps by ``dy`` and the velocity by ``dv`` (per
+        joint); :meth:`evaluate` is right-continuous there.  A smooth
+        reference has none (the default).
+        """
+        return ()
+
 
 @dataclass(frozen=True)
 class SinusoidReference(Reference):
@@ -209,6 +219,13 @@ class StepReference(Reference):
         """Return ``[REF_STEP, step_time]`` then ``(initial, height, 0, 0)`` per joint."""
         a, h = self._a, self._h  # type: ignore[attr-defined]
         return _ref_vector(2, float(self.step_time), [a, h, 0.0 * a, 0.0 * a])
+
+    def jumps(self, t0: float, t1: float) -> Tuple[Tuple[float, np.ndarray, np.ndarray], ...]:
+        """Return the step if ``t0 < step_time <= t1``."""
+        if t0 < self.step_time <= t1:
+            h = self._h.copy()  # type: ignore[attr-defined]
+            return ((float(self.step_time), h, np.zeros_like(h)),)
+        return ()
 
 
 def paper_trajectory(n: int = 2) -> SinusoidReference:
