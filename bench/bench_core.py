@@ -1,28 +1,31 @@
 """
-Benchmark the control core on its three backends, side by side in one run.
+Benchmark the control core, against another source tree in the same run.
 
-Run:  python bench/bench_core.py [--quick]
+Run:  python bench/bench_core.py [--tree before=PATH] [--repeat 3] [--quick]
 
-Backends (tdectl_ros.core.backend): ``numpy`` (the reference implementation),
-``python`` (the scalar kernels in CPython) and ``numba`` (the same kernels
-compiled; skipped with a note when numba is not installed).  Measured:
+Each tree (this checkout, and each ``--tree LABEL=PATH``: e.g. a worktree of
+the commit before a change) is measured in its own fresh processes
+(``PYTHONPATH`` set to it; the same interpreter and numba), the trees
+alternating, ``--repeat`` times; medians are reported with the ratio of this
+tree to each other one.  Measured in every process:
 
-* numba's compile time (a cold cache in a fresh process) and its warm-up
-  from the on-disk cache (another fresh process);
-* one ``Controller.step`` of every law, 2 joints (``config/recommended.yaml``;
-  input validation and the reference included), median of 5 blocks;
-* the paper's case 1 offline (T = 10 s, L = 0.1 ms: 100 000 steps, RK4);
-* a batch of 256 configurations x 10 s at L = 1 ms (``simulate_batch``);
-* how far the kernel results are from numpy's, and, for scale, how far a
-  one-ulp change of ``q0`` moves the numba result itself.
+* one ``Controller.step`` of every kernel law, 2 joints
+  (``config/recommended.yaml``, input validation and the reference included),
+  on the ``python`` and the ``numba`` backend: the median of 5 blocks;
+* the paper's case 1 offline (T = 10 s, L = 0.1 ms: 100 000 steps, RK4),
+  ``simulate``, on both backends;
+* a batch of 256 configurations x 10 s at L = 1 ms (``simulate_batch``, numba);
+* for this tree, the numpy reference classes (``tdectl_ros.core.oracle``, the
+  oracle of the equality tests and the naive baseline) per step.
 
-Ratios are against the numpy backend in the same run.  Every time is given
-as wall time and as this process's CPU time (``time.process_time``): on a
-machine shared with other jobs the wall time also counts the time the
-process waited for a core, the CPU time does not.
+numba's compile (a cold cache) and its load from the on-disk cache are
+measured once per tree in fresh processes.  Every time is wall time, with the
+process's CPU time (``time.process_time``) beside it: on a shared machine the
+wall time also counts the waits for a core.
 """
 
 import argparse
+import json
 import os
 from pathlib import Path
 import statistics
@@ -34,27 +37,14 @@ import time
 from machine import describe
 import numpy as np
 
-from tdectl_ros.core import build_controller, load_config, simulate, simulate_batch
-from tdectl_ros.core.backend import numba_module
-from tdectl_ros.core.fastpath import LAW_KERNELS
-from tdectl_ros.core.laws import LAW_NAMES as LAWS
-
 ROOT = Path(__file__).resolve().parents[1]
+LAWS = ('proposed', 'tde_backstepping', 'aux_backstepping', 'model_backstepping', 'tdc', 'pd')
 WARM_UP = ('import time; t0 = time.perf_counter(); from tdectl_ros.core import backend; '
            'backend.warm_up("numba"); print(time.perf_counter() - t0)')
 
 
-def numba_warm_up_seconds():
-    """Return (cold compile s, cached load s), each measured in a fresh process."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        runs = [float(subprocess.run([sys.executable, '-c', WARM_UP], env=env, check=True,
-                                     capture_output=True, text=True).stdout)
-                for _ in range(2)]
-    return runs[0], runs[1]
-
-
-def time_steps(ctrl, qs, blocks=5):
+# --------------------------------------------------------------------------- in a tree
+def _time_steps(ctrl, qs, blocks=5):
     """Return the medians over ``blocks`` of one ``ctrl.step`` (wall s, CPU s)."""
     n = len(qs)
     ctrl.reset(0.0, qs[0])
@@ -68,99 +58,135 @@ def time_steps(ctrl, qs, blocks=5):
     return statistics.median(wall), statistics.median(cpu)
 
 
-def timed(fn):
-    """Return ((wall s, CPU s), result) of one call."""
+def _timed(fn):
     t0, c0 = time.perf_counter(), time.process_time()
-    result = fn()
-    return (time.perf_counter() - t0, time.process_time() - c0), result
+    fn()
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
-def fmt_times(pair, unit=1.0, digits=2):
-    """Format (wall, CPU) as ``wall (CPU)``."""
-    return f'{pair[0] * unit:.{digits}f} ({pair[1] * unit:.{digits}f})'
+def worker(quick: bool, oracle: bool) -> dict:
+    """Measure the importable tree; return the numbers."""
+    from tdectl_ros.core import build_controller, load_config, simulate, simulate_batch
+    from tdectl_ros.core.backend import warm_up
 
-
-def ratios(base, pair):
-    """Format the ratios of wall and CPU times against ``base``."""
-    return f'{base[0] / pair[0]:.1f}x ({base[1] / pair[1]:.1f}x)'
-
-
-def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument('--quick', action='store_true')
-    args = parser.parse_args()
+    warm_up('numba')
     rec = load_config(ROOT / 'config' / 'recommended.yaml')
     case1 = load_config(ROOT / 'config' / 'paper_case1.yaml')
-    have_numba = numba_module() is not None
-    backends = ('numpy', 'python', 'numba') if have_numba else ('numpy', 'python')
-    print(describe())
-    print(f'command: python bench/bench_core.py{" --quick" if args.quick else ""}')
-    if not have_numba:
-        print('numba is not installed: pip install "tdectl_ros[fast]" (numba rows skipped)')
-    else:
-        cold, cached = numba_warm_up_seconds()
-        print(f'| numba warm_up(), fresh process | cold cache (compile) {cold:.1f} s | '
-              f'on-disk cache {cached:.2f} s |')
-
-    # (a) one Controller.step of every law
-    n = 2000 if args.quick else 20000
+    n = 2000 if quick else 20000
     rng = np.random.default_rng(0)
     qs = 0.55 + 1e-3 * rng.standard_normal((n, 2))
-    print('\nwall time (CPU time) in each cell')
-    print('| law | ' + ' | '.join(f'{b} us/step' for b in backends) + ' | ' +
-          ' | '.join(f'{b} vs numpy' for b in backends[1:]) + ' |')
-    for law in [law for law in LAWS if law in LAW_KERNELS]:     # composed laws: not timed
+    out: dict = {'step': {}, 'oracle': {}}
+    for law in LAWS:
         cfg = rec.with_params({'law': law, 'options.gravity_compensation': True})
-        times = {}
-        for b in backends:
-            ctrl = build_controller(cfg, backend=b)
-            assert ctrl.backend == b, (law, b, ctrl.backend)
-            steps = qs[: n // 10] if b == 'numpy' else qs      # numpy: fewer calls, same median
-            times[b] = time_steps(ctrl, steps)
-        print(f'| {law} | ' + ' | '.join(fmt_times(times[b], 1e6) for b in backends) + ' | ' +
-              ' | '.join(ratios(times['numpy'], times[b]) for b in backends[1:]) + ' |')
-
-    # (b) paper case 1 offline
-    T = 1.0 if args.quick else 10.0
-    steps = int(round(T / case1.control_period))
-    runs = {b: timed(lambda b=b: simulate(case1, duration=T, backend=b)) for b in backends}
-    print(f'\n| paper case 1 offline, {steps} steps at L = 0.1 ms | ' +
-          ' | '.join(f'{b} {fmt_times(runs[b][0])} s' for b in backends) + ' | ' +
-          ' | '.join(f'{b} {ratios(runs["numpy"][0], runs[b][0])}' for b in backends[1:]) +
-          ' |')
-    ref = runs['numpy'][1]
-    for b in backends[1:]:
-        r = runs[b][1]
-        print(f'|   {b} vs numpy | max |dq| {np.max(np.abs(r.q - ref.q)):.2e} rad | '
-              f'max |du| {np.max(np.abs(r.u - ref.u)):.2e} N m |')
-    last = backends[-1]
-    q0 = np.nextafter(np.array(case1.simulation.q0), np.inf)
-    ulp = simulate(case1.with_params({'simulation.q0': q0.tolist()}), duration=T, backend=last)
-    print(f'|   {last} with q0 + 1 ulp vs {last} | max |dq| '
-          f'{np.max(np.abs(ulp.q - runs[last][1].q)):.2e} rad | '
-          f'max |du| {np.max(np.abs(ulp.u - runs[last][1].u)):.2e} N m |')
-    rec_runs = {b: simulate(rec, duration=T, backend=b) for b in backends}
-    for b in backends[1:]:
-        print(f'|   recommended.yaml {T:g} s, {b} vs numpy | max |dq| '
-              f'{np.max(np.abs(rec_runs[b].q - rec_runs["numpy"].q)):.2e} rad | max |du| '
-              f'{np.max(np.abs(rec_runs[b].u - rec_runs["numpy"].u)):.2e} N m |')
-
-    # (c) batch
-    B = 32 if args.quick else 256
-    Tb = 1.0 if args.quick else 10.0
+        for backend in ('python', 'numba'):
+            ctrl = build_controller(cfg, backend=backend)
+            assert ctrl.backend == backend, (law, backend, ctrl.backend)
+            out['step'][f'{law}/{backend}'] = _time_steps(ctrl, qs)
+        if oracle:
+            sys.path.insert(0, str(ROOT / 'test' / 'core'))
+            from oracles import build_oracle
+            out['oracle'][law] = _time_steps(build_oracle(cfg), qs[: n // 10])
+    T = 1.0 if quick else 10.0
+    for backend in ('python', 'numba'):
+        out[f'case1/{backend}'] = _timed(lambda: simulate(case1, duration=T, backend=backend))
+    B = 32 if quick else 256
     rng = np.random.default_rng(42)
     configs = [rec.with_params({'gains.k2': [float(k), float(k)], 'gains.j': [float(j)] * 2})
                for k, j in zip(rng.uniform(5, 40, B), rng.uniform(20, 200, B))]
-    batch_backends = [b for b in backends if b != 'python']
-    bruns = {b: timed(lambda b=b: simulate_batch(configs, duration=Tb, backend=b))
-             for b in batch_backends}
-    print(f'\n| batch {B} x {Tb:g} s at L = 1 ms | ' +
-          ' | '.join(f'{b} {fmt_times(bruns[b][0])} s' for b in batch_backends) + ' | ' +
-          ' | '.join(f'{b} {ratios(bruns["numpy"][0], bruns[b][0])}'
-                     for b in batch_backends[1:]) + ' |')
-    for b in batch_backends[1:]:
-        print(f'|   {b} vs numpy | max |dq| '
-              f'{np.max(np.abs(bruns[b][1].q - bruns["numpy"][1].q)):.2e} rad |')
+    out['batch/numba'] = _timed(lambda: simulate_batch(configs, duration=T, backend='numba'))
+    return out
+
+
+# --------------------------------------------------------------------------- the run
+def _run_worker(tree: Path, quick: bool, oracle: bool) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree), OPENBLAS_NUM_THREADS='1')
+    args = [sys.executable, str(Path(__file__).resolve()), '--worker']
+    args += ['--quick'] if quick else []
+    args += ['--oracle'] if oracle else []
+    done = subprocess.run(args, env=env, cwd=str(tree), check=True, capture_output=True,
+                          text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _numba_seconds(tree: Path):
+    """Return (cold compile s, cached load s) of ``tree``, each in a fresh process."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(tree))
+        return [float(subprocess.run([sys.executable, '-c', WARM_UP], env=env, check=True,
+                                     cwd=str(tree), capture_output=True,
+                                     text=True).stdout.strip().splitlines()[-1])
+                for _ in range(2)]
+
+
+def _median(runs, key, sub=None):
+    values = [r[key] if sub is None else r[key][sub] for r in runs]
+    return (statistics.median(v[0] for v in values), statistics.median(v[1] for v in values))
+
+
+def _cell(pair, unit=1.0, digits=2):
+    return f'{pair[0] * unit:.{digits}f} ({pair[1] * unit:.{digits}f})'
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--quick', action='store_true', help='shorter runs')
+    parser.add_argument('--repeat', type=int, default=3, help='processes per tree (medians)')
+    parser.add_argument('--tree', action='append', default=[],
+                        help='LABEL=PATH of another source tree (e.g. before=...)')
+    parser.add_argument('--no-compile', action='store_true', help='skip the cold compile')
+    parser.add_argument('--worker', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--oracle', action='store_true', help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.worker:
+        print(json.dumps(worker(args.quick, args.oracle)))
+        return 0
+    trees = [tuple(t.split('=', 1)) for t in args.tree] + [('this', str(ROOT))]
+    print(describe())
+    print('command: python bench/bench_core.py ' + ' '.join(
+        [f'--tree {t}' for t in args.tree] + [f'--repeat {args.repeat}'] +
+        (['--quick'] if args.quick else [])))
+    compile_s = {}
+    if not args.no_compile:
+        for label, path in trees:
+            compile_s[label] = _numba_seconds(Path(path))
+    for label, path in trees:                   # fill each tree's own cache, untimed
+        _run_worker(Path(path), True, False)
+    runs = {label: [] for label, _ in trees}
+    for r in range(args.repeat):
+        for label, path in trees:
+            runs[label].append(_run_worker(Path(path), args.quick, label == 'this'))
+            print(f'  run {r + 1}: {label} done (load {os.getloadavg()[0]:.2f})', flush=True)
+    others = [label for label, _ in trees if label != 'this']
+    heads = [label for label, _ in trees]
+    print('\nwall time (CPU time) in each cell, medians of the runs')
+    print('| law | backend | ' + ' | '.join(f'{h} µs/step' for h in heads) + ' | ' +
+          ' | '.join(f'this / {o}' for o in others) + ' |')
+    print('|---|---|' + '---|' * (len(heads) + len(others)))
+    for law in LAWS:
+        for backend in ('python', 'numba'):
+            key = f'{law}/{backend}'
+            cells = {h: _median(runs[h], 'step', key) for h in heads}
+            print(f'| {law} | {backend} | ' + ' | '.join(_cell(cells[h], 1e6) for h in heads) +
+                  ' | ' + ' | '.join(f'{cells["this"][0] / cells[o][0]:.3f} '
+                                     f'({cells["this"][1] / cells[o][1]:.3f})'
+                                     for o in others) + ' |')
+    for key, what in (('case1/python', 'paper case 1, 100 000 steps, python'),
+                      ('case1/numba', 'paper case 1, 100 000 steps, numba'),
+                      ('batch/numba', 'batch 256 x 10 s, numba')):
+        cells = {h: _median(runs[h], key) for h in heads}
+        print(f'| {what} | s | ' + ' | '.join(_cell(cells[h]) for h in heads) + ' | ' +
+              ' | '.join(f'{cells["this"][0] / cells[o][0]:.3f} '
+                         f'({cells["this"][1] / cells[o][1]:.3f})' for o in others) + ' |')
+    print('\nthe numpy reference classes (core/oracle, the naive baseline), this tree:')
+    print('| law | numpy oracle µs/step | numba µs/step | oracle / numba |')
+    print('|---|---|---|---|')
+    for law in LAWS:
+        o = _median(runs['this'], 'oracle', law)
+        nb = _median(runs['this'], 'step', f'{law}/numba')
+        print(f'| {law} | {_cell(o, 1e6)} | {_cell(nb, 1e6)} | {o[0] / nb[0]:.1f}x |')
+    for label, (cold, cached) in compile_s.items():
+        print(f'\nnumba, {label}: cold compile {cold:.1f} s, from the on-disk cache '
+              f'{cached:.2f} s')
     print(f'\nload average at the end {os.getloadavg()[0]:.2f}')
     return 0
 

@@ -1,11 +1,13 @@
 """Describe the machine a benchmark or a generated document was run on."""
 
+from dataclasses import dataclass, field
+import math
 import os
 import platform
 
 import numpy as np
 
-__all__ = ['cpu_model', 'describe']
+__all__ = ['RunInfo', 'cpu_model', 'describe']
 
 
 def cpu_model() -> str:
@@ -25,3 +27,24 @@ def describe() -> str:
     return (f'machine: {cpu_model()}, {os.cpu_count()} cores, Python '
             f'{platform.python_version()}, numpy {np.__version__}, load average '
             f'{os.getloadavg()[0]:.2f}')
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """
+    How a generated document's study was run: the command, its time, the machine.
+
+    The documents' own records (``reproduce``, ``anticipation_doc``) extend it
+    with what they measure besides.
+    """
+
+    command: str = ''
+    wall_time: float = math.nan
+    figures: bool = True
+    load: float = math.nan                  # 1-minute load average at the start
+    machine: str = field(default_factory=platform.machine)
+    cpu: str = field(default_factory=cpu_model)
+    cpu_count: int = field(default_factory=lambda: os.cpu_count() or 0)
+    python: str = field(default_factory=platform.python_version)
+    numpy: str = np.__version__
+    system: str = field(default_factory=lambda: f'{platform.system()} {platform.release()}')

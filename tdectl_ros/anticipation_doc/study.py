@@ -26,14 +26,13 @@ samples.  The records hold numbers only (arrays, floats, flags and names), so
 
 from dataclasses import dataclass, field, fields
 import math
-import os
 from pathlib import Path
-import platform
 import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
+from .. import machine
 from ..analysis.anticipation import (ABLATIONS, Case, case_runs, CASES, chattering,
                                      clipped_ideal_torque, CONFIG, demand_outside, DrawSpec,
                                      monte_carlo, MonteCarloResult, summarize_case)
@@ -44,7 +43,6 @@ from ..core.config import Config
 from ..core.laws import get_law
 from ..core.planning.planner import MODE_ACTIVE
 from ..core.simulate import Plant, SimResult
-from ..machine import cpu_model
 
 __all__ = ['Settings', 'LawRecord', 'BoundRecord', 'CaseRecord', 'CaseSeries',
            'MonteCarloRecord', 'RunInfo', 'Study', 'run_study', 'shooting_positions',
@@ -325,23 +323,15 @@ class MonteCarloRecord:
 
 
 @dataclass(frozen=True)
-class RunInfo:
+class RunInfo(machine.RunInfo):
     """How the study was run: the command, where the time went and the machine."""
 
     command: str = 'tdectl anticipation'
-    wall_time: float = math.nan
-    figures: bool = True
-    load: float = math.nan                  # 1-minute load average at the start
     cases_seconds: float = math.nan         # simulations of the cases and the ablation
     bound_build_seconds: float = math.nan
     case_bound_seconds: float = math.nan
     constr_viol_tol: float = math.nan       # IPOPT's largest state defect between intervals
-    cpu: str = field(default_factory=cpu_model)
-    cpu_count: int = field(default_factory=lambda: os.cpu_count() or 0)
-    python: str = field(default_factory=platform.python_version)
-    numpy: str = np.__version__
     casadi: str = ''
-    system: str = field(default_factory=lambda: f'{platform.system()} {platform.release()}')
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from typing import Any, Hashable
 import numpy as np
 
 from ..core.errors import ConfigError
-from ..core.model import RobotModel, TwoLinkArm
+from ..core.model import RobotModel, two_link_acceleration, TwoLinkArm
 from ..core.omni import PhantomOmni, T_RAW
 
 __all__ = ['OmniSymbolic', 'SymbolicModel', 'TwoLinkSymbolic', 'symbolic_model']
@@ -84,25 +84,10 @@ class TwoLinkSymbolic(SymbolicModel):
 
     def forward_dynamics(self, ca, q, qd, u, d, p):
         """Joint acceleration, rad/s^2 (Eq. 45 with the configured gravity and friction)."""
-        m1, m2, r1, r2, g, c = (p[i] for i in range(6))
-        q1, q2, v1, v2 = q[0], q[1], qd[0], qd[1]
-        s2, c2 = ca.sin(q2), ca.cos(q2)
-        a = m2 * r2 * r2
-        k = m2 * r1 * r2
-        b = k * c2
-        h = k * s2
-        m11 = (m1 + m2) * r1 * r1 + a + 2.0 * b
-        m12 = a + b
-        g2 = m2 * r2 * g * ca.cos(q1 + q2)
-        if self.model.gravity_mode == 'corrected':
-            g1 = (m1 + m2) * r1 * g * ca.cos(q1) + g2
-        else:
-            g1 = (m1 + m2) * r1 * r1 * g * c2 + g2
-        rhs = u + d - _friction(ca, self.model.friction_mode, c, q, qd)
-        f1 = rhs[0] + h * v2 * (2.0 * v1 + v2) - g1
-        f2 = rhs[1] - h * v1 * v1 - g2
-        det = m11 * a - m12 * m12
-        return ca.vertcat((a * f1 - m12 * f2) / det, (m11 * f2 - m12 * f1) / det)
+        rhs = u + d - _friction(ca, self.model.friction_mode, p[5], q, qd)
+        return ca.vertcat(*two_link_acceleration(
+            ca, tuple(p[i] for i in range(5)), self.model.gravity_mode == 'corrected',
+            q[0], q[1], qd[0], qd[1], rhs[0], rhs[1]))
 
 
 def _friction(ca, mode: str, c, q, qd):

@@ -38,8 +38,8 @@ from importlib import import_module
 import math
 from pathlib import Path
 import threading
-from typing import (Any, Callable, Dict, FrozenSet, List, Mapping, Optional, Sequence, Tuple,
-                    TYPE_CHECKING, Union)
+from typing import (Any, Callable, Dict, FrozenSet, List, Mapping, Optional, overload, Sequence,
+                    Tuple, Type, TYPE_CHECKING, TypeVar, Union)
 
 from .errors import ConfigError
 from .laws import DEFAULT_LAW, get_law, law_names
@@ -56,6 +56,7 @@ __all__ = ['Config', 'ParamSpec', 'RULES', 'NODES', 'param_table', 'node_params'
 
 _CTRL = (CONTROLLER,)
 _p = param
+_S = TypeVar('_S')
 
 
 # --------------------------------------------------------------------------- core sections
@@ -442,12 +443,23 @@ class Config:
         if reason is not None:
             raise ConfigError(reason)
 
-    def section(self, name: str) -> Any:
-        """Return the registered section ``name`` (``KeyError`` if there is none)."""
+    @overload
+    def section(self, kind: str) -> Any: ...
+
+    @overload
+    def section(self, kind: Type[_S]) -> _S: ...
+
+    def section(self, kind: Any) -> Any:
+        """
+        Return a registered section, by name (``'guard'``) or by class (typed).
+
+        ``cfg.section(GuardConfig).timeout`` is what typed code writes;
+        ``KeyError`` if there is no such section.
+        """
         for key, value in self.node_sections:
-            if key == name:
+            if key == kind or (isinstance(kind, type) and isinstance(value, kind)):
                 return value
-        raise KeyError(f'no section {name!r}: the registered ones are '
+        raise KeyError(f'no section {kind!r}: the registered ones are '
                        f'{[k for k, _ in self.node_sections]}')
 
     if not TYPE_CHECKING:      # typed code reads a registered section through section()

@@ -14,14 +14,14 @@ shape ``(N,)`` so that a batch of perturbed plants is evaluated at once.
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Any, Optional, Tuple
 
 import numpy as np
 
 from .errors import ConfigError
 from .modes import Friction, Gravity, parse_mode
 
-__all__ = ['RobotModel', 'TwoLinkArm']
+__all__ = ['RobotModel', 'TwoLinkArm', 'two_link_acceleration']
 
 
 class RobotModel(ABC):
@@ -94,6 +94,36 @@ class RobotModel(ABC):
         (a law that needs the model then cannot run; the plant runs on numpy).
         """
         return None
+
+
+def two_link_acceleration(xp: Any, params: Any, corrected: bool, q1: Any, q2: Any, v1: Any,
+                          v2: Any, tau1: Any, tau2: Any) -> Tuple[Any, Any]:
+    """
+    Return the joint accelerations of the two-link arm (Eq. 45) by Cramer's rule.
+
+    ``params`` is ``(m1, m2, r1, r2, g)``; ``corrected`` selects the corrected
+    gravity (else as printed); ``tau1``, ``tau2`` are the torques net of
+    friction and disturbance.  ``xp`` supplies ``sin`` and ``cos``: ``numpy``
+    for :class:`TwoLinkArm`, ``casadi`` for the symbolic dynamics of
+    ``tdectl bound``, so both evaluate the same expressions in the same order.
+    """
+    m1, m2, r1, r2, g = params
+    s2, c2 = xp.sin(q2), xp.cos(q2)
+    a = m2 * r2 * r2
+    k = m2 * r1 * r2
+    b = k * c2
+    h = k * s2
+    m11 = (m1 + m2) * r1 * r1 + a + 2.0 * b
+    m12 = a + b
+    g2 = m2 * r2 * g * xp.cos(q1 + q2)
+    if corrected:
+        g1 = (m1 + m2) * r1 * g * xp.cos(q1) + g2
+    else:
+        g1 = (m1 + m2) * r1 * r1 * g * c2 + g2
+    f1 = tau1 + h * v2 * (2.0 * v1 + v2) - g1
+    f2 = tau2 - h * v1 * v1 - g2
+    det = m11 * a - m12 * m12
+    return (a * f1 - m12 * f2) / det, (m11 * f2 - m12 * f1) / det
 
 
 @dataclass(frozen=True)
@@ -219,29 +249,14 @@ class TwoLinkArm(RobotModel):
         """
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
-        m1, m2, r1, r2, g = self.m1, self.m2, self.r1, self.r2, self.g
-        q1, q2, v1, v2 = q[..., 0], q[..., 1], qd[..., 0], qd[..., 1]
-        s2, c2 = np.sin(q2), np.cos(q2)
-        a = m2 * r2 * r2
-        k = m2 * r1 * r2
-        b = k * c2
-        h = k * s2
-        m11 = (m1 + m2) * r1 * r1 + a + 2.0 * b
-        m12 = a + b
-        g2 = m2 * r2 * g * np.cos(q1 + q2)
-        if self.gravity_mode is Gravity.CORRECTED:
-            g1 = (m1 + m2) * r1 * g * np.cos(q1) + g2
-        else:
-            g1 = (m1 + m2) * r1 * r1 * g * c2 + g2
         rhs = u - self.friction(q, qd)
         if d is not None:
             rhs = rhs + d
-        f1 = rhs[..., 0] + h * v2 * (2.0 * v1 + v2) - g1
-        f2 = rhs[..., 1] - h * v1 * v1 - g2
-        det = m11 * a - m12 * m12
         out = np.empty_like(rhs)
-        out[..., 0] = (a * f1 - m12 * f2) / det
-        out[..., 1] = (m11 * f2 - m12 * f1) / det
+        out[..., 0], out[..., 1] = two_link_acceleration(
+            np, (self.m1, self.m2, self.r1, self.r2, self.g),
+            self.gravity_mode is Gravity.CORRECTED, q[..., 0], q[..., 1], qd[..., 0],
+            qd[..., 1], rhs[..., 0], rhs[..., 1])
         return out
 
     def bias(self, q, qd):

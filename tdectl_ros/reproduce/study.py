@@ -20,8 +20,6 @@ groups could be merged.
 
 from dataclasses import dataclass, field
 import math
-import os
-import platform
 import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
 
@@ -30,6 +28,7 @@ import numpy as np
 from .evidence import (chatter_split, ChatterSplit, config_facts, ConfigFacts, lemma1_evidence,
                        Lemma1Evidence, rho_along, theta_spans, torque_demand, TorqueDemand)
 from .paper import Case
+from .. import machine
 from ..core import compute_metrics, Config, get_law, load_params_file, Metrics, simulate_batch
 from ..core.backend import resolve_backend
 from ..core.modes import AuxSystem, Compensation, DisturbanceType, Gravity, Mode
@@ -401,18 +400,10 @@ class Evidence:
 
 
 @dataclass(frozen=True)
-class RunInfo:
-    """How the study was run: the command, the time it took and the machine."""
+class RunInfo(machine.RunInfo):
+    """How the study was run: the command, the time it took, the machine, the backend."""
 
     command: str = 'tdectl reproduce'
-    wall_time: float = math.nan
-    figures: bool = True
-    load: float = math.nan          # 1-minute load average at the start
-    machine: str = field(default_factory=platform.machine)
-    cpu_count: int = field(default_factory=lambda: os.cpu_count() or 0)
-    python: str = field(default_factory=platform.python_version)
-    numpy: str = np.__version__
-    system: str = field(default_factory=lambda: f'{platform.system()} {platform.release()}')
     # the core backend of the batches (``core.backend.resolve_backend('auto', batch=True)``)
     backend: str = field(default_factory=lambda: resolve_backend('auto', batch=True))
 

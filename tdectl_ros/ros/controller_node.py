@@ -78,7 +78,7 @@ from tdectl_ros.ros.convert import ConversionError, from_joint_state_msg, JointM
 from tdectl_ros.ros.params import declare_node_parameters, read_config, updates_from
 from tdectl_ros.ros.qos import profile
 from tdectl_ros.ros.rarelog import RareLog
-from tdectl_ros.ros.sections import diagnostics_of, io_of
+from tdectl_ros.ros.sections import DiagnosticsConfig, IoConfig
 from tdectl_ros.ros.spin import run_node, spin_executor
 
 __all__ = ['ControllerNode', 'main']
@@ -244,21 +244,22 @@ class ControllerNode(LifecycleNode):
                     f'numba kernels not available ({why}): staying on the CPython kernels'))
             self._kernels.start()
         self._seq = 0
-        topic = cfg.output.topic or io_of(cfg).command_topic
+        io = cfg.section(IoConfig)
+        topic = cfg.output.topic or io.command_topic
         self.command_pub = self.create_publisher(adapter.msg_type(), topic, profile('command'))
         self._entities.append(self.command_pub)
         self.command_js_pub = None
-        if io_of(cfg).command_joint_state_topic:
+        if io.command_joint_state_topic:
             # the same efforts with joint names, through its own adapter (own message)
             self._command_js = JointStateEffortAdapter(cfg.joints, jmap)
             self.command_js_pub = self.create_publisher(
-                self._command_js.msg_type(), io_of(cfg).command_joint_state_topic,
+                self._command_js.msg_type(), io.command_joint_state_topic,
                 profile('command'))
             self._entities.append(self.command_js_pub)
         self.state_pub = self.create_publisher(Float64MultiArray, '~/state', profile('state'))
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.DIAGNOSTICS_TOPIC,
                                               profile('diagnostics'))
-        self.js_sub = self.create_subscription(JointState, io_of(cfg).joint_states_topic,
+        self.js_sub = self.create_subscription(JointState, io.joint_states_topic,
                                                self._on_joint_state, profile('joint_states_in'))
         self._entities += [self.state_pub, self.diag_pub, self.js_sub]
         self._init_state_message(cfg)
@@ -268,7 +269,7 @@ class ControllerNode(LifecycleNode):
             self._timer = self.create_timer(cfg.control_period, self._on_timer, clock=steady)
             self._timer.cancel()
             self._entities.append(self._timer)
-        self._entities.append(self.create_timer(diagnostics_of(cfg).period,
+        self._entities.append(self.create_timer(cfg.section(DiagnosticsConfig).period,
                                                 self.publish_diagnostics, clock=steady))
         self._entities.append(self.create_timer(0.1, self._check_publishers, clock=steady))
         self.get_logger().info(
@@ -412,8 +413,9 @@ class ControllerNode(LifecycleNode):
         n = self.js_sub.get_publisher_count()
         self.counters['publishers'] = n
         if n > 1 and not loop.config.safety.allow_multiple_publishers:
-            reason = (f'{n} publishers on {io_of(loop.config).joint_states_topic}: refusing mixed '
-                      'joint states (safety.allow_multiple_publishers)')
+            topic = loop.config.section(IoConfig).joint_states_topic
+            reason = (f'{n} publishers on {topic}: refusing mixed joint states '
+                      '(safety.allow_multiple_publishers)')
             if loop.state.external_fault is None:
                 self.get_logger().error(reason)
             loop.set_external_fault(reason)
@@ -484,7 +486,7 @@ class ControllerNode(LifecycleNode):
             msg, _ = self._command_js.message(u, stamp_ns=self.get_clock().now().nanoseconds)
             self.command_js_pub.publish(msg)
         if action.kind is ActionKind.STEP and action.result is not None:
-            every = io_of(loop.config).state_decimation
+            every = loop.config.section(IoConfig).state_decimation
             if every and loop.state.counters.steps % every == 0:
                 self._publish_state(action)
 

@@ -71,7 +71,7 @@ from tdectl_ros.core.modes import DeadmanMessage, GuardMessage
 from tdectl_ros.ros.params import declare_node_parameters, read_config
 from tdectl_ros.ros.qos import profile
 from tdectl_ros.ros.rarelog import RareLog
-from tdectl_ros.ros.sections import diagnostics_of, guard_of
+from tdectl_ros.ros.sections import DiagnosticsConfig, GuardConfig
 from tdectl_ros.ros.spin import run_node, spin_executor
 
 __all__ = ['CommandGuardNode', 'deadman_pressed', 'main']
@@ -146,7 +146,7 @@ class CommandGuardNode(Node):
         declare_node_parameters(self, GUARD, all_read_only=True)
         cfg = read_config(self, GUARD)
         self.config = cfg
-        g = guard_of(cfg)
+        g = self._guard = cfg.section(GuardConfig)
         self.kind = GuardMessage(g.message)
         self.n = cfg.n_joints
         self._lo = np.asarray(g.effort_min, dtype=float)
@@ -184,7 +184,8 @@ class CommandGuardNode(Node):
                                               profile('diagnostics'))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(g.check_period, self._check, clock=steady)
-        self.create_timer(diagnostics_of(cfg).period, self.publish_diagnostics, clock=steady)
+        self.create_timer(cfg.section(DiagnosticsConfig).period, self.publish_diagnostics,
+                          clock=steady)
         deadman = (f', deadman {g.deadman_topic} ({self._deadman_kind.value})'
                    if g.deadman_topic else '')
         self.get_logger().info(
@@ -248,12 +249,12 @@ class CommandGuardNode(Node):
         n = self.sub.get_publisher_count()
         self.upstreams = n
         if n > 1 and not self._allow_mixed:
-            self._set_fault(f'{n} publishers on {guard_of(self.config).input_topic}: refusing '
+            self._set_fault(f'{n} publishers on {self._guard.input_topic}: refusing '
                             'mixed commands (guard.allow_multiple_publishers)')
             self.counters['refused'] += 1
             return True
         if self.deadman_sub is not None and not self.deadman_ok(now):
-            self._set_fault(f'deadman {guard_of(self.config).deadman_topic} released or stale')
+            self._set_fault(f'deadman {self._guard.deadman_topic} released or stale')
             self.counters['deadman'] += 1
             return True
         self._set_fault('')
@@ -374,10 +375,10 @@ class CommandGuardNode(Node):
         mixed = n > 1 and not self._allow_mixed
         released = self.deadman_sub is not None and not self.deadman_ok(now)
         if mixed:
-            self._set_fault(f'{n} publishers on {guard_of(self.config).input_topic}: refusing '
+            self._set_fault(f'{n} publishers on {self._guard.input_topic}: refusing '
                             'mixed commands (guard.allow_multiple_publishers)')
         elif released:
-            self._set_fault(f'deadman {guard_of(self.config).deadman_topic} released or stale')
+            self._set_fault(f'deadman {self._guard.deadman_topic} released or stale')
         return mixed or released
 
     # ------------------------------------------------------------------ diagnostics

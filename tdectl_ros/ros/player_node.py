@@ -45,7 +45,7 @@ from tdectl_ros import wire
 from tdectl_ros.core.config import PLAYER
 from tdectl_ros.core.errors import ConfigError
 from tdectl_ros.ros.params import declare_node_parameters, read_config
-from tdectl_ros.ros.sections import player_of
+from tdectl_ros.ros.sections import PlayerConfig
 from tdectl_ros.ros.spin import run_node
 
 __all__ = ['Player', 'PlayerError', 'PlayerNode', 'main', 'parse_remaps']
@@ -264,7 +264,7 @@ class PlayerNode(Node):
     def __init__(self, node_name: str = 'player', **kwargs):
         super().__init__(node_name, **kwargs)
         declare_node_parameters(self, PLAYER, all_read_only=True)
-        pc = player_of(read_config(self, PLAYER))
+        pc = read_config(self, PLAYER).section(PlayerConfig)
         bag = pc.bag
         if not bag:
             raise PlayerError('player.bag: expected the path of a rosbag2 directory, got ""')

@@ -65,7 +65,7 @@ from tdectl_ros.bagio import BagError, BagWriter
 from tdectl_ros.core.config import RECORDER
 from tdectl_ros.core.errors import ConfigError
 from tdectl_ros.ros.params import declare_node_parameters, read_config
-from tdectl_ros.ros.sections import recorder_of
+from tdectl_ros.ros.sections import RecorderConfig
 from tdectl_ros.ros.spin import run_node
 
 __all__ = ['DEFAULT_TOPICS', 'RecorderError', 'RecorderNode', 'main', 'unique_bag_path']
@@ -129,7 +129,7 @@ class RecorderNode(Node):
     def __init__(self, node_name: str = 'recorder', **kwargs):
         super().__init__(node_name, **kwargs)
         declare_node_parameters(self, RECORDER, all_read_only=True)
-        rc = recorder_of(read_config(self, RECORDER))
+        rc = read_config(self, RECORDER).section(RecorderConfig)
         self._topics: List[str] = [t if t.startswith('/') else '/' + t
                                    for t in rc.topics if t]
         self._depth = int(rc.qos_depth)

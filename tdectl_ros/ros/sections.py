@@ -7,12 +7,12 @@ nodes and nothing in the core, so they live here, beside the nodes, and
 register themselves with :func:`tdectl_ros.core.config.register_section`
 when the package is imported: the core's one table, one loader and one set of
 named rules then include them (``tdectl params`` lists every row).  This
-module imports no ROS.  Typed access from node code: :func:`io_of`,
-:func:`guard_of`, ...; ``cfg.guard`` works too.
+module imports no ROS.  Typed access from node code:
+``cfg.section(GuardConfig)``; ``cfg.guard`` works too.
 """
 
 from dataclasses import dataclass
-from typing import cast, Optional, Tuple
+from typing import Optional, Tuple
 
 from tdectl_ros import wire
 from tdectl_ros.core.config import Config, register_section
@@ -20,8 +20,7 @@ from tdectl_ros.core.modes import DeadmanMessage, FakeDriver, GuardMessage, Plan
 from tdectl_ros.core.table import CONTROLLER, GUARD, param, PLAYER, RECORDER, SIM_ROBOT
 
 __all__ = ['IoConfig', 'DiagnosticsConfig', 'SimConfig', 'RecorderConfig', 'PlayerConfig',
-           'GuardConfig', 'io_of', 'diagnostics_of', 'sim_of', 'recorder_of', 'player_of',
-           'guard_of']
+           'GuardConfig']
 
 _CTRL = (CONTROLLER,)
 _SIM = (SIM_ROBOT,)
@@ -153,54 +152,24 @@ class GuardConfig:
                                 'there)', 's', lo=0.0, hi=10.0, nodes=(GUARD,))
 
 
-# --------------------------------------------------------------------------- typed access
-
-def io_of(cfg: Config) -> IoConfig:
-    """Return the ``io`` section of ``cfg``."""
-    return cast(IoConfig, cfg.section('io'))
-
-
-def diagnostics_of(cfg: Config) -> DiagnosticsConfig:
-    """Return the ``diagnostics`` section of ``cfg``."""
-    return cast(DiagnosticsConfig, cfg.section('diagnostics'))
-
-
-def sim_of(cfg: Config) -> SimConfig:
-    """Return the ``sim`` section of ``cfg``."""
-    return cast(SimConfig, cfg.section('sim'))
-
-
-def recorder_of(cfg: Config) -> RecorderConfig:
-    """Return the ``recorder`` section of ``cfg``."""
-    return cast(RecorderConfig, cfg.section('recorder'))
-
-
-def player_of(cfg: Config) -> PlayerConfig:
-    """Return the ``player`` section of ``cfg``."""
-    return cast(PlayerConfig, cfg.section('player'))
-
-
-def guard_of(cfg: Config) -> GuardConfig:
-    """Return the ``guard`` section of ``cfg``."""
-    return cast(GuardConfig, cfg.section('guard'))
-
-
 # --------------------------------------------------------------------------- rules
 
 def fake_driver_needs_omni(cfg: Config) -> Optional[str]:
     """Check that the fake Omni driver simulates the Omni."""
-    if sim_of(cfg).fake_driver is not FakeDriver.NONE and cfg.plant.model is not PlantModel.OMNI:
-        return (f'sim.fake_driver: {sim_of(cfg).fake_driver} needs plant.model: omni, got '
+    sim = cfg.section(SimConfig)
+    if sim.fake_driver is not FakeDriver.NONE and cfg.plant.model is not PlantModel.OMNI:
+        return (f'sim.fake_driver: {sim.fake_driver} needs plant.model: omni, got '
                 f'{cfg.plant.model.value!r}')
-    if len(sim_of(cfg).fake_gimbal) != 3:
+    if len(sim.fake_gimbal) != 3:
         return (f'sim.fake_gimbal: expected 3 angles (yaw, pitch, roll), got '
-                f'{list(sim_of(cfg).fake_gimbal)}')
+                f'{list(sim.fake_gimbal)}')
     return None
 
 
 def guard_bounds_ordered(cfg: Config) -> Optional[str]:
     """Check that the guard's bounds hold ``effort_min < effort_max`` per joint."""
-    for i, (lo, hi) in enumerate(zip(guard_of(cfg).effort_min, guard_of(cfg).effort_max)):
+    guard = cfg.section(GuardConfig)
+    for i, (lo, hi) in enumerate(zip(guard.effort_min, guard.effort_max)):
         if not lo < hi:
             return (f'guard.effort_min/effort_max: expected effort_min < effort_max for every '
                     f'joint, got [{lo}, {hi}] for joint {i}')

@@ -86,7 +86,7 @@ from tdectl_ros.ros.adapters import (fake_omni_common_joint_state, ForceMapping,
 from tdectl_ros.ros.params import declare_node_parameters, read_config
 from tdectl_ros.ros.qos import profile
 from tdectl_ros.ros.rarelog import RareLog
-from tdectl_ros.ros.sections import io_of, sim_of
+from tdectl_ros.ros.sections import IoConfig, SimConfig
 from tdectl_ros.ros.spin import make_executor, run_node
 
 __all__ = ['SimRobotNode', 'main']
@@ -147,7 +147,7 @@ class SimRobotNode(Node):
         self._plant_backend: Optional[str] = None
         if compiled and self.plant.engine is not None:
             BackgroundCompile((), ('plant',), on_ready=self._on_kernels_ready).start()
-        duration = sim_of(cfg).duration
+        duration = cfg.section(SimConfig).duration
         self.max_steps = int(round(duration / self.period)) if duration > 0.0 else None
         self.k = 0
         self.q = np.asarray(cfg.simulation.q0, dtype=float).copy()
@@ -161,27 +161,27 @@ class SimRobotNode(Node):
         self.late_commands = 0             # commands answering a state older than the timeout
         self.timed_out = False             # currently applying zero for lack of commands
         self._command_ns: Optional[int] = None   # steady time of the newest command
-        self._timeout_ns = int(round(sim_of(cfg).command_timeout * 1e9))
+        self._timeout_ns = int(round(cfg.section(SimConfig).command_timeout * 1e9))
         self._started = False
         self._k_release = 0     # step at which real time released the brakes (sim.duration)
         self._waiting_since = time.monotonic()
-        self._wait_subs = sim_of(cfg).wait_for_subscribers
-        self._resend = sim_of(cfg).resend_period
+        self._wait_subs = cfg.section(SimConfig).wait_for_subscribers
+        self._resend = cfg.section(SimConfig).resend_period
         self._names = list(cfg.joints)
-        self._wait_command = sim_of(cfg).wait_for_command
+        self._wait_command = cfg.section(SimConfig).wait_for_command
         self._got_command = False
         self._published_once = False
         self.frozen = False
         self.trace: Optional[list] = None
-        self.fake_driver = FakeDriver(sim_of(cfg).fake_driver)
+        self.fake_driver = FakeDriver(cfg.section(SimConfig).fake_driver)
         self._force = np.zeros(3)     # fake driver: the last force received (driver frame)
         self.mapping: Optional[ForceMapping] = None
         self.force_topic = ''
-        js_topic = io_of(cfg).joint_states_topic
+        js_topic = cfg.section(IoConfig).joint_states_topic
         if self.fake_driver is not FakeDriver.NONE:
             self.mapping = ForceMapping.from_output(cfg.output)
             self.force_topic = cfg.output.topic or _FAKE_FORCE_TOPIC
-            self._gimbal = tuple(float(v) for v in sim_of(cfg).fake_gimbal)
+            self._gimbal = tuple(float(v) for v in cfg.section(SimConfig).fake_gimbal)
             if js_topic == _DEFAULT_JS_TOPIC:
                 js_topic = _FAKE_JS_TOPIC
 
@@ -191,13 +191,13 @@ class SimRobotNode(Node):
             JointState, js_topic,
             profile('joint_states_sim_lockstep' if self.lockstep else 'joint_states_sim'))
         self.clock_pub = (self.create_publisher(ClockMsg, wire.CLOCK_TOPIC, profile('clock'))
-                          if sim_of(cfg).publish_clock else None)
+                          if cfg.section(SimConfig).publish_clock else None)
         self.done_pub = self.create_publisher(Bool, '~/done', profile('done'))
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.DIAGNOSTICS_TOPIC,
                                               profile('diagnostics'))
         if self.mapping is None:
             self.command_sub = self.create_subscription(
-                Float64MultiArray, io_of(cfg).command_topic, self._on_command,
+                Float64MultiArray, cfg.section(IoConfig).command_topic, self._on_command,
                 profile('commands_in'))
         else:
             self.command_sub = self.create_subscription(
