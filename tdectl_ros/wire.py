@@ -29,7 +29,7 @@ have are NaN.
 """
 
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Iterable, Optional, Tuple
 
 __all__ = [
     'CLOCK_TOPIC', 'COMMAND_TOPIC', 'DIAGNOSTIC_SIGNALS', 'DIAGNOSTICS_TOPIC', 'KERNEL_SIGNALS',
@@ -165,7 +165,7 @@ def signal_label() -> str:
     return 'signal:' + ','.join(STATE_SIGNALS)
 
 
-def joint_label(joints) -> str:
+def joint_label(joints: Iterable[str]) -> str:
     """Label of ``layout.dim[1]`` of ``~/state``."""
     return 'joint:' + ','.join(joints)
 

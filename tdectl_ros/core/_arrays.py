@@ -3,11 +3,12 @@
 from typing import Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import ShapeError
 
 
-def as_vector(value, n: int, name: str, *, allow_batch: bool = False,
+def as_vector(value: ArrayLike, n: int, name: str, *, allow_batch: bool = False,
               finite: bool = True) -> np.ndarray:
     """
     Return ``value`` as a float array of shape ``(n,)`` (or ``(N, n)``).
@@ -29,7 +30,7 @@ def as_vector(value, n: int, name: str, *, allow_batch: bool = False,
     return arr
 
 
-def optional_vector(value, n: int, name: str, *,
+def optional_vector(value: Optional[ArrayLike], n: int, name: str, *,
                     allow_batch: bool = False) -> Optional[np.ndarray]:
     """Like :func:`as_vector`, but ``None`` stays ``None``."""
     if value is None:

@@ -336,7 +336,7 @@ class CompiledLaw:
         self.dispatcher = dispatcher
         self._numba_type_ = nt.FunctionType(signature)
         compiled = dispatcher.get_compile_result(signature)
-        self._address = compiled.library.get_pointer_to_function(
+        self._address: int = compiled.library.get_pointer_to_function(
             compiled.fndesc.llvm_cfunc_wrapper_name)
 
     def __wrapper_address__(self) -> int:
@@ -345,7 +345,8 @@ class CompiledLaw:
 
     def __call__(self, *args: Any) -> int:
         """Run the step from Python."""
-        return self.dispatcher(*args)
+        status: int = self.dispatcher(*args)
+        return status
 
 
 _LAWS: Dict[Any, CompiledLaw] = {}

@@ -81,7 +81,7 @@ class Diagnostics(Mapping[str, np.ndarray]):
             if key not in wire.DIAGNOSTIC_SIGNALS:
                 raise KeyError(key)
             return np.full(rows.shape[:-2] + rows.shape[-1:], np.nan)
-        return rows[row] if rows.ndim == 2 else rows[:, row]  # type: ignore[no-any-return]
+        return rows[row] if rows.ndim == 2 else rows[:, row]
 
     def __iter__(self) -> Iterator[str]:
         """Iterate over :data:`~tdectl_ros.wire.DIAGNOSTIC_SIGNALS`."""

@@ -40,11 +40,21 @@ non-finite input: nothing was changed).
 """
 
 import math
+from typing import Any, Callable, cast, Tuple
 
 from .. import wire as _wire
 
 #: The backend may compile the functions of this module.
 KERNEL_MODULE = True
+
+#: The type of a kernel's array argument: a float64 (or boolean) array when numba runs
+#: the kernel, a list (or ``array.array``) of floats when CPython does (the ``python``
+#: backend).  ``Any``: both are indexed alike, and neither executor reads annotations.
+Vec = Any
+#: A batch of such arrays indexed by member (``P[b]``): a 2-D array or a list of rows.
+Rows = Any
+#: A law's step (calling convention: :mod:`tdectl_ros.core.laws.spec`); returns a status.
+LawStep = Callable[..., int]
 
 #: Options of ``numba.njit`` for every kernel.  They live here, not in the backend,
 #: because numba's cache key does not include them: a change must change this file.
@@ -129,12 +139,12 @@ W_PER_JOINT = 40
 W_FIXED = 96
 
 
-def friction_code(mode):
+def friction_code(mode: object) -> float:
     """Return the ``FRIC_*`` code of a friction mode (``position``, ``velocity``, ``none``)."""
     return float(_FRICTION_CODES[str(mode)])
 
 
-def wsize(n):
+def wsize(n: int) -> int:
     """Return the scratch length every kernel needs for ``n`` joints."""
     return W_FIXED + W_PER_JOINT * n + 4 * n * n
 
@@ -142,17 +152,17 @@ def wsize(n):
 # =========================================================================================
 # small helpers
 # =========================================================================================
-def sin(x):
+def sin(x: float) -> float:
     """``math.sin`` with IEEE semantics: NaN for an infinite argument (CPython raises)."""
     return math.sin(x) if -math.inf < x < math.inf else math.nan
 
 
-def cos(x):
+def cos(x: float) -> float:
     """``math.cos`` with IEEE semantics: NaN for an infinite argument (CPython raises)."""
     return math.cos(x) if -math.inf < x < math.inf else math.nan
 
 
-def clip1(x, lo, hi, safe):
+def clip1(x: float, lo: float, hi: float, safe: float) -> float:
     """Return ``min(max(x, lo), hi)``; NaN gives ``safe`` (as ``TorqueLimits.clip``)."""
     if x != x:
         return safe
@@ -163,14 +173,14 @@ def clip1(x, lo, hi, safe):
     return x
 
 
-def snap(dt, period):
+def snap(dt: float, period: float) -> float:
     """Return ``period`` when ``dt`` is within 1 ns of it, else ``dt`` (``sample_interval``)."""
     if abs(dt - period) <= 1e-9:
         return period
     return dt
 
 
-def all_finite(x, n):
+def all_finite(x: Vec, n: int) -> bool:
     """Return True when the first ``n`` entries of ``x`` are finite."""
     for i in range(n):
         if not math.isfinite(x[i]):
@@ -178,7 +188,7 @@ def all_finite(x, n):
     return True
 
 
-def solve_small(A, a0, b, b0, n, x, x0):
+def solve_small(A: Vec, a0: int, b: Vec, b0: int, n: int, x: Vec, x0: int) -> None:
     """
     Solve ``A y = b`` by Gaussian elimination with partial pivoting.
 
@@ -218,7 +228,7 @@ def solve_small(A, a0, b, b0, n, x, x0):
 # =========================================================================================
 # references and disturbances
 # =========================================================================================
-def ref_eval(R, n, t, yd, ydd, yddd):
+def ref_eval(R: Vec, n: int, t: float, yd: Vec, ydd: Vec, yddd: Vec) -> None:
     """Write ``(yd, yd_dot, yd_ddot)`` at time ``t`` (as ``Reference.evaluate``)."""
     kind = R[0]
     for i in range(n):
@@ -243,7 +253,7 @@ def ref_eval(R, n, t, yd, ydd, yddd):
             yddd[i] = 0.0
 
 
-def dist_eval(D, n, t, out, o):
+def dist_eval(D: Vec, n: int, t: float, out: Vec, o: int) -> None:
     """Write the disturbance torque ``d(t)`` to ``out[o:o + n]``."""
     if D[0] == DIST_NONE:
         for i in range(n):
@@ -263,7 +273,7 @@ def dist_eval(D, n, t, out, o):
 # =========================================================================================
 # robot models
 # =========================================================================================
-def friction(MP, q, qd, n, out, o):
+def friction(MP: Vec, q: Vec, qd: Vec, n: int, out: Vec, o: int) -> None:
     """Friction torque ``c sin(q)``, ``c sin(qd)`` or 0 to ``out[o:o + n]``."""
     kind = MP[0]
     mode = MP[TL_FRIC] if kind == MODEL_TWO_LINK else MP[OM_FRIC]
@@ -277,7 +287,7 @@ def friction(MP, q, qd, n, out, o):
             out[o + i] = 0.0
 
 
-def tl_gravity(MP, q, out, o):
+def tl_gravity(MP: Vec, q: Vec, out: Vec, o: int) -> None:
     """Two-link gravity torque (``TwoLinkArm.gravity``)."""
     m1 = MP[TL_M1]
     m2 = MP[TL_M2]
@@ -293,7 +303,7 @@ def tl_gravity(MP, q, out, o):
     out[o + 1] = g2
 
 
-def tl_mass(MP, q, M, m0):
+def tl_mass(MP: Vec, q: Vec, M: Vec, m0: int) -> None:
     """Two-link inertia matrix, row-major to ``M[m0:m0 + 4]``."""
     m1 = MP[TL_M1]
     m2 = MP[TL_M2]
@@ -309,7 +319,7 @@ def tl_mass(MP, q, M, m0):
     M[m0 + 3] = a + 0.0 * c2
 
 
-def tl_bias(MP, q, qd, out, o, W, w0):
+def tl_bias(MP: Vec, q: Vec, qd: Vec, out: Vec, o: int, W: Vec, w0: int) -> None:
     """Two-link ``C qd + G + F`` (``TwoLinkArm.bias``); scratch ``W[w0:w0 + 4]``."""
     h = MP[TL_M2] * MP[TL_R1] * MP[TL_R2] * sin(q[1])
     c1 = -h * qd[1] * (2.0 * qd[0] + qd[1])
@@ -320,7 +330,8 @@ def tl_bias(MP, q, qd, out, o, W, w0):
     out[o + 1] = c2 + W[w0 + 1] + W[w0 + 3]
 
 
-def tl_forward(MP, q, qd, u, u0, d, d0, out, o, W, w0):
+def tl_forward(MP: Vec, q: Vec, qd: Vec, u: Vec, u0: int, d: Vec, d0: int, out: Vec, o: int,
+               W: Vec, w0: int) -> None:
     """Two-link joint acceleration by Cramer's rule (``TwoLinkArm.forward_dynamics``)."""
     m1 = MP[TL_M1]
     m2 = MP[TL_M2]
@@ -354,7 +365,7 @@ def tl_forward(MP, q, qd, u, u0, d, d0, out, o, W, w0):
     out[o + 1] = (m11 * f2 - m12 * f1) / det
 
 
-def om_angles(MP, q, W, w0):
+def om_angles(MP: Vec, q: Vec, W: Vec, w0: int) -> Tuple[float, float]:
     """Return the raw ``(theta2, theta3)`` of the Omni; full angles to ``W[w0:w0 + 3]``."""
     for k in range(3):
         W[w0 + k] = MP[OM_LOCK + k]
@@ -365,7 +376,7 @@ def om_angles(MP, q, W, w0):
     return th2, W[w0 + 1] + W[w0 + 2]
 
 
-def om_full_mass(MP, th2, th3, M, m0):
+def om_full_mass(MP: Vec, th2: float, th3: float, M: Vec, m0: int) -> None:
     """Omni ``M_q = T^T M_theta T`` for the 3 base joints, row-major to ``M[m0:m0 + 9]``."""
     a0 = MP[OM_A0]
     a2 = MP[OM_A0 + 1]
@@ -387,7 +398,7 @@ def om_full_mass(MP, th2, th3, M, m0):
     M[m0 + 8] = m33
 
 
-def om_mass(MP, q, n, M, m0, W, w0):
+def om_mass(MP: Vec, q: Vec, n: int, M: Vec, m0: int, W: Vec, w0: int) -> None:
     """Omni inertia matrix of the active joints, row-major to ``M[m0:m0 + n * n]``."""
     th2, th3 = om_angles(MP, q, W, w0)
     om_full_mass(MP, th2, th3, W, w0 + 3)
@@ -397,7 +408,7 @@ def om_mass(MP, q, n, M, m0, W, w0):
             M[m0 + ia * n + ja] = W[w0 + 3 + 3 * i + int(MP[OM_ACT + ja])]
 
 
-def om_gravity(MP, q, n, out, o, W, w0):
+def om_gravity(MP: Vec, q: Vec, n: int, out: Vec, o: int, W: Vec, w0: int) -> None:
     """Omni gravity torque of the active joints."""
     th2, th3 = om_angles(MP, q, W, w0)
     g1 = MP[OM_A0 + 6] * cos(th2)
@@ -409,7 +420,7 @@ def om_gravity(MP, q, n, out, o, W, w0):
         out[o + ia] = W[w0 + 3 + int(MP[OM_ACT + ia])]
 
 
-def om_dm(i, j, k, s11_1, s23_1, s11_2, s23_2):
+def om_dm(i: int, j: int, k: int, s11_1: float, s23_1: float, s11_2: float, s23_2: float) -> float:
     """Return ``dM_q[i, j] / dq_k`` of the Omni (full base-joint indices)."""
     if k == 0:
         return 0.0
@@ -424,7 +435,7 @@ def om_dm(i, j, k, s11_1, s23_1, s11_2, s23_2):
     return 0.0
 
 
-def om_bias(MP, q, qd, n, out, o, W, w0):
+def om_bias(MP: Vec, q: Vec, qd: Vec, n: int, out: Vec, o: int, W: Vec, w0: int) -> None:
     """Omni ``C qd + G + F`` of the active joints (Christoffel symbols of ``M``)."""
     th2, th3 = om_angles(MP, q, W, w0)
     a2 = MP[OM_A0 + 1]
@@ -456,7 +467,7 @@ def om_bias(MP, q, qd, n, out, o, W, w0):
         out[o + ia] = W[w0 + 6 + ia] + W[w0 + 9 + ia] + W[w0 + 18 + ia]
 
 
-def model_mass(MP, q, n, M, m0, W, w0):
+def model_mass(MP: Vec, q: Vec, n: int, M: Vec, m0: int, W: Vec, w0: int) -> None:
     """Inertia matrix of the model ``MP``, row-major to ``M[m0:m0 + n * n]``."""
     if MP[0] == MODEL_TWO_LINK:
         tl_mass(MP, q, M, m0)
@@ -464,7 +475,7 @@ def model_mass(MP, q, n, M, m0, W, w0):
         om_mass(MP, q, n, M, m0, W, w0)
 
 
-def model_bias(MP, q, qd, n, out, o, W, w0):
+def model_bias(MP: Vec, q: Vec, qd: Vec, n: int, out: Vec, o: int, W: Vec, w0: int) -> None:
     """``C qd + G + F`` of the model ``MP``."""
     if MP[0] == MODEL_TWO_LINK:
         tl_bias(MP, q, qd, out, o, W, w0)
@@ -472,7 +483,7 @@ def model_bias(MP, q, qd, n, out, o, W, w0):
         om_bias(MP, q, qd, n, out, o, W, w0)
 
 
-def model_gravity(MP, q, n, out, o, W, w0):
+def model_gravity(MP: Vec, q: Vec, n: int, out: Vec, o: int, W: Vec, w0: int) -> None:
     """Gravity torque of the model ``MP``."""
     if MP[0] == MODEL_TWO_LINK:
         tl_gravity(MP, q, out, o)
@@ -480,7 +491,8 @@ def model_gravity(MP, q, n, out, o, W, w0):
         om_gravity(MP, q, n, out, o, W, w0)
 
 
-def model_forward(MP, q, qd, u, u0, d, d0, n, out, o, W, w0):
+def model_forward(MP: Vec, q: Vec, qd: Vec, u: Vec, u0: int, d: Vec, d0: int, n: int, out: Vec,
+                  o: int, W: Vec, w0: int) -> None:
     """Joint acceleration ``M^-1 (u + d - C qd - G - F)`` of the model ``MP``."""
     if MP[0] == MODEL_TWO_LINK:
         tl_forward(MP, q, qd, u, u0, d, d0, out, o, W, w0)
@@ -488,7 +500,8 @@ def model_forward(MP, q, qd, u, u0, d, d0, n, out, o, W, w0):
         generic_forward(MP, q, qd, u, u0, d, d0, n, out, o, W, w0)
 
 
-def generic_forward(MP, q, qd, u, u0, d, d0, n, out, o, W, w0):
+def generic_forward(MP: Vec, q: Vec, qd: Vec, u: Vec, u0: int, d: Vec, d0: int, n: int, out: Vec,
+                    o: int, W: Vec, w0: int) -> None:
     """``RobotModel.forward_dynamics``: ``rhs = u - bias + d``, then a linear solve."""
     m0 = w0
     r0 = w0 + n * n
@@ -503,7 +516,8 @@ def generic_forward(MP, q, qd, u, u0, d, d0, n, out, o, W, w0):
 # =========================================================================================
 # the plant: RK4 under a held torque
 # =========================================================================================
-def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
+def plant_step(MP: Vec, LIM: Vec, D: Vec, t: float, period: float, nsub: int, q: Vec, qd: Vec,
+               u: Vec, n: int, W: Vec, qo: Vec, qdo: Vec) -> None:
     """
     Advance ``(q, qd)`` from ``t`` to ``t + L`` under the held torque ``u`` (``Plant.step``).
 
@@ -572,7 +586,8 @@ def plant_step(MP, LIM, D, t, period, nsub, q, qd, u, n, W, qo, qdo):
 # =========================================================================================
 # stepping a law
 # =========================================================================================
-def put_torque(OUT, o0, n, i, tau, P, b, SAT, s0):
+def put_torque(OUT: Vec, o0: int, n: int, i: int, tau: float, P: Vec, b: int, SAT: Vec,
+               s0: int) -> float:
     """
     Write joint ``i``'s commanded and applied torque and its saturation flag; return ``u``.
 
@@ -588,20 +603,20 @@ def put_torque(OUT, o0, n, i, tau, P, b, SAT, s0):
     return u
 
 
-def put_tracking(OUT, o0, n, i, y, y_dot, e):
+def put_tracking(OUT: Vec, o0: int, n: int, i: int, y: float, y_dot: float, e: float) -> None:
     """Write joint ``i``'s reference, reference velocity and tracking error rows."""
     OUT[o0 + R_YD * n + i] = y
     OUT[o0 + R_YD_DOT * n + i] = y_dot
     OUT[o0 + R_ERROR * n + i] = e
 
 
-def nan_row(OUT, o0, n, row):
+def nan_row(OUT: Vec, o0: int, n: int, row: int) -> None:
     """Fill output row ``row`` with NaN (a signal the law does not have)."""
     for i in range(n):
         OUT[o0 + row * n + i] = math.nan
 
 
-def input_error(q, qd, has_qd, um, has_um, n):
+def input_error(q: Vec, qd: Vec, has_qd: int, um: Vec, has_um: int, n: int) -> int:
     """Return 0, or :data:`ERR_Q`, :data:`ERR_QD` or :data:`ERR_UMEAS` for a non-finite input."""
     if not all_finite(q, n):
         return ERR_Q
@@ -612,12 +627,13 @@ def input_error(q, qd, has_qd, um, has_um, n):
     return 0
 
 
-def ref_slot(n):
+def ref_slot(n: int) -> int:
     """Return where the reference of a checked step starts in ``W`` (after the law's scratch)."""
     return W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n
 
 
-def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W):
+def checked_step(law: LawStep, P: Vec, MP: Vec, S: Vec, R: Vec, t: float, q: Vec, qd: Vec,
+                 has_qd: int, um: Vec, has_um: int, n: int, OUT: Vec, SAT: Vec, W: Vec) -> int:
     """
     Validate the inputs, evaluate the reference at ``t`` and step ``law`` (``Controller.step``).
 
@@ -635,11 +651,13 @@ def checked_step(law, P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W)
     return law(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, 0, um, has_um, n, OUT, 0, SAT, 0, W)
 
 
-#: The law of a compiled copy of :func:`bound_checked_step` (set in the copy's globals).
-LAW = None
+#: The law of a compiled copy of :func:`bound_checked_step` (set in the copy's globals;
+#: ``None`` here, where nothing calls it: typed as what the copy calls).
+LAW = cast(LawStep, None)
 
 
-def bound_checked_step(P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W):
+def bound_checked_step(P: Vec, MP: Vec, S: Vec, R: Vec, t: float, q: Vec, qd: Vec, has_qd: int,
+                       um: Vec, has_um: int, n: int, OUT: Vec, SAT: Vec, W: Vec) -> int:
     """
     :func:`checked_step` of the law ``LAW``, bound when this entry is compiled (numba only).
 
@@ -657,7 +675,9 @@ def bound_checked_step(P, MP, S, R, t, q, qd, has_qd, um, has_um, n, OUT, SAT, W
     return LAW(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, 0, um, has_um, n, OUT, 0, SAT, 0, W)
 
 
-def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb, OUT, SAT, W):
+def batch_step(law: LawStep, P: Rows, MP: Rows, S: Rows, t: float, q: Rows, qd: Rows, has_qd: int,
+               yd: Vec, ydd: Vec, yddd: Vec, um: Rows, has_um: int, n: int, nb: int, OUT: Vec,
+               SAT: Vec, W: Rows) -> int:
     """
     Step ``nb`` members of a batch with ``law`` (rows ``P[b]``, ``S[b]``, ``q[b]``, ...).
 
@@ -677,7 +697,8 @@ def batch_step(law, P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, um, has_um, n, nb
 # =========================================================================================
 # offline closed loops (``simulate``, ``simulate_batch``)
 # =========================================================================================
-def nan_tail(out_q, out_qd, out_o, out_sat, row0, row1, n):
+def nan_tail(out_q: Vec, out_qd: Vec, out_o: Vec, out_sat: Vec, row0: int, row1: int,
+             n: int) -> None:
     """Fill the output rows ``row0 <= row < row1`` with NaN, flags false (every loop died)."""
     for row in range(row0, row1):
         for i in range(n):
@@ -689,8 +710,10 @@ def nan_tail(out_q, out_qd, out_o, out_sat, row0, row1, n):
                 out_o[row * NROWS * n + r * n + i] = math.nan
 
 
-def closed_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measured, n,
-                k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied):
+def closed_loop(law: LawStep, P: Vec, MPc: Vec, S: Vec, yd: Vec, ydd: Vec, yddd: Vec, MPp: Vec,
+                LIM: Vec, D: Vec, period: float, nsub: int, measured: int, n: int, k0: int,
+                k1: int, steps: int, out_q: Vec, out_qd: Vec, out_o: Vec, out_sat: Vec, W: Vec,
+                qs: Vec, vs: Vec, applied: Vec) -> int:
     """
     Run steps ``k0 <= k < k1`` of one offline closed loop of ``law`` (``simulate``).
 
@@ -726,8 +749,10 @@ def closed_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measur
     return k1
 
 
-def batch_loop(law, P, MPc, S, yd, ydd, yddd, MPp, LIM, D, period, nsub, measured, n, nb,
-               k0, k1, steps, out_q, out_qd, out_o, out_sat, W, qs, vs, applied):
+def batch_loop(law: LawStep, P: Rows, MPc: Rows, S: Rows, yd: Vec, ydd: Vec, yddd: Vec, MPp: Rows,
+               LIM: Vec, D: Rows, period: float, nsub: int, measured: int, n: int, nb: int,
+               k0: int, k1: int, steps: int, out_q: Vec, out_qd: Vec, out_o: Vec, out_sat: Vec,
+               W: Rows, qs: Rows, vs: Rows, applied: Rows) -> int:
     """
     Run steps ``k0 <= k < k1`` of ``nb`` closed loops in lock-step (``simulate_batch``).
 

@@ -14,9 +14,10 @@ shape ``(N,)`` so that a batch of perturbed plants is evaluated at once.
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import cast, Optional, Tuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import ConfigError
 from .modes import Friction, Gravity, parse_mode
@@ -54,8 +55,8 @@ class RobotModel(ABC):
 
     def bias(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Return C(q, qd) qd + G(q) + F(q, qd), N m."""
-        cqd = np.einsum('...ij,...j->...i', self.coriolis(q, qd), qd)
-        return cqd + self.gravity(q) + self.friction(q, qd)
+        cqd: np.ndarray = np.einsum('...ij,...j->...i', self.coriolis(q, qd), qd)
+        return cast(np.ndarray, cqd + self.gravity(q) + self.friction(q, qd))
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
                          d: Optional[np.ndarray] = None) -> np.ndarray:
@@ -67,12 +68,12 @@ class RobotModel(ABC):
         rhs = u - self.bias(q, qd)
         if d is not None:
             rhs = rhs + d
-        return np.linalg.solve(self.mass_matrix(q), rhs[..., None])[..., 0]
+        return cast(np.ndarray, np.linalg.solve(self.mass_matrix(q), rhs[..., None])[..., 0])
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                          d: Optional[np.ndarray] = None) -> np.ndarray:
         """Torque u = M qdd + C qd + G + F - d that produces ``qdd``, N m."""
-        u = np.einsum('...ij,...j->...i', self.mass_matrix(q), qdd) + self.bias(q, qd)
+        u: np.ndarray = np.einsum('...ij,...j->...i', self.mass_matrix(q), qdd) + self.bias(q, qd)
         if d is not None:
             u = u - d
         return u
@@ -83,7 +84,8 @@ class RobotModel(ABC):
 
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Kinetic energy 0.5 qd^T M(q) qd, J."""
-        return 0.5 * np.einsum('...i,...ij,...j->...', qd, self.mass_matrix(q), qd)
+        return cast(np.ndarray,
+                    0.5 * np.einsum('...i,...ij,...j->...', qd, self.mass_matrix(q), qd))
 
     def kernel_vector(self, batch: Optional[int] = None) -> Optional[np.ndarray]:
         """
@@ -150,7 +152,7 @@ class TwoLinkArm(RobotModel):
             out[..., slot] = np.broadcast_to(v, pre)
         return out
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, 'gravity_mode',
                            parse_mode(Gravity, self.gravity_mode, 'plant.gravity'))
         object.__setattr__(self, 'friction_mode',
@@ -160,12 +162,12 @@ class TwoLinkArm(RobotModel):
             if not np.all(np.isfinite(value)) or np.any(value <= 0):
                 raise ConfigError(f'plant.{name}: expected a finite value > 0, got {value}')
 
-    def _terms(self, q):
+    def _terms(self, q: ArrayLike) -> Tuple[np.ndarray, float, float, float, float]:
         q = np.asarray(q, dtype=float)
         m1, m2, r1, r2 = self.m1, self.m2, self.r1, self.r2
         return q, m1, m2, r1, r2
 
-    def mass_matrix(self, q):
+    def mass_matrix(self, q: ArrayLike) -> np.ndarray:
         """Inertia matrix of Eq. (45), kg m^2."""
         q, m1, m2, r1, r2 = self._terms(q)
         c2 = np.cos(q[..., 1])
@@ -176,7 +178,7 @@ class TwoLinkArm(RobotModel):
         m22 = a + 0.0 * c2
         return np.stack([np.stack([m11, m12], -1), np.stack([m12, m22], -1)], -2)
 
-    def coriolis(self, q, qd):
+    def coriolis(self, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
         """Coriolis matrix of Eq. (45); C qd in N m."""
         q, m1, m2, r1, r2 = self._terms(q)
         qd = np.asarray(qd, dtype=float)
@@ -186,7 +188,7 @@ class TwoLinkArm(RobotModel):
         row2 = np.stack([h * qd[..., 0], zero], -1)
         return np.stack([row1, row2], -2)
 
-    def gravity(self, q):
+    def gravity(self, q: ArrayLike) -> np.ndarray:
         """Gravity torque, N m (``gravity_mode`` selects the reading of Eq. 45)."""
         q, m1, m2, r1, r2 = self._terms(q)
         g = self.g
@@ -198,18 +200,19 @@ class TwoLinkArm(RobotModel):
             g1 = (m1 + m2) * r1 * r1 * g * np.cos(q[..., 1]) + g2
         return np.stack([g1, g2], -1)
 
-    def friction(self, q, qd):
+    def friction(self, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
         """Friction torque, N m: ``c sin(q)`` as printed, or ``c sin(qd)``."""
         q = np.asarray(q, dtype=float)
         c = np.asarray(self.friction_coeff, dtype=float)
         c = c[..., None] if c.ndim else c        # a batch of plants: (N,) -> (N, 1)
         if self.friction_mode is Friction.POSITION:
-            return c * np.sin(q)
+            return cast(np.ndarray, c * np.sin(q))
         if self.friction_mode is Friction.VELOCITY:
-            return c * np.sin(np.asarray(qd, dtype=float))
+            return cast(np.ndarray, c * np.sin(np.asarray(qd, dtype=float)))
         return np.zeros_like(q)
 
-    def forward_dynamics(self, q, qd, u, d=None):
+    def forward_dynamics(self, q: ArrayLike, qd: ArrayLike, u: np.ndarray,
+                         d: Optional[np.ndarray] = None) -> np.ndarray:
         """
         Joint acceleration for the 2x2 case, written out (Cramer's rule).
 
@@ -239,24 +242,24 @@ class TwoLinkArm(RobotModel):
         f1 = rhs[..., 0] + h * v2 * (2.0 * v1 + v2) - g1
         f2 = rhs[..., 1] - h * v1 * v1 - g2
         det = m11 * a - m12 * m12
-        out = np.empty_like(rhs)
+        out: np.ndarray = np.empty_like(rhs)
         out[..., 0] = (a * f1 - m12 * f2) / det
         out[..., 1] = (m11 * f2 - m12 * f1) / det
         return out
 
-    def bias(self, q, qd):
+    def bias(self, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
         """C(q, qd) qd + G(q) + F(q, qd), written out, N m."""
         q, m1, m2, r1, r2 = self._terms(q)
         qd = np.asarray(qd, dtype=float)
         h = m2 * r1 * r2 * np.sin(q[..., 1])
         c1 = -h * qd[..., 1] * (2.0 * qd[..., 0] + qd[..., 1])
         c2 = h * qd[..., 0] * qd[..., 0]
-        return np.stack([c1, c2], -1) + self.gravity(q) + self.friction(q, qd)
+        return cast(np.ndarray, np.stack([c1, c2], -1) + self.gravity(q) + self.friction(q, qd))
 
-    def potential_energy(self, q):
+    def potential_energy(self, q: ArrayLike) -> np.ndarray:
         """Potential of the corrected gravity, J (undefined for ``as_printed``)."""
         if self.gravity_mode is not Gravity.CORRECTED:
             raise NotImplementedError('the as-printed gravity of Eq. (45) has no potential')
         q, m1, m2, r1, r2 = self._terms(q)
-        return self.g * ((m1 + m2) * r1 * np.sin(q[..., 0])
-                         + m2 * r2 * np.sin(q[..., 0] + q[..., 1]))
+        return cast(np.ndarray, self.g * ((m1 + m2) * r1 * np.sin(q[..., 0])
+                                          + m2 * r2 * np.sin(q[..., 0] + q[..., 1])))

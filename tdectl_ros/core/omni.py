@@ -85,7 +85,7 @@ zero velocity.
 """
 
 from dataclasses import dataclass, field
-from typing import Any, Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, cast, Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -186,7 +186,7 @@ def joint_torque_from_force(q: Any, force: Any, l1: float = LINK_LENGTH,
                             l2: float = LINK_LENGTH) -> np.ndarray:
     """Return ``tau = J(q)^T F``, N m, for a force ``F`` (N) at the gimbal centre."""
     f = _as3('force', force)
-    return np.einsum('...ji,...j->...i', jacobian(q, l1, l2), f)
+    return cast(np.ndarray, np.einsum('...ji,...j->...i', jacobian(q, l1, l2), f))
 
 
 class ForceResult(NamedTuple):
@@ -364,7 +364,7 @@ def _theta(q3: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return q3[..., 1], q3[..., 1] + q3[..., 2]
 
 
-def _sym3(m11, m22, m33, m23):
+def _sym3(m11: np.ndarray, m22: np.ndarray, m33: np.ndarray, m23: np.ndarray) -> np.ndarray:
     zero = 0.0 * m11
     return np.stack([np.stack([m11, zero, zero], -1),
                      np.stack([zero, m22, m23], -1),
@@ -394,7 +394,7 @@ class PhantomOmni(RobotModel):
     # Lumped coefficients (a0, a2, a3, b, m22, m33, k2, k3), derived in __post_init__.
     _c: Tuple[float, ...] = field(init=False, repr=False, compare=False, default=())
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         act = tuple(int(i) for i in self.active)
         if not act or len(set(act)) != len(act) or any(i not in (0, 1, 2) for i in act):
             raise ConfigError(f'omni: active joints must be distinct indices of '
@@ -435,7 +435,7 @@ class PhantomOmni(RobotModel):
         if q.ndim == 0 or q.shape[-1] != self.n_joints:
             raise ShapeError(f'q: expected shape (..., {self.n_joints}) for joints '
                              f'{list(self.joint_names)}, got {q.shape}')
-        out = np.broadcast_to(np.asarray(self.locked), q.shape[:-1] + (3,)).copy()
+        out: np.ndarray = np.broadcast_to(np.asarray(self.locked), q.shape[:-1] + (3,)).copy()
         out[..., list(self.active)] = q
         return out
 
@@ -468,14 +468,14 @@ class PhantomOmni(RobotModel):
     def mass_matrix_full(self, q3: Any) -> np.ndarray:
         """Return ``M_q = T^T M_theta T`` for all 3 base joints, kg m^2."""
         q3 = _as3('q', q3)
-        return T_RAW.T @ self.raw_mass_matrix(q3) @ T_RAW
+        return cast(np.ndarray, T_RAW.T @ self.raw_mass_matrix(q3) @ T_RAW)
 
     def mass_derivative_full(self, q3: Any) -> np.ndarray:
         """Return ``dM_q / dq_k`` on a last axis ``k``, ``(..., 3, 3, 3)``."""
         q3 = _as3('q', q3)
         d_raw = self._raw_mass_derivative(q3)            # (..., i, j, l) wrt theta_l
         d_q = np.einsum('...ijl,lk->...ijk', d_raw, T_RAW)  # chain rule: dtheta_l/dq_k
-        return np.einsum('ai,...abk,bj->...ijk', T_RAW, d_q, T_RAW)
+        return cast(np.ndarray, np.einsum('ai,...abk,bj->...ijk', T_RAW, d_q, T_RAW))
 
     def gravity_full(self, q3: Any) -> np.ndarray:
         """Return ``G_q = T^T G_theta`` for all 3 base joints, N m."""
@@ -483,7 +483,7 @@ class PhantomOmni(RobotModel):
         k2, k3 = self._c[6], self._c[7]
         th2, th3 = _theta(q3)
         g_raw = np.stack([0.0 * th2, k2 * np.cos(th2), k3 * np.sin(th3)], -1)
-        return np.einsum('ji,...j->...i', T_RAW, g_raw)
+        return cast(np.ndarray, np.einsum('ji,...j->...i', T_RAW, g_raw))
 
     # -- RobotModel interface (active joints) ---------------------------------------
     def _restrict(self, a: np.ndarray, axes: int) -> np.ndarray:
@@ -492,11 +492,11 @@ class PhantomOmni(RobotModel):
             return a[..., idx]
         return a[..., idx, :][..., :, idx]
 
-    def mass_matrix(self, q):
+    def mass_matrix(self, q: Any) -> np.ndarray:
         """Inertia matrix of the active joints, kg m^2, ``(..., n, n)``."""
         return self._restrict(self.mass_matrix_full(self.full_q(q)), 2)
 
-    def coriolis(self, q, qd):
+    def coriolis(self, q: Any, qd: Any) -> np.ndarray:
         """
         Coriolis matrix from the Christoffel symbols of ``M``; ``C qd`` in N m.
 
@@ -506,28 +506,29 @@ class PhantomOmni(RobotModel):
         idx = list(self.active)
         dm = self.mass_derivative_full(self.full_q(q))[..., idx, :, :][..., :, idx, :][..., idx]
         gamma = 0.5 * (dm + np.swapaxes(dm, -1, -2) - np.moveaxis(dm, -1, -3))
-        return np.einsum('...ijk,...k->...ij', gamma, np.asarray(qd, dtype=float))
+        return cast(np.ndarray,
+                    np.einsum('...ijk,...k->...ij', gamma, np.asarray(qd, dtype=float)))
 
-    def gravity(self, q):
+    def gravity(self, q: Any) -> np.ndarray:
         """Gravity torque of the active joints, N m."""
         return self._restrict(self.gravity_full(self.full_q(q)), 1)
 
-    def friction(self, q, qd):
+    def friction(self, q: Any, qd: Any) -> np.ndarray:
         """Friction torque, N m: ``c sin(q)``, ``c sin(qd)`` or zero (core semantics)."""
         q = np.asarray(q, dtype=float)
         if self.friction_mode is Friction.POSITION:
-            return self.friction_coeff * np.sin(q)
+            return cast(np.ndarray, self.friction_coeff * np.sin(q))
         if self.friction_mode is Friction.VELOCITY:
-            return self.friction_coeff * np.sin(np.asarray(qd, dtype=float))
-        return np.zeros_like(q)
+            return cast(np.ndarray, self.friction_coeff * np.sin(np.asarray(qd, dtype=float)))
+        return cast(np.ndarray, np.zeros_like(q))
 
-    def potential_energy(self, q):
+    def potential_energy(self, q: Any) -> np.ndarray:
         """Gravitational potential ``k2 sin(th2) - k3 cos(th3)``, J (``G = dV/dq``)."""
         k2, k3 = self._c[6], self._c[7]
         th2, th3 = _theta(self.full_q(q))
-        return k2 * np.sin(th2) - k3 * np.cos(th3)
+        return cast(np.ndarray, k2 * np.sin(th2) - k3 * np.cos(th3))
 
-    def forward_kinematics(self, q) -> np.ndarray:
+    def forward_kinematics(self, q: Any) -> np.ndarray:
         """Return the gimbal centre of the active-joint configuration ``q``, m."""
         p = self.params
         return forward_kinematics(self.full_q(q), p.l1, p.l2)

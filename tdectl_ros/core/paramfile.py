@@ -157,7 +157,8 @@ def load_yaml(text: str, source: str = '<string>') -> Any:
     import yaml
 
     loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
-    stack: List[Tuple[Union[dict, list], Optional[str], Any]] = []   # container, pending key
+    # container, pending key
+    stack: List[Tuple[Union[Dict[str, Any], List[Any]], Optional[str], Any]] = []
     root: List[Any] = []
     documents = 0
     count = 0
@@ -372,7 +373,7 @@ def parse_value(text: str, name: str = 'value') -> Any:
     return out[name]
 
 
-def node_key_regex(key: str) -> Pattern:
+def node_key_regex(key: str) -> Pattern[str]:
     r"""
     Return the regular expression ROS matches a node key against (a whole match).
 

@@ -8,12 +8,13 @@ Both accept a scalar time (result ``(n,)``) or a time grid of shape ``(K,)``
 """
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 import math
-from typing import Optional, Sequence, Tuple
+from typing import cast, List, Optional, Sequence, Tuple, TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import ConfigError
 
@@ -28,19 +29,19 @@ __all__ = [
 MAX_PERIOD_DENOMINATOR = 12
 
 
-def _vec(value, name: str) -> np.ndarray:
+def _vec(value: ArrayLike, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
         raise ConfigError(f'{name}: expected a non-empty list of finite numbers, got {value!r}')
     return arr
 
 
-def _time(t) -> Tuple[np.ndarray, bool]:
+def _time(t: ArrayLike) -> Tuple[np.ndarray, bool]:
     arr = np.asarray(t, dtype=float)
     return (arr[:, None], True) if arr.ndim == 1 else (arr, False)
 
 
-def _ref_vector(kind: int, step_time: float, cols) -> np.ndarray:
+def _ref_vector(kind: int, step_time: float, cols: Sequence[np.ndarray]) -> np.ndarray:
     from . import kernels as K
     code = (K.REF_SINUSOID, K.REF_CONSTANT, K.REF_STEP)[kind]
     n = len(cols[0])
@@ -67,7 +68,7 @@ class Reference(ABC):
         return None
 
     @abstractmethod
-    def evaluate(self, t) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def evaluate(self, t: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return ``(yd [rad], yd_dot [rad/s], yd_ddot [rad/s^2])`` at time ``t`` [s]."""
 
     def kernel_vector(self) -> Optional[np.ndarray]:
@@ -89,7 +90,11 @@ class SinusoidReference(Reference):
     cos_amplitude: Tuple[float, ...]
     omega: Tuple[float, ...]
 
-    def __post_init__(self):
+    if TYPE_CHECKING:  # pragma: no cover
+        # Set by __post_init__, not dataclass fields (declared for the type checker only).
+        _arrs: List[np.ndarray] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
         arrs = [_vec(getattr(self, f), f'reference.{f}')
                 for f in ('offset', 'sin_amplitude', 'cos_amplitude', 'omega')]
         n = arrs[0].size
@@ -115,7 +120,7 @@ class SinusoidReference(Reference):
         ``2 pi q / w_min`` with ``q`` the least common multiple of the
         denominators.
         """
-        _, a, b, w = self._arrs  # type: ignore[attr-defined]
+        _, a, b, w = self._arrs
         moving = (np.abs(w) > 0.0) & ((a != 0.0) | (b != 0.0))
         if not moving.any():
             return None
@@ -130,10 +135,10 @@ class SinusoidReference(Reference):
             lcm = lcm * frac.denominator // math.gcd(lcm, frac.denominator)
         return 2.0 * math.pi * lcm / w_min
 
-    def evaluate(self, t):
+    def evaluate(self, t: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Analytic value and derivatives."""
         tt, _ = _time(t)
-        off, a, b, w = self._arrs  # type: ignore[attr-defined]
+        off, a, b, w = self._arrs
         s, c = np.sin(w * tt), np.cos(w * tt)
         y = off + a * s + b * c
         yd = w * (a * c - b * s)
@@ -142,7 +147,7 @@ class SinusoidReference(Reference):
 
     def kernel_vector(self) -> Optional[np.ndarray]:
         """Return ``[REF_SINUSOID, 0]`` then ``(offset, a, b, w)`` per joint."""
-        return _ref_vector(0, 0.0, self._arrs)  # type: ignore[attr-defined]
+        return _ref_vector(0, 0.0, self._arrs)
 
 
 @dataclass(frozen=True)
@@ -151,7 +156,11 @@ class ConstantReference(Reference):
 
     value: Tuple[float, ...]
 
-    def __post_init__(self):
+    if TYPE_CHECKING:  # pragma: no cover
+        # Set by __post_init__, not dataclass fields (declared for the type checker only).
+        _v: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
         object.__setattr__(self, '_v', _vec(self.value, 'reference.offset'))
 
     @property
@@ -159,15 +168,15 @@ class ConstantReference(Reference):
         """Return the number of joints."""
         return len(self.value)
 
-    def evaluate(self, t):
+    def evaluate(self, t: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Constant value, zero derivatives."""
         tt, _ = _time(t)
-        y = self._v + 0.0 * tt  # type: ignore[attr-defined]
+        y = self._v + 0.0 * tt
         return y, np.zeros_like(y), np.zeros_like(y)
 
     def kernel_vector(self) -> Optional[np.ndarray]:
         """Return ``[REF_CONSTANT, 0]`` then ``(value, 0, 0, 0)`` per joint."""
-        v = self._v  # type: ignore[attr-defined]
+        v = self._v
         return _ref_vector(1, 0.0, [v, 0.0 * v, 0.0 * v, 0.0 * v])
 
 
@@ -184,7 +193,12 @@ class StepReference(Reference):
     height: Tuple[float, ...]
     step_time: float
 
-    def __post_init__(self):
+    if TYPE_CHECKING:  # pragma: no cover
+        # Set by __post_init__, not dataclass fields (declared for the type checker only).
+        _a: np.ndarray = field(init=False, repr=False, compare=False)
+        _h: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
         a = _vec(self.initial, 'reference.offset')
         h = _vec(self.height, 'reference.step_height')
         if a.size != h.size:
@@ -199,15 +213,15 @@ class StepReference(Reference):
         """Return the number of joints."""
         return len(self.initial)
 
-    def evaluate(self, t):
+    def evaluate(self, t: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Piecewise constant value, zero derivatives."""
         tt, _ = _time(t)
-        y = self._a + self._h * (tt >= self.step_time)  # type: ignore[attr-defined]
+        y = self._a + self._h * (tt >= self.step_time)
         return y, np.zeros_like(y), np.zeros_like(y)
 
     def kernel_vector(self) -> Optional[np.ndarray]:
         """Return ``[REF_STEP, step_time]`` then ``(initial, height, 0, 0)`` per joint."""
-        a, h = self._a, self._h  # type: ignore[attr-defined]
+        a, h = self._a, self._h
         return _ref_vector(2, float(self.step_time), [a, h, 0.0 * a, 0.0 * a])
 
 
@@ -227,7 +241,7 @@ class Disturbance(ABC):
     n_joints: int
 
     @abstractmethod
-    def __call__(self, t) -> np.ndarray:
+    def __call__(self, t: ArrayLike) -> np.ndarray:
         """Disturbance torque at time ``t`` [s]: ``(n,)`` or ``(K, n)``."""
 
     def kernel_vector(self) -> Optional[np.ndarray]:
@@ -241,7 +255,7 @@ class NoDisturbance(Disturbance):
 
     n_joints: int = 2
 
-    def __call__(self, t):
+    def __call__(self, t: ArrayLike) -> np.ndarray:
         """Zero torque."""
         tt, _ = _time(t)
         return np.zeros(np.shape(tt)[:-1] + (self.n_joints,)) if np.ndim(tt) else \
@@ -265,7 +279,14 @@ class SinusoidSumDisturbance(Disturbance):
     terms: Tuple[Tuple[Tuple[float, float, float], ...], ...]
     scale: float = 1.0
 
-    def __post_init__(self):
+    if TYPE_CHECKING:  # pragma: no cover
+        # Set by __post_init__, not dataclass fields (declared for the type checker only).
+        _amp: np.ndarray = field(init=False, repr=False, compare=False)
+        _w: np.ndarray = field(init=False, repr=False, compare=False)
+        _ph: np.ndarray = field(init=False, repr=False, compare=False)
+        _bias: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
         if len(self.terms) != len(self.bias):
             raise ConfigError('disturbance: expected one term list per joint')
         if not math.isfinite(self.scale):
@@ -287,18 +308,18 @@ class SinusoidSumDisturbance(Disturbance):
         """Return the number of joints."""
         return len(self.bias)
 
-    def __call__(self, t):
+    def __call__(self, t: ArrayLike) -> np.ndarray:
         """Evaluate the sum of sinusoids."""
         tt = np.asarray(t, dtype=float)[..., None, None]
-        s = np.sum(self._amp * np.sin(self._w * tt + self._ph), axis=-1)  # type: ignore
-        return self.scale * (self._bias + s)  # type: ignore[attr-defined]
+        s = np.sum(self._amp * np.sin(self._w * tt + self._ph), axis=-1)
+        return cast(np.ndarray, self.scale * (self._bias + s))
 
     def kernel_vector(self) -> Optional[np.ndarray]:
         """Return ``[DIST_SINSUM, scale, width]`` then per joint ``bias, (A, w, phi) x width``."""
         from . import kernels as K
-        amp, w, ph = self._amp, self._w, self._ph  # type: ignore[attr-defined]
+        amp, w, ph = self._amp, self._w, self._ph
         n, width = amp.shape
-        blocks = np.concatenate([self._bias[:, None],  # type: ignore[attr-defined]
+        blocks = np.concatenate([self._bias[:, None],
                                  np.stack([amp, w, ph], -1).reshape(n, -1)], 1)
         return np.concatenate([[float(K.DIST_SINSUM), float(self.scale), float(width)],
                                blocks.ravel()])

@@ -1,7 +1,7 @@
 """Per-joint asymmetric actuator saturation ``u = clip(tau, tau_min, tau_max)``."""
 
-from dataclasses import dataclass
-from typing import Sequence, Tuple
+from dataclasses import dataclass, field
+from typing import cast, Sequence, Tuple, TYPE_CHECKING
 
 import numpy as np
 
@@ -23,7 +23,12 @@ class TorqueLimits:
     lower: Tuple[float, ...]
     upper: Tuple[float, ...]
 
-    def __post_init__(self):
+    if TYPE_CHECKING:  # pragma: no cover
+        # Set by __post_init__, not dataclass fields (declared for the type checker only).
+        _lo: np.ndarray = field(init=False, repr=False, compare=False)
+        _hi: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
         lo = np.asarray(self.lower, dtype=float)
         hi = np.asarray(self.upper, dtype=float)
         if lo.ndim != 1 or hi.shape != lo.shape or lo.size == 0:
@@ -56,12 +61,12 @@ class TorqueLimits:
     @property
     def lower_array(self) -> np.ndarray:
         """Lower limits as a read-only ``(n,)`` array."""
-        return self._lo  # type: ignore[attr-defined]
+        return self._lo
 
     @property
     def upper_array(self) -> np.ndarray:
         """Upper limits as a read-only ``(n,)`` array."""
-        return self._hi  # type: ignore[attr-defined]
+        return self._hi
 
     def clip(self, tau: np.ndarray) -> np.ndarray:
         """
@@ -73,16 +78,16 @@ class TorqueLimits:
         tau = np.asarray(tau, dtype=float)
         if tau.shape[-1:] != (self.n_joints,):
             raise ShapeError(f'tau: expected shape (..., {self.n_joints}), got {tau.shape}')
-        u = np.minimum(np.maximum(tau, self._lo), self._hi)  # type: ignore[attr-defined]
+        u: np.ndarray = np.minimum(np.maximum(tau, self._lo), self._hi)
         if np.isnan(u).any():
             u = np.where(np.isnan(u), self.safe_torque(), u)
         return u
 
     def safe_torque(self) -> np.ndarray:
         """Torque closest to zero inside the limits (zero when 0 is inside)."""
-        return np.clip(0.0, self._lo, self._hi)  # type: ignore[attr-defined]
+        return cast(np.ndarray, np.clip(0.0, self._lo, self._hi))
 
     def saturated(self, tau: np.ndarray) -> np.ndarray:
         """Boolean mask of joints whose command lies outside the limits."""
         tau = np.asarray(tau, dtype=float)
-        return (tau > self._hi) | (tau < self._lo)  # type: ignore[attr-defined]
+        return cast(np.ndarray, (tau > self._hi) | (tau < self._lo))

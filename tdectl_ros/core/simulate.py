@@ -25,7 +25,7 @@ kernel runs as a Python loop over time around the controller and the plant.
 import array
 from dataclasses import dataclass, field, replace
 import math
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, cast, Dict, List, Optional, Sequence, Tuple, TYPE_CHECKING
 
 import numpy as np
 
@@ -41,12 +41,19 @@ from .reference import Disturbance
 from .saturation import TorqueLimits
 from ..wire import DIAGNOSTIC_SIGNALS, KERNEL_SIGNALS
 
+if TYPE_CHECKING:  # pragma: no cover
+    from .metrics import Metrics
+
 __all__ = ['Plant', 'SimResult', 'simulate', 'simulate_batch', 'substeps_for']
 
 #: Largest RK4 step chosen automatically, s.  The plant's fastest motion has
 #: time constants of tens of ms, so RK4 at 1 ms is accurate to ~1e-10 rad per
 #: step (a test shows the energy error shrinking as h^4).
 MAX_AUTO_STEP = 1e-3
+
+#: What a run returns: ``q``, ``qd``, ``tau_cmd``, ``u``, ``saturated`` and the diagnostics.
+_Outputs = Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                 Dict[str, np.ndarray]]
 
 
 def substeps_for(period: float, requested: int = 0) -> int:
@@ -153,7 +160,7 @@ class SimResult:
     @property
     def error(self) -> np.ndarray:
         """Tracking error ``q - yd``, rad."""
-        return self.q - self.diagnostics['yd']
+        return cast(np.ndarray, self.q - self.diagnostics['yd'])
 
     def member(self, b: int) -> 'SimResult':
         """Member ``b`` of a batch result as a single-run result."""
@@ -164,7 +171,7 @@ class SimResult:
                        diagnostics={k: v[:, b] for k, v in self.diagnostics.items()},
                        configs=[self.configs[b]] if self.configs else [])
 
-    def metrics(self, **kwargs):
+    def metrics(self, **kwargs: Any) -> 'Metrics':
         """Compute the per-joint metrics of this run (see ``core.metrics``)."""
         from .metrics import compute_metrics
         return compute_metrics(self.t, self.q, self.yd, self.u, self.tau_cmd,
@@ -174,7 +181,7 @@ class SimResult:
 def _run(ctrl: Controller, plant: Plant, q0: np.ndarray, qd0: np.ndarray, steps: int,
          yd_grid: Tuple[np.ndarray, np.ndarray, np.ndarray],
          disturb: Callable[[int, float], Optional[np.ndarray]],
-         progress: Optional[Callable[[int, int], None]]):
+         progress: Optional[Callable[[int, int], None]]) -> _Outputs:
     L = ctrl.period
     shape = q0.shape
     out_q = np.empty((steps,) + shape)
@@ -219,7 +226,8 @@ def _chunks(steps: int, progress: Optional[Callable[[int, int], None]]) -> List[
     return sorted({k + 1 for k in range(0, steps, every)} | {steps})
 
 
-def _kernel_outputs(out_q, out_qd, out_o, out_sat, lead: Tuple[int, ...], n: int):
+def _kernel_outputs(out_q: K.Vec, out_qd: K.Vec, out_o: K.Vec, out_sat: K.Vec,
+                    lead: Tuple[int, ...], n: int) -> _Outputs:
     """Shape the flat outputs of a kernel loop as :func:`_run` returns them."""
     rows = np.asarray(out_o, dtype=float).reshape(lead + (K.NROWS, n))
     diag = {name: rows[..., K.ROW[name], :] for name in KERNEL_SIGNALS}
@@ -233,7 +241,7 @@ def _kernel_outputs(out_q, out_qd, out_o, out_sat, lead: Tuple[int, ...], n: int
 
 def _run_kernels(ctrl: KernelController, plant: Plant, q0: np.ndarray, qd0: np.ndarray,
                  steps: int, yd_grid: Tuple[np.ndarray, np.ndarray, np.ndarray],
-                 progress: Optional[Callable[[int, int], None]]):
+                 progress: Optional[Callable[[int, int], None]]) -> _Outputs:
     """:func:`_run` of one robot as one kernel loop (``closed_loop``), same results."""
     eng, peng = ctrl.engine, plant.engine
     assert peng is not None
@@ -333,7 +341,7 @@ def simulate(cfg: Config, *, duration: Optional[float] = None,
     t = np.arange(steps) * cfg.control_period
     yd_grid = ref.evaluate(t)
 
-    def disturb(k, tk):
+    def disturb(k: int, tk: float) -> Optional[np.ndarray]:
         return None
 
     q0 = np.asarray(cfg.simulation.q0, dtype=float)
@@ -369,7 +377,7 @@ def _run_batch_kernels(ctrl: KernelController, model_p: np.ndarray, limits: Torq
                        dists: List[np.ndarray], substeps: int, q0: np.ndarray,
                        qd0: np.ndarray, steps: int,
                        yd_grid: Tuple[np.ndarray, np.ndarray, np.ndarray],
-                       progress: Optional[Callable[[int, int], None]]):
+                       progress: Optional[Callable[[int, int], None]]) -> _Outputs:
     """:func:`_run` of a batch as one compiled loop (``batch_loop``), same results."""
     eng = ctrl.engine
     nb, n = q0.shape
@@ -451,10 +459,10 @@ def simulate_batch(configs: Sequence[Config], *, duration: Optional[float] = Non
     plant = Plant(model, cfg.torque_limits, uniq_d[0], cfg.control_period,
                   cfg.simulation.substeps, backend='numpy')
 
-    def disturb(k, tk):
+    def disturb(k: int, tk: float) -> Optional[np.ndarray]:
         times = plant.stage_times(tk)
         vals = np.stack([d(times) for d in uniq_d], axis=0)   # (U, 2S+1, n)
-        return vals[d_idx].transpose(1, 0, 2)                 # (2S+1, B, n)
+        return cast(np.ndarray, vals[d_idx].transpose(1, 0, 2))   # (2S+1, B, n)
 
     q, qd, tau, u, sat, diag = _run(ctrl, plant, q0, qd0, steps, yd_grid, disturb, progress)
     return SimResult(t, q, qd, tau, u, sat, diag, tuple(cfg.joints), cfg.control_period,

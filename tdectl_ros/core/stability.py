@@ -10,7 +10,7 @@ the configuration where each is worst.
 """
 
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple, Union
+from typing import cast, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -99,7 +99,7 @@ def spectral_radius(model: RobotModel, mbar: Diagonal, q: np.ndarray) -> np.ndar
 
 def _radius(a: np.ndarray) -> np.ndarray:
     """Spectral radius of each matrix of a ``(..., n, n)`` stack."""
-    return np.max(np.abs(np.linalg.eigvals(a)), axis=-1)
+    return cast(np.ndarray, np.max(np.abs(np.linalg.eigvals(a)), axis=-1))
 
 
 def check_lemma1(model: RobotModel, mbar: Diagonal, q: np.ndarray, *,

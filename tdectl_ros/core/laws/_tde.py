@@ -38,12 +38,12 @@ nanoseconds on the wire).
 """
 
 import math
-from typing import Any, Optional
+from typing import Any, cast, Optional
 
 import numpy as np
 
 from .spec import BASE_PARAMS, H_L, KernelContext, Layout, pack_base
-from ..kernels import R_ACC_EST, R_QD_EST, R_TAU, R_U, snap
+from ..kernels import R_ACC_EST, R_QD_EST, R_TAU, R_U, snap, Vec
 from ..modes import UPrevSource, VelocitySource
 
 __all__ = ['TDE_PARAMS', 'TDE_STATE', 'tde_front', 'tde_advance',
@@ -70,7 +70,8 @@ UPREV_CODE = {UPrevSource.APPLIED: 0.0, UPrevSource.COMMANDED: 1.0, UPrevSource.
 
 
 # ------------------------------------------------------------------------------- kernels
-def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W, hdr, pw, shdr, sw):
+def tde_front(P: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, um: Vec, has_um: int, n: int,
+              OUT: Vec, o0: int, W: Vec, hdr: int, pw: int, shdr: int, sw: int) -> float:
     """
     TDE estimates: ``x2`` and ``acc`` to the output rows, ``u_{k-1}`` to ``W[0:n]``.
 
@@ -118,7 +119,8 @@ def tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W, hdr, pw, shdr, 
     return h1
 
 
-def tde_advance(P, S, t, q, n, OUT, o0, shdr, sw):
+def tde_advance(P: Vec, S: Vec, t: float, q: Vec, n: int, OUT: Vec, o0: int, shdr: int,
+                sw: int) -> None:
     """Shift the TDE delay line after a step (``u_{k-1}``: the applied or commanded torque)."""
     commanded = P[H_UPREV] == 1.0
     for i in range(n):
@@ -151,7 +153,7 @@ def filter_coefficient(cutoff_hz: Any, period: float) -> Optional[np.ndarray]:
     fc = np.asarray(cutoff_hz, dtype=float)
     if not np.any(fc):
         return None
-    return 1.0 - np.exp(-2.0 * math.pi * fc * period)
+    return cast(np.ndarray, 1.0 - np.exp(-2.0 * math.pi * fc * period))
 
 
 def pack_tde(layout: Layout, ctx: KernelContext, velocity_source: VelocitySource,

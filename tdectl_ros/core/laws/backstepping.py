@@ -60,7 +60,7 @@ from ._tde import tde_advance, tde_front, TDE_PARAMS, TDE_STATE
 from .spec import choice, gain_arrays, H_L, Kernel, KernelContext, LawSpec, RampFields, RateGain
 from ..errors import ConfigError
 from ..kernels import (ERR_INTERVAL, OK, put_torque, put_tracking, R_ACC_EST, R_D_HAT, R_E1, R_E2,
-                       R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U)
+                       R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U, Vec)
 from ..modes import AuxSystem, Compensation, Integration, UPrevSource, VelocitySource
 
 __all__ = ['BacksteppingParams', 'KERNEL', 'LAWS', 'PARAMS', 'STATE', 'params_from_config']
@@ -227,7 +227,9 @@ def retune(old: BacksteppingParams, new: BacksteppingParams, ctx: KernelContext,
 
 
 # ------------------------------------------------------------------------------- the step
-def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, SAT, s0, W):
+def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Vec, ydd: Vec,
+         yddd: Vec, r0: int, um: Vec, has_um: int, n: int, OUT: Vec, o0: int, SAT: Vec, s0: int,
+         W: Vec) -> int:
     """One period of the TDE backstepping family (the equations of the module docstring)."""
     h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W, HDR, PW, SHDR, SW)
     if not h1 > 0.0:

@@ -27,7 +27,7 @@ from .spec import (always, BASE_PARAMS, BASE_STATE, choice, gain_arrays, H_L, Ke
                    KernelContext, LawSpec, pack_base, RampFields, RateGain)
 from ..kernels import (ERR_INTERVAL, friction, model_bias, model_mass, OK, put_torque,
                        put_tracking, R_ACC_EST, R_D_HAT, R_E1, R_E2, R_LAMBDA1, R_LAMBDA2,
-                       R_QD_EST, R_TAU, R_THETA_HAT, R_U, snap, solve_small)
+                       R_QD_EST, R_TAU, R_THETA_HAT, R_U, snap, solve_small, Vec)
 from ..modes import VelocitySource
 
 __all__ = ['ModelBacksteppingParams', 'KERNEL', 'LAWS']
@@ -104,7 +104,9 @@ def initial_state(p: ModelBacksteppingParams, ctx: KernelContext, t: float, q: n
     return S
 
 
-def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, SAT, s0, W):
+def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Vec, ydd: Vec,
+         yddd: Vec, r0: int, um: Vec, has_um: int, n: int, OUT: Vec, o0: int, SAT: Vec, s0: int,
+         W: Vec) -> int:
     """One period of the model-based law (the equations of the module docstring)."""
     period = P[H_L]
     h = snap(t - S[S_T], period)

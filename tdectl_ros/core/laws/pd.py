@@ -22,7 +22,7 @@ from .spec import (BASE_PARAMS, BASE_STATE, choice, gain_arrays, H_L, Kernel, Ke
                    LawSpec, pack_base, RampFields, RateGain)
 from ..kernels import (ERR_INTERVAL, model_gravity, nan_row, OK, put_torque, put_tracking,
                        R_ACC_EST, R_D_HAT, R_E1, R_E2, R_LAMBDA1, R_LAMBDA2, R_QD_EST,
-                       R_THETA_HAT, snap)
+                       R_THETA_HAT, snap, Vec)
 from ..modes import VelocitySource
 
 __all__ = ['PDParams', 'KERNEL', 'LAWS']
@@ -90,7 +90,9 @@ def initial_state(p: PDParams, ctx: KernelContext, t: float, q: np.ndarray, qd: 
     return S
 
 
-def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, SAT, s0, W):
+def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Vec, ydd: Vec,
+         yddd: Vec, r0: int, um: Vec, has_um: int, n: int, OUT: Vec, o0: int, SAT: Vec, s0: int,
+         W: Vec) -> int:
     """``tau = Kp (yd - q) + Kd (yd_dot - x2) [+ G(q)]``."""
     h = snap(t - S[S_T], P[H_L])
     if not h > 0.0:

@@ -45,8 +45,8 @@ was changed).
 
 from dataclasses import dataclass, field, fields, replace
 from enum import Enum
-from typing import (Any, Callable, ClassVar, Dict, FrozenSet, Generic, Mapping, Optional,
-                    Sequence, Tuple, TYPE_CHECKING, TypeVar)
+from typing import (Any, Callable, cast, ClassVar, Dict, FrozenSet, Generic, Mapping,
+                    Optional, Sequence, Tuple, TYPE_CHECKING, TypeVar)
 
 import numpy as np
 
@@ -152,7 +152,7 @@ class Layout:
         """Read slot ``name``: header ``(...)``, joint ``(..., n)`` (a copy)."""
         vec = np.asarray(vec, dtype=float)
         if name in self.header:
-            return vec[..., self.h(name)].copy()
+            return cast(np.ndarray, vec[..., self.h(name)].copy())
         k = self.j(name)
         return np.stack([vec[..., self.hdr + self.pw * i + k] for i in range(n)], -1)
 

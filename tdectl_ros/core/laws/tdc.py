@@ -20,7 +20,7 @@ from . import _tde
 from ._tde import tde_advance, tde_front, TDE_PARAMS, TDE_STATE
 from .spec import choice, gain_arrays, Kernel, KernelContext, LawSpec, RampFields, RateGain
 from ..kernels import (ERR_INTERVAL, nan_row, OK, put_torque, put_tracking, R_ACC_EST, R_D_HAT,
-                       R_E1, R_E2, R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_THETA_HAT)
+                       R_E1, R_E2, R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_THETA_HAT, Vec)
 from ..modes import UPrevSource, VelocitySource
 
 __all__ = ['TDCParams', 'KERNEL', 'LAWS']
@@ -83,7 +83,9 @@ def initial_state(p: TDCParams, ctx: KernelContext, t: float, q: np.ndarray, qd:
     return _tde.tde_initial_state(STATE, ctx, t, q, qd, u_prev)
 
 
-def step(P, MP, S, t, q, qd, has_qd, yd, ydd, yddd, r0, um, has_um, n, OUT, o0, SAT, s0, W):
+def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Vec, ydd: Vec,
+         yddd: Vec, r0: int, um: Vec, has_um: int, n: int, OUT: Vec, o0: int, SAT: Vec, s0: int,
+         W: Vec) -> int:
     """``tau = u_{k-1} - Mbar acc + Mbar (yd_ddot + Kd edot + Kp e)``."""
     h1 = tde_front(P, S, t, q, qd, has_qd, um, has_um, n, OUT, o0, W, HDR, PW, SHDR, SW)
     if not h1 > 0.0:

@@ -14,8 +14,9 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .base import OracleController, StepResult, tansig
+from .base import OracleController, tansig
 from .tde import filter_coefficient, TDEState
+from ..controller import StepResult
 from ..laws.backstepping import BacksteppingParams
 
 __all__ = ['BacksteppingParams', 'BacksteppingState', 'BacksteppingTDE']
@@ -78,7 +79,8 @@ class BacksteppingTDE(OracleController):
         state.z = state.z + dj * x2
         self.state = state
 
-    def _initial_state(self, t, q, qd, u_prev):
+    def _initial_state(self, t: float, q: np.ndarray, qd: np.ndarray,
+                       u_prev: np.ndarray) -> BacksteppingState:
         p = self.params
         j = np.broadcast_to(p.j, q.shape)
         return BacksteppingState(

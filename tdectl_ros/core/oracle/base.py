@@ -13,7 +13,7 @@ same :class:`~tdectl_ros.core.controller.Controller` interface, so
 
 from abc import abstractmethod
 import copy
-from typing import Any, Dict, Optional
+from typing import Any, cast, Dict, Optional
 
 import numpy as np
 
@@ -28,7 +28,7 @@ __all__ = ['OracleController', 'tansig']
 
 def tansig(x: np.ndarray) -> np.ndarray:
     """Eq. (43): ``2 / (1 + exp(-2x)) - 1``, which equals ``tanh(x)``."""
-    return np.tanh(x)
+    return cast(np.ndarray, np.tanh(x))
 
 
 class OracleController(Controller):

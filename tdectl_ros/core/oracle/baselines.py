@@ -23,10 +23,13 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .base import OracleController, StepResult
+from .base import OracleController
 from .tde import check_interval, filter_coefficient, sample_interval, TDEState
+from ..controller import StepResult
 from ..errors import ConfigError
 from ..model import RobotModel
+from ..reference import Reference
+from ..saturation import TorqueLimits
 
 __all__ = ['ClassicTDC', 'PDController', 'ModelBackstepping']
 
@@ -46,10 +49,13 @@ class ClassicTDC(OracleController):
         self._filt = filter_coefficient(params.accel_filter_hz, self.period)
         self._ffilt = filter_coefficient(params.effort_fallback_hz, self.period)
 
-    def _initial_state(self, t, q, qd, u_prev):
+    def _initial_state(self, t: float, q: np.ndarray, qd: np.ndarray,
+                       u_prev: np.ndarray) -> TDCState:
         return TDCState(TDEState.initial(t, q, qd, u_prev, self.period))
 
-    def step_arrays(self, t, q, qd, yd, yd_dot, yd_ddot, u_meas=None) -> StepResult:
+    def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
+                    yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
+                    u_meas: Optional[np.ndarray] = None) -> StepResult:
         """``tau = u_{k-1} - Mbar acc + Mbar (yd_ddot + Kd edot + Kp e)``."""
         p = self.params
         s = self.state
@@ -77,17 +83,21 @@ class PDState:
 class PDController(OracleController):
     """Joint PD control, optionally with the model's gravity torque added."""
 
-    def __init__(self, params, reference, limits, period, *, model: Optional[RobotModel] = None,
-                 batch=None):
+    def __init__(self, params: Any, reference: Optional[Reference], limits: TorqueLimits,
+                 period: float, *, model: Optional[RobotModel] = None,
+                 batch: Optional[int] = None) -> None:
         if params.gravity_compensation and model is None:
             raise ConfigError('options.gravity_compensation: needs a robot model (plant.*)')
         self.model = model
         super().__init__(params, reference, limits, period, batch=batch)
 
-    def _initial_state(self, t, q, qd, u_prev):
+    def _initial_state(self, t: float, q: np.ndarray, qd: np.ndarray,
+                       u_prev: np.ndarray) -> PDState:
         return PDState(t - self.period, q - self.period * qd)
 
-    def step_arrays(self, t, q, qd, yd, yd_dot, yd_ddot, u_meas=None) -> StepResult:
+    def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
+                    yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
+                    u_meas: Optional[np.ndarray] = None) -> StepResult:
         """``tau = Kp (yd - q) + Kd (yd_dot - x2) [+ G(q)]``."""
         p = self.params
         s = self.state
@@ -117,18 +127,22 @@ class ModelBacksteppingState:
 class ModelBackstepping(OracleController):
     """Model-based backstepping with an auxiliary system (ref. [37] stand-in B2)."""
 
-    def __init__(self, params, reference, limits, period, *, model: RobotModel, batch=None):
+    def __init__(self, params: Any, reference: Optional[Reference], limits: TorqueLimits,
+                 period: float, *, model: RobotModel, batch: Optional[int] = None) -> None:
         if model is None:
             raise ConfigError('law model_backstepping: needs a robot model (plant.*)')
         self.model = model
         super().__init__(params, reference, limits, period, batch=batch)
 
-    def _initial_state(self, t, q, qd, u_prev):
+    def _initial_state(self, t: float, q: np.ndarray, qd: np.ndarray,
+                       u_prev: np.ndarray) -> ModelBacksteppingState:
         rho = np.broadcast_to(self.params.rho0, q.shape).astype(float).copy()
         z = np.zeros_like(q)
         return ModelBacksteppingState(t - self.period, q - self.period * qd, z, z.copy(), rho)
 
-    def step_arrays(self, t, q, qd, yd, yd_dot, yd_ddot, u_meas=None) -> StepResult:
+    def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
+                    yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
+                    u_meas: Optional[np.ndarray] = None) -> StepResult:
         """One period of the model-based law (see the module docstring)."""
         p = self.params
         s = self.state

@@ -21,16 +21,17 @@ robot late.
 
 from dataclasses import dataclass
 import math
-from typing import Optional, Tuple
+from typing import cast, Optional, Tuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import TimingError
 
 __all__ = ['TDEState', 'filter_coefficient', 'sample_interval', 'check_interval']
 
 
-def filter_coefficient(cutoff_hz, period: float):
+def filter_coefficient(cutoff_hz: ArrayLike, period: float) -> Optional[np.ndarray]:
     """
     Return the exact ZOH coefficient ``1 - exp(-2 pi fc L)``, or ``None`` for no filter.
 
@@ -41,7 +42,7 @@ def filter_coefficient(cutoff_hz, period: float):
     fc = np.asarray(cutoff_hz, dtype=float)
     if not np.any(fc):
         return None
-    return 1.0 - np.exp(-2.0 * math.pi * fc * period)
+    return cast(np.ndarray, 1.0 - np.exp(-2.0 * math.pi * fc * period))
 
 
 def sample_interval(dt: float, period: float) -> float:
@@ -82,8 +83,10 @@ class TDEState:
                    u_prev.copy(), np.zeros_like(q), u_prev.copy())
 
     def estimates(self, t: float, q: np.ndarray, qd: Optional[np.ndarray], period: float,
-                  use_measured: bool, filt, u_meas: Optional[np.ndarray] = None,
-                  fallback=None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  use_measured: bool, filt: Optional[np.ndarray],
+                  u_meas: Optional[np.ndarray] = None,
+                  fallback: Optional[np.ndarray] = None
+                  ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Return ``(x2, acc, u_tde)`` for the sample ``q`` taken at time ``t``.
 

@@ -29,9 +29,10 @@ gives all three in ~150 lines, tested against exhaustive enumeration.
 """
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Tuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ShapeError
 
@@ -80,7 +81,7 @@ def kkt_residual(H: np.ndarray, f: np.ndarray, lower: np.ndarray, upper: np.ndar
 
 def _solve_free(H: np.ndarray, f: np.ndarray, x: np.ndarray, free: np.ndarray) -> np.ndarray:
     """Return ``x`` with the free entries minimising the QP, the others held."""
-    out = x.copy()
+    out: np.ndarray = x.copy()
     if free.any():
         fixed = ~free
         rhs = -f[free]
@@ -90,7 +91,8 @@ def _solve_free(H: np.ndarray, f: np.ndarray, x: np.ndarray, free: np.ndarray) -
     return out
 
 
-def _pdas(H, f, lo, hi, x, max_iter):
+def _pdas(H: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray,
+          max_iter: int) -> Tuple[np.ndarray, int, bool]:
     """Primal-dual active-set iterations; return ``(x, iterations, settled)``."""
     c = np.maximum(np.abs(np.diag(H)), np.finfo(float).tiny)
     g = H @ x + f
@@ -111,7 +113,8 @@ def _pdas(H, f, lo, hi, x, max_iter):
     return x, max_iter, False
 
 
-def _primal_active_set(H, f, lo, hi, x, max_iter):
+def _primal_active_set(H: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                       x: np.ndarray, max_iter: int) -> Tuple[np.ndarray, int]:
     """Primal active-set method from a feasible ``x``; return ``(x, iterations)``."""
     n = x.size
     absH = np.abs(H)
@@ -150,7 +153,8 @@ def _primal_active_set(H, f, lo, hi, x, max_iter):
                           f'iterations for n = {n}')
 
 
-def solve_box_qp(H, f, lower, upper, x0: Optional[np.ndarray] = None, *,
+def solve_box_qp(H: ArrayLike, f: ArrayLike, lower: ArrayLike, upper: ArrayLike,
+                 x0: Optional[np.ndarray] = None, *,
                  max_pdas: int = 30) -> BoxQPResult:
     """
     Minimise ``0.5 x^T H x + f^T x`` subject to ``lower <= x <= upper``.

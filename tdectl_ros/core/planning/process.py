@@ -43,7 +43,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Callable, Dict, Optional
+from typing import Any, Callable, Dict, List, Optional
 
 __all__ = ['PlannerProcess', 'main']
 
@@ -125,12 +125,12 @@ class PlannerProcess:
         self._waiting: Any = None
         self._in_flight_since: Optional[float] = None
         self._stopping = False
-        self._proc: Optional[subprocess.Popen] = None   # type: ignore[type-arg]
+        self._proc: Optional[subprocess.Popen[bytes]] = None
         self._to_child: Optional[int] = None
         self._from_child: Optional[int] = None
         self._ready = False
         self._hung = False
-        self._threads: list = []
+        self._threads: List[threading.Thread] = []
         self.completed = 0
         self.failed = 0
         self.losses = 0
@@ -342,7 +342,7 @@ def _close(fd: int) -> None:
         pass
 
 
-def main(argv: Optional[list] = None) -> int:      # pragma: no cover - runs in the child
+def main(argv: Optional[List[str]] = None) -> int:      # pragma: no cover - runs in the child
     """Serve plan requests on the pipes named by ``argv`` (the planner child)."""
     from .planner import compute_plan, PlannerConstants
     args = sys.argv[1:] if argv is None else argv

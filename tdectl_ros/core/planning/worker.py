@@ -34,7 +34,7 @@ loop for cores.
 """
 
 import threading
-from typing import Callable, Optional
+from typing import Any, Callable, Dict, Optional
 
 from .planner import compute_plan, Plan, PlanRequest
 
@@ -103,7 +103,7 @@ class PlannerWorker:
         with self._cond:
             return self._busy
 
-    def status(self) -> dict:
+    def status(self) -> Dict[str, Any]:
         """Return the worker's counters for diagnostics."""
         return {'planner': 'thread', 'planner_plans': self.completed,
                 'planner_failed_plans': self.failed}
@@ -122,7 +122,7 @@ class PlannerWorker:
         self.start()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: Any) -> None:
         """Stop the worker."""
         self.stop()
 
