@@ -43,6 +43,7 @@ ALLOWED = [
     r'\b(?:joint|Joint)[ -]\d\b',
     r'(?m)^\d\. ',                # markdown list items
     r'\b1/s\b',                   # the unit
+    r'commit [0-9a-f]{7,40}\b',    # the commit that froze the design
 ]
 
 SENTINEL_INFO = RunInfo(command='COMMAND', wall_time=math.nan, cpu='CPU',
@@ -83,7 +84,8 @@ def _strip_counts(doc, study):
         (r'\): (\d+) of (\d+) hold\.', [sum(c.holds for c in checks), len(checks)]),
         (r'Of the (\d+) cases', [len(study.cases)]),
         (r'of the time on (\d+);', [active]),
-        (r'On the (\d+) others', [passive]),
+        (r'On the (\d+) others', [passive] if passive else None),
+        (r'On (\d+) of the cases the law is more than', None),
         (r'Case bounds: (\d+) of (\d+) converged',
          [sum(c.bound.converged for c in study.cases), len(study.cases)]),
         (r'(\d+) draws \(seed', [mc.n_draws]),
@@ -93,6 +95,9 @@ def _strip_counts(doc, study):
     ]
     for pattern, values in expected:
         found = re.findall(pattern, doc)
+        if values is None:                 # a sentence only some runs have
+            assert not found, pattern
+            continue
         assert len(found) == 1, pattern
         got = found[0] if isinstance(found[0], tuple) else (found[0],)
         assert [int(v) for v in got] == values, pattern
@@ -159,7 +164,7 @@ def test_render_quick_has_every_section_and_the_study_numbers(quick_study):
     v = paper.laws['proposed'].rmse['from_2s'][0]
     assert f'| paper (tuned) | joint 1 | {b:.4g} |' in doc
     assert f'{v:.4g} ({v / b:.3g}x)' in doc
-    assert '| - |' not in doc and 'None' not in doc
+    assert '| - |' not in doc and 'None' not in doc.replace('**None of the above**', '')
 
 
 def test_render_without_figures(quick_study):
@@ -232,15 +237,24 @@ def _with_paper(study, *, after2, late, bound_after2, bound_late, joint2=0.001):
 
 
 def test_verdict_against_hand_numbers(quick_study):
-    # targets 2x (t >= 2 s) and 1.3x (4 <= t < T) the bound, joint 2 <= 0.003 rad
-    ok = _with_paper(quick_study, after2=0.049, late=0.0318, bound_after2=0.0245,
+    # targets 1.6x (t >= 2 s) and 1.3x (4 <= t < T) the bound, joint 2 <= 0.003 rad
+    ok = _with_paper(quick_study, after2=0.0392, late=0.0318, bound_after2=0.0245,
                      bound_late=0.0245)
     checks = verdict(ok)
-    assert [c.holds for c in checks[:3]] == [True, True, True]   # 2.0x, 1.298x, 0.001 rad
-    assert '0.049 rad = 2 times the bound (0.0245 rad' in checks[0].evidence
-    bad = _with_paper(quick_study, after2=0.0491, late=0.0319, bound_after2=0.0245,
+    assert [c.holds for c in checks[:3]] == [True, True, True]   # 1.6x, 1.298x, 0.001 rad
+    assert '0.0392 rad = 1.6 times the bound (0.0245 rad' in checks[0].evidence
+    bad = _with_paper(quick_study, after2=0.0393, late=0.0319, bound_after2=0.0245,
                       bound_late=0.0245, joint2=0.0031)
-    assert [c.holds for c in verdict(bad)[:3]] == [False, False, False]   # 2.004x, 1.302x
+    assert [c.holds for c in verdict(bad)[:3]] == [False, False, False]   # 1.604x, 1.302x
+    # every case: the median and largest ratio to the case's bound (the quick run: paper and
+    # step), the largest named
+    worst = _with_paper(quick_study, after2=2.0, late=0.0318, bound_after2=0.0245,
+                        bound_late=0.0245)
+    by_claim = {c.claim: c for c in verdict(worst)}
+    largest = next(c for k, c in by_claim.items() if 'the largest RMSE' in k)
+    assert not largest.holds and largest.evidence == '81.6 times (paper)'
+    hard = next(c for k, c in by_claim.items() if 'stayed reactive' in k)
+    assert 'step' in hard.evidence
     doc = render_doc(bad)
     assert doc.count('**does not hold**') >= 3
 
@@ -291,11 +305,12 @@ def test_method_is_the_law_docstring():
     doc = anticipating.__doc__
     # every equation of the docstring is in a fenced block of the method section
     fenced = re.findall(r'```text\n(.*?)\n *```', md, re.DOTALL)
-    for eq in ('u_i = sum_j M_ij a_j + c_i0', 'D_i(t) = sum_j M_ij yd_ddot_j(t)',
-               'effort_min + m - (D_min - b) <= M_ii w_j <= effort_max - m - (D_max - b)'):
+    for eq in ('u_i = phi(q, qd, qdd) theta_i + sum_k (a_ik cos(w_k t) + b_ik sin(w_k t))',
+               'sum_j Delta_j e_j^2 + rho_a sum_j Delta_j w_j^2',
+               'effort_min + m - b <= D(path) + M_ii (w_j - w_bar_j) <= effort_max - m + b'):
         assert eq in doc
         assert any(eq in block for block in fenced), eq
-    assert len(fenced) == doc.count('::\n') == 4
+    assert len(fenced) == doc.count('::\n') == 3
     prose = md.replace('```', '')
     for leftover in ('::', ':class:', ':mod:', '``', '======'):
         assert leftover not in prose

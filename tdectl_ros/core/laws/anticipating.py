@@ -7,77 +7,113 @@ Method
 A reactive law (every TDE law, the proposed one included) learns that the
 torque is short only once the actuator saturates; the error then builds up
 during the saturation and is recovered afterwards.  When the reference is
-known in advance and repeats, the shortfall can be seen coming: this law
-plans a reference ``r`` that the actuators can follow, spreading the
-unavoidable error over the time around the saturation, and lets the TDE
-backstepping law (law ``proposed``, :mod:`.backstepping`, unchanged) track
-``r`` instead of ``yd``.
+known in advance, the shortfall can be seen coming: this law plans a
+reference ``r`` that the actuators can follow, spreading the unavoidable
+error over the time around the saturation, and lets the TDE backstepping
+law (law ``proposed``, :mod:`.backstepping`, unchanged) track ``r`` instead
+of ``yd``.
 
 What it uses.  Only what a model-free user has: the TDE inertia ``Mbar``,
 the torque limits, the measured positions (and the efforts the robot
 reports), the reference (evaluated at future times) and the data it logs
 itself.  No ``M(q)``, ``C``, ``G``, disturbance model or optimal trajectory.
 
-1. *Logging.*  Every step adds the measured acceleration (second difference
-   of the positions, centred at ``t - L``) and the torque applied around it
-   (mean of the two intervals, the reported effort when the tracker uses it)
-   to cells of ``Delta`` seconds (``anticipation.grid``).
+1. *Logging.*  Every step adds the measured position, velocity and
+   acceleration (centred differences of the positions at ``t - L``) and the
+   torque applied around them (mean of the two intervals, the reported
+   effort when the tracker uses it) to cells of ``Delta`` seconds
+   (``anticipation.grid``), in place (no allocation in the control step).
 
-2. *Demand model* (:mod:`~tdectl_ros.core.planning.demand`).  Per joint, a
-   linear least-squares regression of the applied torque on the accelerations
-   of all joints and a Fourier series in time with the reference period ``P``
-   (``w = 2 pi / P``)::
+2. *Demand models* (:mod:`~tdectl_ros.core.planning.demand`).  The torque
+   the arm needs is learned per joint by linear regression on the logged
+   cells, and separated into what depends on the arm's state and what
+   depends on time::
 
-       u_i = sum_j M_ij a_j + c_i0 + sum_{k=1..N_i} (c_ik cos(k w t) + s_ik sin(k w t))
+       u_i = phi(q, qd, qdd) theta_i + sum_k (a_ik cos(w_k t) + b_ik sin(w_k t))
 
-   over the last ``memory_periods`` periods of cells.  ``M`` is an effective
-   inertia (identified from whatever in the accelerations is not periodic:
-   the start-up transient, saturation episodes, changes of plan; pulled
-   weakly towards its previous estimate where the data do not excite it).
-   The Fourier series carries everything else that repeats with the
-   reference: gravity, Coriolis and friction along the path, and disturbances
-   whose periods divide ``P``.  The torque that following ``yd`` needs, the
-   *demand*, is then::
+   * *State* (:mod:`~tdectl_ros.core.planning.features`): ``phi`` are
+     features that span rigid-body dynamics and friction (gravity terms in
+     the sines and cosines of the joint angles and their neighbouring sums
+     and differences, inertia and Coriolis terms in those of all joints but
+     the first times the accelerations and the products of velocities,
+     viscous and Coulomb friction; 28 for two joints), the regressor form of
+     Slotine and Li (1987) without its model.  Valid along any path once the
+     region has been visited.
+   * *Time* (:mod:`~tdectl_ros.core.planning.disturbance`): persistent
+     periodic disturbances, their frequencies ``w_k`` (up to
+     ``max_frequencies``, below ``max_frequency``) identified from the data
+     beside the state features by separable least squares (a projected
+     periodogram, then parabolic refinement), not assumed to divide any
+     reference period; identified again every ``identify_period``.  For a
+     periodic reference the harmonics of its period (``state_harmonics``)
+     are candidates too.
 
-       D_i(t) = sum_j M_ij yd_ddot_j(t) + c_i0 + sum_k (c_ik cos(k w t) + s_ik sin(k w t))
+   The candidates (all state features or only the accelerations and a
+   constant, with ``0 .. max_frequencies`` frequencies, with or without the
+   harmonics, three ridge weights around ``ridge``) are fitted on the last
+   ``state_memory`` seconds; the one with the smallest forward-validation
+   error ``sigma_i`` (fit on the data older than ``lead``, predict the last
+   ``lead`` seconds from their measured states) is kept per joint.  For a
+   periodic reference today's model is fitted as well (``fourier_model``:
+   the accelerations and a Fourier series in the period ``P``, over
+   ``memory_periods`` periods, ``N_i`` harmonics chosen by the same forward
+   validation).  A model is refitted every ``refit_period`` of new data, one
+   model per plan, and kept in the plan for the requests in between.
 
-   ``N_i`` (0 .. ``max_harmonics``) is chosen by forward validation: fit on
-   the cells older than ``lead`` seconds, predict the torque of the last
-   ``lead`` seconds from their accelerations, keep the ``N`` with the smallest
-   RMS error ``sigma_i`` (N m).  The model of joint ``i`` is *credible* when
-   at least ``min_data`` seconds are logged, ``sigma_i <= max_model_error``
-   times the joint's torque range, ``M_ii >= Mbar_i / 2`` and the predicted
-   demand stays within one torque range of the limits.
+   A model of joint ``i`` is *credible* when at least ``min_data`` seconds
+   are logged, ``sigma_i <= max_model_error`` times the joint's torque range
+   and its inertia ``M_ii >= Mbar_i / 2``.  Its prediction has the
+   uncertainty ``sigma_i g``: ``g = 1`` for today's model (a Fourier series
+   in ``P`` predicts a phase it has seen), and for the state-and-time model
+   the growth of a frequency error with the extrapolation ``D`` beyond the
+   data of span ``T``, ``((D + T/2) / (lead/2 + T/2))^2`` (``band_growth``),
+   times ``sqrt(h / h_max)`` where the leverage ``h`` of the state (its
+   columns that do not multiply an acceleration, against the data's normal
+   matrix) exceeds the largest of the data, ``h_max``: a state far from those
+   visited is uncertain.  A cell is *trusted* by a model when that
+   uncertainty is within the credibility threshold (and, for the Fourier
+   series, some logged time with the same phase lies within ``lead`` of it);
+   each cell takes its predicted torque from the trusted model with the
+   smallest uncertainty.
 
 3. *Plan* (:mod:`~tdectl_ros.core.planning.planner`).  A deviation
    ``e = r - yd`` per joint with piecewise-constant acceleration ``w_j`` on
-   cells of ``Delta`` over ``horizon`` seconds, starting from the deviation,
-   velocity and acceleration of the plan in force (plans join continuously)
-   and minimising::
+   cells of ``grid`` up to ``coarse_after`` and of ``coarse_grid`` beyond,
+   over ``horizon`` seconds, starting from the deviation, velocity and
+   acceleration of the plan in force (plans join continuously) and
+   minimising::
 
-       Delta sum_j e_j^2 + rho_a Delta sum_j w_j^2 + rho_j / Delta sum_j (w_j - w_{j-1})^2
+       sum_j Delta_j e_j^2 + rho_a sum_j Delta_j w_j^2 + rho_j sum_j (w_j - w_j-1)^2 / g_j
+           + kappa_T (e_N^2 + T_T^2 e_dot_N^2)
 
-   (``accel_weight``, ``jerk_weight``; the end is free), subject, in every
-   cell where the model of a credible joint is trusted, to::
+   (``accel_weight``, ``jerk_weight``, ``terminal_weight``,
+   ``terminal_time``), subject, in every cell that some model trusts, to::
 
-       effort_min + m - (D_min - b) <= M_ii w_j <= effort_max - m - (D_max - b)
+       effort_min + m - b <= D(path) + M_ii (w_j - w_bar_j) <= effort_max - m + b
 
-   where ``D_min``, ``D_max`` bound the demand over the cell (sampled
-   ``sub_samples`` times), ``m`` is ``margin`` times the torque range and
-   ``b = deadband * sigma_i``: the plan acts only on limit violations the
-   model is sure of, and leaves the smaller ones to the tracker, which
-   handles them as it would without a plan.  A cell is *trusted* when some
-   logged time with the same phase (modulo ``P``) lies within ``lead``
-   seconds of it; in the first period this restricts the plan to where the
-   extrapolation of the Fourier series has been validated, afterwards every
-   cell is trusted.  Each joint is one bound-constrained strictly convex QP
-   (:mod:`~tdectl_ros.core.planning.boxqp`, solved exactly).  A joint without
-   a credible model gets no bounds: its plan returns smoothly to ``yd`` (and
-   is exactly zero once there).
+   where ``D(path)`` is the torque the model predicts along the path of the
+   plan in force (its deviation ``e_bar``, acceleration ``w_bar``;
+   ``linearise_at_plan``) over the cell (sampled ``sub_samples`` times), so
+   that a deviation that changes gravity, coupling or the other joints'
+   motion is seen by the next plan; ``m`` is ``margin`` times the torque
+   range and ``b = deadband`` times the uncertainty: the plan acts only on
+   limit violations the model is sure of, and leaves the smaller ones to the
+   tracker.  Where no model is trusted, and for a joint without a credible
+   model, the plan may ask at most ``return_torque`` of the torque range
+   beyond the path (it returns to ``yd``, exactly zero once there).  Joints
+   are planned in order; each sees the changes the ones before made, and may
+   not push a joint whose model is trusted past that joint's limits through
+   the coupling of the inertia (``coupling``).  Each joint is one
+   bound-constrained strictly convex QP (:mod:`~tdectl_ros.core.planning.boxqp`,
+   solved exactly).  Any reference that can be evaluated ahead is planned
+   (periodic or not, multi-sines, incommensurate joints, constants); where a
+   step of the reference (:meth:`~tdectl_ros.core.reference.Reference.jumps`)
+   falls in a trusted part of the plan, ``r`` stays continuous across it and
+   the plan moves the arm across the step within the limits.
 
 4. *Tracking.*  The TDE law tracks ``r``, ``r_dot``, ``r_ddot``.  Its torque
    is ``u(t - L)`` plus a correction, so an error of the learned demand acts
-   like a disturbance it corrects.  The model is refitted on data logged
+   like a disturbance it corrects.  The models are refitted on data logged
    while following earlier plans, which corrects an inertia error: with a
    demand reconstructed as ``u + M_hat (yd_ddot - a)`` the plan's torque
    error after a period is ``(M - M_hat) w``; at the fixed point of this
@@ -108,36 +144,38 @@ the next request.
 
 Assumptions, and when the law falls back to the reactive tracker:
 
-* The reference has a period (:attr:`Reference.period`: sinusoids with
-  commensurate frequencies).  Otherwise the law *is* the tracker (mode
-  ``reactive``: the same torques, bit for bit).
-* The lumped term repeats with ``P``: the plant along the path, and
-  disturbances whose periods divide ``P``.  If it does not, the validation
-  error stays large, the model is not credible and the law does not
-  anticipate (mode ``learning``, or ``fallback`` once a model had been
-  credible); a plan in progress returns smoothly to ``yd``.  In the first
-  period this cannot be told yet: early plans rest on the extrapolation
-  having been validated over the last ``lead`` seconds.
-* The demand along ``r`` is the demand along ``yd`` plus ``M_ii w``: valid
-  for small deviations (gravity and coupling change with ``e``).  A plan
-  that would need ``|e| > max_deviation`` is not used (``fallback``).
-* Joints are planned independently: the plan of joint ``i`` trades only its
-  own error (the optimal-control bound also moves the other joints to help
-  a saturated one; this law does not, so that it never degrades a joint
-  that does not saturate).
+* No model is credible yet (mode ``learning``), or none is any longer
+  (``fallback``, e.g. a lumped term the models do not carry, or a region
+  never visited): the plan in progress returns to ``yd`` with a capped
+  acceleration; without a plan the law *is* the tracker (the same torques,
+  bit for bit).
+* The state features span the arm's dynamics to the first harmonic of its
+  joint angles (joints numbered from the base); terms they miss show in the
+  validation error.  Disturbances are persistent sums of sinusoids; others
+  (steps, drifts) are left to the tracker.
+* The demand along ``r`` is that along the plan in force plus
+  ``M_ii (w - w_bar)``: valid for deviations that change slowly from plan to
+  plan.  A plan that would need ``|e| > max_deviation`` (beyond the jumps
+  of the reference) is not used (``fallback``).
+* Joints are planned one after the other: the plan of joint ``i`` trades
+  only its own error (the optimal-control bound also moves the other joints
+  to help a saturated one; this law does not, so that it never degrades a
+  joint that does not saturate).
 * Lemma 1 must hold for the tracker (``tdectl check-gains``), as for the
   proposed law.
 
 Diagnostics (per joint): ``plan_offset`` (``r - yd``), ``tau_plan`` (torque
-the plan expects), ``demand_hat`` (learned demand along ``yd``),
-``inertia_hat`` (learned ``M_ii``), ``model_error`` (``sigma_i``) and
-``anticipation_mode`` (0 reactive, 1 learning, 2 active, 3 fallback);
-``yd``, ``yd_dot`` and ``error`` refer to the desired trajectory, the other
-signals are the tracker's (relative to ``r``).
+the plan expects), ``demand_hat`` (learned demand along the path without the
+joint's own plan acceleration), ``inertia_hat`` (learned ``M_ii``),
+``model_error`` (``sigma_i``) and ``anticipation_mode`` (0 reactive, 1
+learning, 2 active, 3 fallback); ``yd``, ``yd_dot`` and ``error`` refer to
+the desired trajectory, the other signals are the tracker's (relative to
+``r``).
 """
+import bisect
 from dataclasses import dataclass, field, fields
 import math
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -147,7 +185,7 @@ from .spec import ChangeKind, LawSpec, stack_flat
 from ..controller import Controller, KernelController, PlannerStats, StepResult
 from ..errors import ConfigError
 from ..modes import UPrevSource
-from ..planning.planner import (compute_plan, MODE_FALLBACK, MODE_LEARNING, MODE_REACTIVE, Plan,
+from ..planning.planner import (compute_plan, MODE_FALLBACK, MODE_LEARNING, Plan,
                                 PlannerConstants, PlannerSettings, PlanRequest, return_plan)
 from ..reference import Reference
 from ..saturation import TorqueLimits
@@ -235,7 +273,16 @@ class AnticipatingState:
     log_a: np.ndarray
     log_len: int
     log_head: int
+    acc_q: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    acc_qd: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    log_q: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    log_qd: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    scratch: np.ndarray = field(default_factory=lambda: np.zeros(0))
     plan: Optional[Plan] = None
+    # the plan's cell boundaries after its start
+    plan_edges: List[float] = field(default_factory=list)
+    plan_jumps: List[Tuple[int, int, Tuple[Tuple[float, float, float], ...]]] = field(
+        default_factory=list)   # (member, joint, jumps) with jumps
     pending: Optional[Tuple[int, int]] = None        # (request id, install step)
     queued: Optional[PlanRequest] = None             # for take_request()
     forget: bool = False
@@ -369,8 +416,11 @@ class AnticipatingController(Controller):
         self._periods = tuple(r.period for r in self._references)
         known = [p for p in self._periods if p is not None]
         s = self.params.planner
-        window = min(s.memory_periods * max(known), s.max_memory) if known else 0.0
-        self._capacity = int(math.ceil(window / s.grid)) + 2 if known else 0
+        window = s.state_memory
+        if known and s.fourier_model:
+            window = max(window, s.memory_periods * max(known))
+        window = min(window, s.max_memory)
+        self._capacity = int(math.ceil(window / s.grid)) + 2 if self._references else 0
 
     def _forget(self) -> None:
         """Drop the logged data and the models (not the plan in force)."""
@@ -380,13 +430,13 @@ class AnticipatingController(Controller):
         B = 1 if self.batch is None else self.batch
         cap = self._capacity
         st.log_t = np.zeros(cap)
-        st.log_u = np.zeros((cap, B, self.n_joints))
-        st.log_a = np.zeros((cap, B, self.n_joints))
+        st.log_u, st.log_a, st.log_q, st.log_qd = (np.zeros((cap, B, self.n_joints))
+                                                   for _ in range(4))
         st.log_len = st.log_head = 0
         st.acc_n = 0
         st.acc_t = 0.0
-        st.acc_u = np.zeros_like(st.acc_u)
-        st.acc_a = np.zeros_like(st.acc_a)
+        for arr in (st.acc_u, st.acc_a, st.acc_q, st.acc_qd):
+            arr.fill(0.0)
         st.forget = True
 
     @property
@@ -410,7 +460,8 @@ class AnticipatingController(Controller):
             u_last=u_prev.copy(), u_applied=u_prev.copy(), cell=0, acc_t=0.0,
             acc_u=np.zeros(shape), acc_a=np.zeros(shape), acc_n=0, log_t=np.zeros(cap),
             log_u=np.zeros((cap, B, n)), log_a=np.zeros((cap, B, n)), log_len=0, log_head=0,
-            lost=lost)
+            acc_q=np.zeros(shape), acc_qd=np.zeros(shape), log_q=np.zeros((cap, B, n)),
+            log_qd=np.zeros((cap, B, n)), scratch=np.zeros((2,) + shape), lost=lost)
 
     def snapshot(self) -> Optional[Dict[str, Any]]:
         """Return copies of the tracker's state and of the law's own (``None`` before a reset)."""
@@ -492,22 +543,35 @@ class AnticipatingController(Controller):
         assert st is not None
         reported = u_meas is not None and \
             self.params.tracker.u_prev_source is UPrevSource.MEASURED
-        u_now = u_meas if reported else st.u_applied
+        u_now: np.ndarray = u_meas if reported and u_meas is not None else st.u_applied
         if self._capacity and st.k >= 2:
             h1 = t - st.t_1
             h2 = st.t_1 - st.t_2
             if h1 > 0.0 and h2 > 0.0:
-                acc = 2.0 * ((q - st.q_1) / h1 - (st.q_1 - st.q_2) / h2) / (h1 + h2)
-                u_avg = 0.5 * (st.u_last + u_now)
                 cell = int(math.floor((st.t_1 - st.t_reset) / self.params.planner.grid + 1e-9))
                 if cell != st.cell:
                     self._flush()
                     st.cell = cell
+                # in place, no allocation: the position, velocity and acceleration at
+                # t - L (centred differences) and the torque applied around it
+                d1, d2 = st.scratch[0], st.scratch[1]
+                np.subtract(q, st.q_1, out=d1)
+                np.subtract(st.q_1, st.q_2, out=d2)
+                d1 *= 1.0 / h1
+                d2 *= 1.0 / h2
+                np.subtract(d1, d2, out=d2)
+                d2 *= 2.0 / (h1 + h2)
+                st.acc_a += d2
+                np.subtract(q, st.q_2, out=d1)
+                d1 *= 1.0 / (h1 + h2)
+                st.acc_qd += d1
+                st.acc_q += st.q_1
+                np.add(st.u_last, u_now, out=d1)
+                d1 *= 0.5
+                st.acc_u += d1
                 st.acc_t += st.t_1
-                st.acc_u = st.acc_u + u_avg
-                st.acc_a = st.acc_a + acc
                 st.acc_n += 1
-        st.u_last = u_now  # type: ignore[assignment]
+        st.u_last = u_now
 
     def _flush(self) -> None:
         st = self._state
@@ -518,13 +582,13 @@ class AnticipatingController(Controller):
         i = st.log_head
         inv = 1.0 / st.acc_n
         st.log_t[i] = st.acc_t * inv
-        st.log_u[i] = (st.acc_u * inv).reshape(st.log_u.shape[1:])
-        st.log_a[i] = (st.acc_a * inv).reshape(st.log_a.shape[1:])
+        for acc, log in ((st.acc_u, st.log_u), (st.acc_a, st.log_a), (st.acc_q, st.log_q),
+                         (st.acc_qd, st.log_qd)):
+            np.multiply(acc.reshape(log.shape[1:]), inv, out=log[i])
+            acc.fill(0.0)
         st.log_head = (i + 1) % cap
         st.log_len = min(st.log_len + 1, cap)
         st.acc_t = 0.0
-        st.acc_u = np.zeros_like(st.acc_u)
-        st.acc_a = np.zeros_like(st.acc_a)
         st.acc_n = 0
 
     def _install(self) -> None:
@@ -534,7 +598,7 @@ class AnticipatingController(Controller):
         st.pending = None
         plan = self._offered
         if plan is not None and plan.request_id == rid:
-            st.plan = plan
+            self._set_plan(plan)
             st.forget = False
             st.stats.installed += 1
             st.stats.seconds_total += plan.compute_seconds
@@ -542,19 +606,36 @@ class AnticipatingController(Controller):
         else:
             st.stats.late += 1
 
+    def _set_plan(self, plan: Optional[Plan]) -> None:
+        """Put ``plan`` in force (its cell boundaries and the reference's jumps in it)."""
+        st = self._state
+        assert st is not None
+        st.plan = plan
+        st.plan_edges = [] if plan is None else plan.edges.tolist()
+        st.plan_jumps = [] if plan is None else [
+            (b, i, jumps) for b, member in enumerate(plan.jumps)
+            for i, jumps in enumerate(member) if jumps]
+
     def _plan_at(self, t: float) -> Optional[Tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
         """Return ``(e, ed, w, cell)`` of the plan in force at ``t``, or None outside it."""
-        assert self._state is not None
-        plan = self._state.plan
+        st = self._state
+        assert st is not None
+        plan = st.plan
         if plan is None:
             return None
-        j = int(math.floor((t - plan.t_start) / plan.grid + 1e-9))
-        if j < 0 or j >= plan.w.shape[-1]:
+        rel = t - plan.t_start
+        j = bisect.bisect_right(st.plan_edges, rel + 1e-9) - 1
+        if rel < -1e-9 or j >= plan.w.shape[-1]:
             return None
-        tau = t - plan.t_start - j * plan.grid
+        tau = rel - st.plan_edges[j]
         w = plan.w[:, :, j]
         e = plan.e[:, :, j] + plan.ed[:, :, j] * tau + 0.5 * w * tau * tau
         ed = plan.ed[:, :, j] + w * tau
+        for b, i, jumps in st.plan_jumps:     # a step of the reference in the plan
+            for tj, dy, dv in jumps:
+                if t >= tj:
+                    e[b, i] -= dy + dv * (t - tj)
+                    ed[b, i] -= dv
         if self.batch is None:
             return e[0], ed[0], w[0], j
         return e, ed, w, j
@@ -569,7 +650,8 @@ class AnticipatingController(Controller):
         else:
             out = np.concatenate([arr[start:], arr[:st.log_head]])
         out.flags.writeable = False
-        return out
+        copy: np.ndarray = out
+        return copy
 
     def _current(self, t_start: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return the plan in force's ``(e, ed, w)`` at ``t_start``, ``(B, n)``, read-only."""
@@ -577,10 +659,10 @@ class AnticipatingController(Controller):
         at = self._plan_at(t_start) if self._state.plan is not None else None
         if at is None:
             return self._zeros_bn, self._zeros_bn, self._zeros_bn
-        out = tuple(a.reshape(self._zeros_bn.shape).copy() for a in at[:3])
-        for arr in out:
+        e, ed, w = (a.reshape(self._zeros_bn.shape).copy() for a in at[:3])
+        for arr in (e, ed, w):
             arr.flags.writeable = False
-        return out  # type: ignore[return-value]
+        return e, ed, w
 
     def _request(self, t: float) -> None:
         st = self._state
@@ -593,6 +675,7 @@ class AnticipatingController(Controller):
             request_id=self._next_request_id, step=st.k, install_step=install, t_start=t_start,
             e0=e0, ed0=ed0, w0=w0, cell_t=self._log_copy(st.log_t),
             cell_u=self._log_copy(st.log_u), cell_acc=self._log_copy(st.log_a),
+            cell_q=self._log_copy(st.log_q), cell_qd=self._log_copy(st.log_qd),
             references=self._references, periods=self._periods, mbar=self._mbar_bn,
             lower=self.limits.lower_array, upper=self.limits.upper_array,
             settings=self.params.planner, constants=self._constants,
@@ -614,10 +697,10 @@ class AnticipatingController(Controller):
             st.stats.late += 1
         st.queued = None
         if st.plan is None or st.plan.is_zero():
-            st.plan = None
+            self._set_plan(None)
             return
         e0, ed0, w0 = self._current(t)
-        st.plan = return_plan(st.plan, t, e0, ed0, w0, self._constants)
+        self._set_plan(return_plan(st.plan, t, e0, ed0, w0, self._constants))
 
     def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
                     yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
@@ -661,11 +744,8 @@ class AnticipatingController(Controller):
         assert self._state is not None
         plan = self._state.plan
         if plan is None:
-            if self._state.lost:
-                codes = [MODE_REACTIVE if p is None else MODE_FALLBACK for p in self._periods]
-            else:
-                codes = [MODE_REACTIVE if p is None else MODE_LEARNING for p in self._periods]
-            mode = np.array(codes, dtype=float)
+            code = MODE_FALLBACK if self._state.lost else MODE_LEARNING
+            mode = np.full(max(len(self._references), 1), float(code))
             diag['anticipation_mode'] = np.broadcast_to(
                 mode[:, None] if self.batch is not None else mode, shape)
             return
