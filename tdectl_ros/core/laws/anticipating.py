@@ -175,7 +175,7 @@ the desired trajectory, the other signals are the tracker's (relative to
 import bisect
 from dataclasses import dataclass, field, fields
 import math
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -279,8 +279,10 @@ class AnticipatingState:
     log_qd: np.ndarray = field(default_factory=lambda: np.zeros(0))
     scratch: np.ndarray = field(default_factory=lambda: np.zeros(0))
     plan: Optional[Plan] = None
-    plan_edges: list = field(default_factory=list)   # the plan's cell boundaries after its start
-    plan_jumps: list = field(default_factory=list)   # (member, joint, jumps) with jumps
+    # the plan's cell boundaries after its start
+    plan_edges: List[float] = field(default_factory=list)
+    plan_jumps: List[Tuple[int, int, Tuple[Tuple[float, float, float], ...]]] = field(
+        default_factory=list)   # (member, joint, jumps) with jumps
     pending: Optional[Tuple[int, int]] = None        # (request id, install step)
     queued: Optional[PlanRequest] = None             # for take_request()
     forget: bool = False
@@ -648,7 +650,8 @@ class AnticipatingController(Controller):
         else:
             out = np.concatenate([arr[start:], arr[:st.log_head]])
         out.flags.writeable = False
-        return out
+        copy: np.ndarray = out
+        return copy
 
     def _current(self, t_start: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return the plan in force's ``(e, ed, w)`` at ``t_start``, ``(B, n)``, read-only."""
@@ -656,10 +659,10 @@ class AnticipatingController(Controller):
         at = self._plan_at(t_start) if self._state.plan is not None else None
         if at is None:
             return self._zeros_bn, self._zeros_bn, self._zeros_bn
-        out = tuple(a.reshape(self._zeros_bn.shape).copy() for a in at[:3])
-        for arr in out:
+        e, ed, w = (a.reshape(self._zeros_bn.shape).copy() for a in at[:3])
+        for arr in (e, ed, w):
             arr.flags.writeable = False
-        return out  # type: ignore[return-value]
+        return e, ed, w
 
     def _request(self, t: float) -> None:
         st = self._state

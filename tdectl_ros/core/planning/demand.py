@@ -30,7 +30,7 @@ All functions are pure; the data are cell averages (see :mod:`.planner`).
 
 from dataclasses import dataclass
 import math
-from typing import Optional, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -101,7 +101,7 @@ class DemandModel:
         return self.coef[:, :n]
 
 
-def _normal_equations(X: np.ndarray, Y: np.ndarray):
+def _normal_equations(X: np.ndarray, Y: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return X.T @ X, X.T @ Y
 
 
@@ -119,7 +119,8 @@ def _solve_block(G: np.ndarray, h: np.ndarray, size: int, ridge: np.ndarray,
     d = np.sqrt(np.maximum(np.diag(A), np.finfo(float).tiny))
     As = A / d[:, None] / d[None, :]
     As[np.diag_indices(size)] += 1e-12
-    return np.linalg.solve(As, b / d[:, None]) / d[:, None]
+    theta: np.ndarray = np.linalg.solve(As, b / d[:, None]) / d[:, None]
+    return theta
 
 
 def fit_demand(t: np.ndarray, u: np.ndarray, acc: np.ndarray, period: float, *,
@@ -465,7 +466,7 @@ def fit_state_demand(t: np.ndarray, q: np.ndarray, qd: np.ndarray, acc: np.ndarr
     candidates = [np.array(bc + tc) for bc in bases for tc in times
                   if n_tr >= min_rows_per_coef * (len(bc) + len(tc))]
     best = np.full(n, np.inf)
-    best_idx: list = [None] * n
+    best_idx: List[Optional[np.ndarray]] = [None] * n
     best_lam = np.full(n, ridge)
     if candidates:
         # every candidate at every ridge weight, in one batched solve
@@ -525,7 +526,8 @@ def _batched_scores(G: np.ndarray, b: np.ndarray, Zv: np.ndarray, uv: np.ndarray
     A[:, diag, diag] += masks * lams[:, None] + (1.0 - masks)
     theta = np.linalg.solve(A, b[None, :, :] * masks[:, :, None])          # (C, p, n)
     err = np.matmul(Zv[None], theta) - uv[None]
-    return np.sqrt(np.mean(err * err, axis=1))
+    rms: np.ndarray = np.sqrt(np.mean(err * err, axis=1))
+    return rms
 
 
 def _acceleration_columns(n: int) -> np.ndarray:
@@ -546,8 +548,9 @@ def _inertia_columns(base: str, n: int, width: int) -> np.ndarray:
 def state_rows(model: StateDemand, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
                qdd: np.ndarray) -> np.ndarray:
     """Return the scaled design rows of ``model`` at the given times and states, ``(K, p)``."""
-    return design(model.base, t, q, qd, qdd, model.period, model.harmonics,
-                  model.frequencies) / model.scale
+    rows: np.ndarray = design(model.base, t, q, qd, qdd, model.period, model.harmonics,
+                              model.frequencies) / model.scale
+    return rows
 
 
 def predict_state(model: StateDemand, joint: int, rows: np.ndarray) -> np.ndarray:
@@ -555,7 +558,8 @@ def predict_state(model: StateDemand, joint: int, rows: np.ndarray) -> np.ndarra
     idx = model.columns[joint]
     if idx.size == 0:
         return np.full(rows.shape[0], np.nan)
-    return rows[:, idx] @ model.coef[joint]
+    out: np.ndarray = rows[:, idx] @ model.coef[joint]
+    return out
 
 
 def leverage(model: StateDemand, joint: int, rows: np.ndarray) -> np.ndarray:
@@ -569,7 +573,8 @@ def leverage(model: StateDemand, joint: int, rows: np.ndarray) -> np.ndarray:
     if model.columns[joint].size == 0:
         return np.full(rows.shape[0], np.inf)
     Zi = rows[:, idx]
-    return np.sum((Zi @ model.gram_inv[joint]) * Zi, axis=1)
+    out: np.ndarray = np.sum((Zi @ model.gram_inv[joint]) * Zi, axis=1)
+    return out
 
 
 def state_inertias(model: StateDemand, q: np.ndarray) -> np.ndarray:
@@ -621,4 +626,5 @@ def state_inertia(model: StateDemand, joint: int, q: np.ndarray) -> np.ndarray:
     d = base_inertia(model.base, q, joint)
     full = np.zeros((q.shape[0], model.scale.size))
     full[:, :d.shape[1]] = d
-    return (full / model.scale)[:, idx] @ model.coef[joint]
+    out: np.ndarray = (full / model.scale)[:, idx] @ model.coef[joint]
+    return out

@@ -93,7 +93,8 @@ def frequency_grid(span: float, max_frequency: float) -> np.ndarray:
     return step * np.arange(4, int(math.floor(max_frequency / step + 1e-9)) + 1)
 
 
-def _decimate(t: np.ndarray, arrays: Sequence[np.ndarray], max_frequency: float):
+def _decimate(t: np.ndarray, arrays: Sequence[np.ndarray], max_frequency: float
+              ) -> Tuple[np.ndarray, List[np.ndarray]]:
     """
     Average groups of ``m`` consecutive samples, ``m`` as large as keeps ``max_frequency``.
 
@@ -170,7 +171,8 @@ class _Sums:
         return half + 0.5 * z.real, half - 0.5 * z.real, -0.5 * z.imag
 
 
-def _explained(cc, ss, cs, cr, sr, energy) -> np.ndarray:
+def _explained(cc: np.ndarray, ss: np.ndarray, cs: np.ndarray, cr: np.ndarray,
+               sr: np.ndarray, energy: np.ndarray) -> np.ndarray:
     """Return ``sum_j`` (share of ``r_j`` explained by two regressors), from their sums."""
     det = cc * ss - cs * cs
     good = det > 1e-12 * np.maximum(cc * ss, 1e-300)

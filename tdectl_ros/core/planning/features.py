@@ -35,7 +35,7 @@ Nothing here knows a robot: the coefficients are fitted from logged data
 (:mod:`.demand`).
 """
 
-from typing import List, Tuple
+from typing import List, Sequence, Tuple
 
 import numpy as np
 
@@ -56,7 +56,7 @@ def _angle_terms(n: int, skip_first: bool) -> List[Tuple[Tuple[int, int], ...]]:
     return combos
 
 
-def _trig(q: np.ndarray, combos) -> np.ndarray:
+def _trig(q: np.ndarray, combos: Sequence[Sequence[Tuple[int, int]]]) -> np.ndarray:
     """Return ``[1, cos a_1, sin a_1, ...]`` for the angle combinations, ``(K, 1 + 2 m)``."""
     out = np.empty((q.shape[0], 1 + 2 * len(combos)))
     out[:, 0] = 1.0

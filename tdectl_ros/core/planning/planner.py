@@ -58,7 +58,7 @@ request are identical.
 from dataclasses import dataclass, field
 import math
 import time
-from typing import List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -142,7 +142,7 @@ class PlannerSettings:
     identify_period: float = 0.5
     sub_samples: int = 5
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         positive = ('grid', 'horizon', 'replan_period', 'install_delay', 'lead',
                     'max_memory', 'memory_periods', 'max_deviation', 'state_memory',
                     'max_frequency', 'refit_period', 'identify_period', 'coarse_grid')
@@ -338,7 +338,7 @@ def trust_distance(t: np.ndarray, t_first: float, t_last: float, period: float) 
     return np.where(phase <= span, 0.0, np.minimum(phase - span, period - phase))
 
 
-def evaluate_plan(plan: Plan, t: np.ndarray):
+def evaluate_plan(plan: Plan, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     Return ``(e, ed, w)`` of ``plan`` at times ``t`` (``(K,)``): ``(B, n, K)`` each.
 
@@ -386,7 +386,8 @@ def _return(req: PlanRequest, b: int, i: int, f: np.ndarray) -> Tuple[np.ndarray
     return res.x, res.iterations
 
 
-def _window(req: PlanRequest, b: int, seconds: float):
+def _window(req: PlanRequest, b: int, seconds: float
+            ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Return the logged cells of member ``b`` of the last ``seconds``: t, q, qd, acc, u."""
     keep = req.cell_t >= req.cell_t[-1] - seconds
     return (req.cell_t[keep], req.cell_q[keep, b], req.cell_qd[keep, b], req.cell_acc[keep, b],
@@ -518,8 +519,9 @@ class _Demand:
     ``trusted`` the cells where it may bound the plan.
     """
 
-    def __init__(self, d_mid, spread_hi, spread_lo, inertia, trusted, sigma, growth, model,
-                 kind: int, cross=None):
+    def __init__(self, d_mid: np.ndarray, spread_hi: np.ndarray, spread_lo: np.ndarray,
+                 inertia: np.ndarray, trusted: np.ndarray, sigma: float,
+                 growth: np.ndarray, model: Any, kind: int, cross: Any = None):
         self.d_mid = d_mid
         self.spread_hi = spread_hi
         self.spread_lo = spread_lo
@@ -550,7 +552,8 @@ def _growth(s: PlannerSettings, t_cell: np.ndarray, t_first: float, t_last: floa
         return np.ones_like(t_cell)
     half = 0.5 * (t_last - t_first)
     ratio = (np.maximum(t_cell - t_last, 0.0) + half) / (0.5 * s.lead + half)
-    return np.maximum(1.0, ratio) ** 2
+    growth: np.ndarray = np.maximum(1.0, ratio) ** 2
+    return growth
 
 
 def _spreads(d_fine: np.ndarray, d_mid: np.ndarray, sub: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -668,7 +671,8 @@ def _merge(options: List[_Demand]) -> Optional[_Demand]:
     cells = np.arange(pick.size)
 
     def take(name: str) -> np.ndarray:
-        return np.stack([getattr(o, name) for o in options])[pick, cells]
+        picked: np.ndarray = np.stack([getattr(o, name) for o in options])[pick, cells]
+        return picked
 
     main = options[int(np.argmax(np.bincount(pick[np.isfinite(u.min(axis=0))],
                                              minlength=len(options))))]
@@ -679,7 +683,8 @@ def _merge(options: List[_Demand]) -> Optional[_Demand]:
     return out
 
 
-def jump_offsets(jumps, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+def jump_offsets(jumps: Sequence[Tuple[float, float, float]], t: np.ndarray
+                 ) -> Tuple[np.ndarray, np.ndarray]:
     """
     Return ``J(t)`` and ``J_dot(t)`` of one joint: what its reference's jumps add since a start.
 
@@ -696,7 +701,7 @@ def jump_offsets(jumps, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return J, Jd
 
 
-def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
+def _member_plan(req: PlanRequest, b: int, out: Dict[str, Any]) -> int:
     """Plan member ``b`` into the arrays of ``out``; return the QP iterations used."""
     s = req.settings
     c = req.constants
@@ -710,7 +715,7 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     mbar = req.mbar[b]
     ever = prev.ever_active[b].copy() if prev is not None else np.zeros(n, dtype=bool)
     prior = prev.prior[b] if prev is not None else np.diag(mbar)
-    active: list = [None] * n
+    active: List[Any] = [None] * n
     mode = np.full(n, MODE_LEARNING)
     models = _models(req, b, prior)
     fourier, state = models.fourier, models.state
@@ -719,7 +724,7 @@ def _member_plan(req: PlanRequest, b: int, out: dict) -> int:
     boundaries = req.t_start + c.steps
     iterations = 0
     new_prior = prior.copy()
-    jumps_used: list = [()] * n
+    jumps_used: List[Tuple[Tuple[float, float, float], ...]] = [()] * n
     demands: List[Optional[_Demand]] = []
     for i in range(n):
         options = []
@@ -844,7 +849,9 @@ def _torque_limits(req: PlanRequest, d: _Demand, i: int) -> Tuple[np.ndarray, np
     return lo, hi
 
 
-def _coupling_bounds(demands, limits, change, path: _Path, i: int, lo_w: np.ndarray,
+def _coupling_bounds(demands: Sequence[Optional[_Demand]],
+                     limits: Sequence[Optional[Tuple[np.ndarray, np.ndarray]]],
+                     change: np.ndarray, path: _Path, i: int, lo_w: np.ndarray,
                      hi_w: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """
     Narrow joint ``i``'s bounds so that its plan does not push another joint past its limits.
@@ -858,7 +865,9 @@ def _coupling_bounds(demands, limits, change, path: _Path, i: int, lo_w: np.ndar
     for k, d in enumerate(demands):
         if k == i or d is None:
             continue
-        lo_k, hi_k = limits[k]
+        bounds = limits[k]
+        assert bounds is not None       # a joint with a demand has limits
+        lo_k, hi_k = bounds
         base = d.d_mid + np.sum(np.delete(d.cross, [i, k], axis=1)
                                 * np.delete(change, [i, k], axis=1), axis=1)
         if not np.any(change[:, k]):
@@ -899,7 +908,7 @@ def _linear_term(c: PlannerConstants, s: PlannerSettings, e0: float, ed0: float,
     ``J`` what the reference's jumps since the start add (zero without
     jumps); ``Jd_end`` is their velocity at the end.
     """
-    f = e0 * c.f_e + ed0 * c.f_v + w0 * c.f_w
+    f: np.ndarray = e0 * c.f_e + ed0 * c.f_v + w0 * c.f_w
     if J.any() or Jd_end != 0.0:
         f = f - c.Ge.T @ (c.lengths * J) - s.terminal_weight * (
             c.Ge[-1] * J[-1] + s.terminal_time ** 2 * c.Gv[-1] * Jd_end)
@@ -911,7 +920,8 @@ def _warm_start(prev: Optional[Plan], b: int, i: int, t_mid: np.ndarray
     if prev is None:
         return None
     _, _, w = evaluate_plan(prev, t_mid)
-    return w[b, i]
+    start: np.ndarray = w[b, i]
+    return start
 
 
 def compute_plan(req: PlanRequest) -> Plan:
