@@ -127,6 +127,7 @@ def run_phase(tree: Path, phase: str, duration: float, domain: int, warmup: floa
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+        ctx.destroy()   # the DDS participant too, not at garbage collection
     span = last['_t'] - first['_t']
     rate = (int(last['commands']) - int(first['commands'])) / span
     counts = {k: (int(last.get(k, 0)) - int(first.get(k, 0))) / span
@@ -155,6 +156,7 @@ def log_micro(n: int = 5000):
     b = (time.perf_counter() - t) / n
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
+    ctx.destroy()   # the DDS participant too, not at garbage collection
     return a * 1e6, b * 1e6
 
 

@@ -6,9 +6,9 @@ Run:  python bench/bench_nodes.py [--duration 30] [--quick]
 In one run, one after the other on the same machine, each real-time phase with
 ``sim_robot`` closing the loop from a second process (1 kHz, real time):
 
-1. a bare node with an empty 1 kHz steady-clock timer, on the same executor as
-   the controller (rclpy's ``EventsExecutor``; the ``SingleThreadedExecutor``
-   for reference): the floor rclpy sets;
+1. a bare node with an empty 1 kHz steady-clock timer, on rclpy's
+   ``SingleThreadedExecutor`` (the nodes' executor) and on its experimental
+   ``EventsExecutor`` (``TDECTL_EXECUTOR=events``): the floor rclpy sets;
 2. the ``tde_controller`` node, ``loop.trigger: timer`` (the default): achieved
    rate, tick-to-tick period, timer callback start -> command publish, and the
    age of the joint state used (the subscription callback that took it in ->
@@ -16,9 +16,13 @@ In one run, one after the other on the same machine, each real-time phase with
 3. the same with ``loop.trigger: sample``: the law steps in the subscription
    callback of each new joint state;
 4. law ``anticipating`` (``config/anticipating.yaml``) in timer mode, its
-   planner in a thread: the control callback with this law, and the planner's
-   own time per plan;
-5. lock-step throughput of the one-process bring-up (``run_closed_loop``), and
+   planner in its own process: the control callback with this law, plans per
+   second, late plans and the planner's own time per plan;
+5. pinned (``--no-pinned`` skips it): phases 1 (single-threaded), 2 and 4 again
+   with the controller (this process) on core 0 and everything else
+   (``sim_robot``, the planner process) on core 1 (``os.sched_setaffinity``):
+   the controller's own cost apart from core sharing;
+6. lock-step throughput of the one-process bring-up (``run_closed_loop``), and
    the wall time of ``tdectl demo`` (10 s of simulated time) as a command.
 
 The law's backend (numba when the ``.[fast]`` extra is installed) is printed;
@@ -50,9 +54,35 @@ def stats_us(values_ns):
     return np.percentile(v, 50), np.percentile(v, 99), v.max()
 
 
+#: The cores of the pinned phases: the controller's and everyone else's.
+CONTROL_CORE, OTHER_CORE = 0, 1
+
+
+class Pinned:
+    """Pin this process to ``CONTROL_CORE`` for a ``with`` block (restored after)."""
+
+    def __init__(self, on: bool):
+        self.on = on
+        self.saved = None
+
+    def __enter__(self):
+        if self.on:
+            self.saved = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, {CONTROL_CORE})
+        return self
+
+    def __exit__(self, *exc):
+        if self.saved is not None:
+            os.sched_setaffinity(0, self.saved)
+
+
+def _other_core():
+    os.sched_setaffinity(0, {OTHER_CORE})
+
+
 def bare_timer(duration: float, events: bool, period: float = 1e-3):
     """Return the tick times (monotonic ns) of an empty steady-clock 1 kHz timer."""
-    from tdectl_ros.ros.spin import make_executor
+    from rclpy.experimental import EventsExecutor
 
     ctx = Context()
     rclpy.init(context=ctx)
@@ -60,7 +90,7 @@ def bare_timer(duration: float, events: bool, period: float = 1e-3):
     ticks = []
     node.create_timer(period, lambda: ticks.append(time.monotonic_ns()),
                       clock=Clock(clock_type=ClockType.STEADY_TIME))
-    ex = make_executor(ctx) if events else SingleThreadedExecutor(context=ctx)
+    ex = EventsExecutor(context=ctx) if events else SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     end = time.monotonic() + duration
     while time.monotonic() < end:
@@ -68,17 +98,22 @@ def bare_timer(duration: float, events: bool, period: float = 1e-3):
     ex.shutdown()
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
+    ctx.destroy()   # the DDS participant too, not at garbage collection
     return np.array(ticks)
 
 
-def controller_realtime(duration: float, config: Path, extra=None):
+def controller_realtime(duration: float, config: Path, extra=None, pinned: bool = False):
     """
     Close the loop with ``sim_robot`` in a subprocess; return the timing records and more.
 
     Returns ``(records, counters, backend, planner, input_rate)``: ``records``
     rows are ``(tick_ns, publish_ns, sample_received_ns)`` per published
     command; ``input_rate`` is the joint states per second that reached the
-    subscription callback (``sim_robot``'s achieved rate as this process sees it).
+    subscription callback (``sim_robot``'s achieved rate as this process sees it);
+    ``planner`` (a planning law) is ``(plans installed, mean and max seconds per
+    plan in the planner, late plans, requests)`` over the window.  ``pinned``:
+    this process (the controller) on ``CONTROL_CORE``, ``sim_robot`` and the
+    planner process on ``OTHER_CORE``.
     """
     from rclpy.parameter import Parameter
 
@@ -90,9 +125,12 @@ def controller_realtime(duration: float, config: Path, extra=None):
     sim = subprocess.Popen(
         [sys.executable, '-m', 'tdectl_ros.ros.sim_node', '--ros-args', '--params-file',
          str(config), '-p', f'sim.duration:={duration + 5.0}'],
-        env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        preexec_fn=_other_core if pinned else None)
     ctx = Context()
     rclpy.init(context=ctx)
+    pin = Pinned(pinned)
+    pin.__enter__()
     try:
         overrides = to_overrides(load_config(config)) + [
             Parameter('io.state_decimation', value=10)] + [
@@ -108,33 +146,45 @@ def controller_realtime(duration: float, config: Path, extra=None):
         node = Counted(context=ctx, parameter_overrides=overrides)
         ex = make_executor(ctx)
         ex.add_node(node)
-        deadline = time.monotonic() + 60.0
-        while node.loop.state.counters.steps < 1000 and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.01)      # settle: the first second of the loop
+        loop = node.loop
+        deadline = time.monotonic() + 120.0
+        # settle: the compiled kernels in use (loaded in the background) and, for a
+        # planning law, its planner process ready, then one more second of the loop
+        while time.monotonic() < deadline and not (
+                loop.controller.backend == 'numba'
+                and (loop.planner is None or loop.planner.ready)):
+            ex.spin_once(timeout_sec=0.01)
+        if pinned and loop.planner is not None and loop.planner.pid is not None:
+            os.sched_setaffinity(loop.planner.pid, {OTHER_CORE})
+        steps = loop.state.counters.steps + 1000
+        while loop.state.counters.steps < steps and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
         node.timing = []
         arrivals.clear()
-        c0 = dict(node.loop.state.counters.as_dict())
-        law = node.loop.controller
-        stats0 = getattr(law, 'stats', None)
-        plans0 = (stats0.installed, stats0.seconds_total) if stats0 is not None else None
+        c0 = dict(loop.state.counters.as_dict())
+        stats = loop.planning.stats if loop.planning is not None else None
+        plans0 = None if stats is None else (stats.installed, stats.seconds_total, stats.late,
+                                             stats.requests)
         end = time.monotonic() + duration
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.01)
         records = np.array(node.timing, dtype=np.int64)
         input_rate = len(arrivals) / duration
-        c1 = node.loop.state.counters.as_dict()
+        c1 = loop.state.counters.as_dict()
         counters = {k: c1[k] - c0.get(k, 0) for k in c1 if c1[k] - c0.get(k, 0)}
-        backend = getattr(law, 'backend', 'numpy')
+        backend = loop.controller.backend
         planner = None
-        if plans0 is not None:
-            s = law.stats
-            n = s.installed - plans0[0]
-            planner = (n, (s.seconds_total - plans0[1]) / max(n, 1), s.seconds_max, s.late)
+        if stats is not None and plans0 is not None:
+            n = stats.installed - plans0[0]
+            planner = (n, (stats.seconds_total - plans0[1]) / max(n, 1), stats.seconds_max,
+                       stats.late - plans0[2], stats.requests - plans0[3])
         node.publish_safe_stop(wait=0.1)
         ex.shutdown()
         node.destroy_node()
     finally:
+        pin.__exit__()
         rclpy.try_shutdown(context=ctx)
+        ctx.destroy()   # the DDS participant too, not at garbage collection
         sim.terminate()
         try:
             sim.wait(10)
@@ -159,33 +209,65 @@ def demo_wall_time(tmp: Path) -> float:
     return time.perf_counter() - start
 
 
-def print_loop(label: str, rec: np.ndarray, T: float, bare99: float):
+def loop_figures(rec: np.ndarray, T: float):
+    """Return rate (Hz), period p50/p99/max, callback p50/p99/max and sample age p50/p99/max."""
     ticks = np.unique(rec[:, 0])
-    p50, p99, pmax = stats_us(np.diff(ticks))
-    cb = stats_us(rec[:, 1] - rec[:, 0])
-    age = stats_us((rec[:, 1] - rec[:, 2])[rec[:, 2] > 0])
-    rate = len(ticks) / T
+    return (len(ticks) / T, stats_us(np.diff(ticks)), stats_us(rec[:, 1] - rec[:, 0]),
+            stats_us((rec[:, 1] - rec[:, 2])[rec[:, 2] > 0]))
+
+
+def print_loop(label: str, rec: np.ndarray, T: float, bare99: float):
+    rate, (p50, p99, pmax), cb, age = loop_figures(rec, T)
     print(f'| {label} | {rate:.1f} Hz ({rate / 10:.1f} %) | {p50:.0f} / {p99:.0f} / '
           f'{pmax:.0f} µs | {p99 / bare99:.2f} | {cb[0]:.0f} / {cb[1]:.0f} / {cb[2]:.0f} µs | '
           f'{age[0]:.0f} / {age[1]:.0f} / {age[2]:.0f} µs |')
+
+
+def print_planner(label: str, run, T: float):
+    if run[3] is None:
+        return
+    n, mean, worst, late, requests = run[3]
+    print(f'anticipating planner ({label}): {requests} requests, {n} plans installed '
+          f'({n / T:.1f} per s), {mean * 1e3:.2f} ms per plan in the planner process on '
+          f'average (max {worst * 1e3:.2f} ms), {late} late')
+
+
+def print_aims(label: str, proposed, anticipating, T: float, bare99: float):
+    """Print the aims: anticipating against proposed, and proposed against its own."""
+    pr, (_, pp99, _), pcb, _ = loop_figures(proposed[0], T)
+    ar, _, acb, _ = loop_figures(anticipating[0], T)
+    print(f'{label}: anticipating rate {ar / 10:.1f} % vs proposed {pr / 10:.1f} % '
+          f'({(ar - pr) / 10:+.1f} points; aim >= -1); callback p99 {acb[1]:.0f} vs '
+          f'{pcb[1]:.0f} µs ({acb[1] / pcb[1]:.2f}x; aim <= 1.25x); proposed: rate '
+          f'{pr / 10:.1f} % (aim >= 99.5), period p99 / bare {pp99 / bare99:.2f} (aim <= 1.3), '
+          f'callback p50 {pcb[0]:.0f} µs (aim <= 100)')
 
 
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument('--duration', type=float, default=30.0)
     parser.add_argument('--quick', action='store_true', help='5 s per phase')
+    parser.add_argument('--no-pinned', action='store_true', help='skip the pinned phases')
     args = parser.parse_args()
     T = 5.0 if args.quick else args.duration
+    pinned = not args.no_pinned and len(os.sched_getaffinity(0)) >= 2
     print(describe())
-    print(f'command: python bench/bench_nodes.py --duration {T:g}')
+    print(f'command: python bench/bench_nodes.py --duration {T:g}'
+          + (' --no-pinned' if args.no_pinned else ''))
 
     bare_ev = np.diff(bare_timer(T, events=True))
     bare_st = np.diff(bare_timer(T, events=False))
     timer = controller_realtime(T, CONFIG)
     sample = controller_realtime(T, CONFIG, {'loop.trigger': 'sample'})
     anti = controller_realtime(T, ANTICIPATING)
-    b50, b99, bmax = stats_us(bare_ev)
-    s50, s99, smax = stats_us(bare_st)
+    if pinned:
+        with Pinned(True):
+            bare_pin = np.diff(bare_timer(T, events=False))
+        timer_pin = controller_realtime(T, CONFIG, pinned=True)
+        anti_pin = controller_realtime(T, ANTICIPATING, pinned=True)
+    # the reference: a bare timer on the nodes' executor (the single-threaded one)
+    b50, b99, bmax = stats_us(bare_st)
+    e50, e99, emax = stats_us(bare_ev)
     print()
     print(f'law backend: {timer[2]} (anticipating: {anti[2]})')
     print()
@@ -193,21 +275,37 @@ def main():
           'p99 / bare | callback start -> publish p50 / p99 / max | sample age at publish '
           'p50 / p99 / max |')
     print('|---|---|---|---|---|---|')
-    print(f'| bare rclpy timer, EventsExecutor | {len(bare_ev) / T:.1f} Hz | {b50:.0f} / '
-          f'{b99:.0f} / {bmax:.0f} µs | 1.00 | - | - |')
-    print(f'| bare rclpy timer, SingleThreadedExecutor | {len(bare_st) / T:.1f} Hz | '
-          f'{s50:.0f} / {s99:.0f} / {smax:.0f} µs | {s99 / b99:.2f} | - | - |')
+    print(f'| bare rclpy timer, SingleThreadedExecutor (what the nodes spin) | '
+          f'{len(bare_st) / T:.1f} Hz | {b50:.0f} / {b99:.0f} / {bmax:.0f} µs | 1.00 | - | - |')
+    print(f'| bare rclpy timer, EventsExecutor (TDECTL_EXECUTOR=events) | '
+          f'{len(bare_ev) / T:.1f} Hz | {e50:.0f} / {e99:.0f} / {emax:.0f} µs | '
+          f'{e99 / b99:.2f} | - | - |')
     print_loop('tde_controller, proposed, loop.trigger: timer', timer[0], T, b99)
     print_loop('tde_controller, proposed, loop.trigger: sample', sample[0], T, b99)
-    print_loop('tde_controller, anticipating (planner thread), timer', anti[0], T, b99)
+    print_loop('tde_controller, anticipating (planner process), timer', anti[0], T, b99)
+    if pinned:
+        p50, p99, pmax = stats_us(bare_pin)
+        print(f'| pinned: bare rclpy timer, SingleThreadedExecutor, core {CONTROL_CORE} | '
+              f'{len(bare_pin) / T:.1f} Hz | {p50:.0f} / {p99:.0f} / {pmax:.0f} µs | 1.00 '
+              '(pinned bare) | - | - |')
+        print_loop(f'pinned: tde_controller, proposed, timer (core {CONTROL_CORE}; sim on '
+                   f'{OTHER_CORE})', timer_pin[0], T, p99)
+        print_loop(f'pinned: tde_controller, anticipating, timer (core {CONTROL_CORE}; sim '
+                   f'and planner on {OTHER_CORE})', anti_pin[0], T, p99)
     print()
-    for label, run in (('timer', timer), ('sample', sample), ('anticipating', anti)):
+    runs = [('timer', timer), ('sample', sample), ('anticipating', anti)]
+    if pinned:
+        runs += [('pinned timer', timer_pin), ('pinned anticipating', anti_pin)]
+    for label, run in runs:
         print(f'loop counters over the window ({label}): {run[1]}; joint states in: '
               f'{run[4]:.1f} /s')
-    if anti[3] is not None:
-        n, mean, worst, late = anti[3]
-        print(f'anticipating planner: {n} plans installed, {mean * 1e3:.2f} ms per plan on '
-              f'average, max {worst * 1e3:.2f} ms, {late} late')
+    print_planner('unpinned', anti, T)
+    if pinned:
+        print_planner('pinned', anti_pin, T)
+    print()
+    print_aims('unpinned', timer, anti, T, b99)
+    if pinned:
+        print_aims('pinned', timer_pin, anti_pin, T, stats_us(bare_pin)[1])
     rate, steps = lockstep_throughput(min(T, 10.0))
     print(f'lock-step (one process, sim + controller): {steps} steps at {rate:.0f} steps/s')
     import tempfile

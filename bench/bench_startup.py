@@ -76,6 +76,7 @@ def one_run(cache: str, domain: int, law: str, timeout: float = 180.0):
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+        ctx.destroy()   # the DDS participant too, not at garbage collection
     logs.seek(0)
     text = logs.read().decode()
     marks = []

@@ -1,9 +1,8 @@
 """
 Start ``sim_robot`` and ``controller`` (and optional extra nodes) in one process.
 
-:func:`run_closed_loop` is what ``tdectl demo`` calls: one executor (rclpy's
-``EventsExecutor`` where available, :func:`tdectl_ros.ros.spin.make_executor`)
-spins every node until the simulator has run ``duration`` seconds of simulated
+:func:`run_closed_loop` is what ``tdectl demo`` calls: one executor
+(:func:`tdectl_ros.ros.spin.make_executor`) spins every node until the simulator has run ``duration`` seconds of simulated
 time, in lock-step (deterministic, as fast as the machine allows; reproduces
 :func:`tdectl_ros.core.simulate`) or in
 real time (wall-clock paced, like a real robot).
@@ -164,3 +163,7 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
             node.destroy_node()
         if own:
             rclpy.try_shutdown(context=context)
+            # The DDS participant too, now: one left to the garbage collector stays on
+            # the domain after the shutdown, and two other processes of this machine
+            # then exchanged nothing for minutes although they had matched.
+            context.destroy()

@@ -671,10 +671,21 @@ class ControllerNode(LifecycleNode):
         self.diag_pub.publish(msg)
 
     def destroy_node(self):
-        """Stop the watchdog and planner threads, then destroy the node."""
+        """
+        Stop the watchdog and planner threads, then destroy the node and its state machine.
+
+        rclpy's ``LifecycleNode`` leaves its lifecycle state machine alive, and
+        the state machine holds the node's handle: the node, and with the last
+        node of its context the DDS participant, would outlive ``destroy_node``.
+        A participant left behind in a process that goes on (``tdectl demo``'s
+        one-process bring-up, a test process) is a zombie on the domain: after
+        one, two other processes on this machine exchanged nothing for 15 s to
+        over 120 s although they had matched (``test/ros/test_closed_loop.py``).
+        """
         self._stop_watchdog()
         if self.loop is not None:
             self.loop.close()
+        self._state_machine.destroy_when_not_in_use()
         return super().destroy_node()
 
 

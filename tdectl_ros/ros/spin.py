@@ -24,14 +24,22 @@ __all__ = ['make_executor', 'run_node', 'spin_executor', 'spin_until_signal']
 
 def make_executor(context: Any = None) -> Any:
     """
-    Return rclpy's ``EventsExecutor`` when this rclpy has it, else a ``SingleThreadedExecutor``.
+    Return rclpy's ``SingleThreadedExecutor`` (its ``EventsExecutor``: ``TDECTL_EXECUTOR=events``).
 
     The events executor dispatches callbacks without rebuilding a wait set for
-    every one (the single-threaded executor's cost grows with every timer,
-    subscription and service of every node it spins).
+    every one (a bare 1 kHz timer's period p99 was 1.27x lower on it,
+    ``docs/benchmarks.md``), but rclpy 7.1's is experimental and it stalls: a
+    controller process started a few seconds after another node process went
+    away got its first joint state and then no timer or subscription callback
+    for 15 s to over 120 s (2 of 4 starts; its main thread waiting in
+    ``spin_once``, only the watchdog thread publishing the safe command), and
+    never on the single-threaded executor (0 of 5).  A controller must not
+    stall, so the events executor is opt-in.
     """
     from rclpy.executors import SingleThreadedExecutor
 
+    if os.environ.get('TDECTL_EXECUTOR', '') != 'events':
+        return SingleThreadedExecutor(context=context)
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:       # pragma: no cover - older rclpy

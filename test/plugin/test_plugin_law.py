@@ -173,13 +173,19 @@ def test_the_lockstep_node_pair_runs_it_as_tdectl_simulate_does(plugin):
         while len(received) < steps and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
     finally:
-        for p in (sim, ctrl):
+        for p in (sim, ctrl):       # a clean exit (see test/ros/test_closed_loop.py::_kill)
             if p.poll() is None:
+                p.terminate()
+        for p in (sim, ctrl):
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
                 p.kill()
-            p.wait(10)
+                p.wait(10)
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+        ctx.destroy()   # the DDS participant too, not at garbage collection
     text = ''
     for f in logs:
         f.seek(0)

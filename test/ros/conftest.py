@@ -40,6 +40,7 @@ def ctx():
         yield context
     finally:
         rclpy.try_shutdown(context=context)
+        context.destroy()   # the DDS participant too, not at garbage collection
         gc.unfreeze()
 
 

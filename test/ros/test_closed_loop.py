@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 
 import numpy as np
 import pytest
@@ -46,14 +47,47 @@ def _output(proc):
 
 
 def _kill(*procs):
+    """
+    Stop the node processes still running: SIGTERM (a clean exit), SIGKILL after 10 s.
+
+    Clean-up never SIGKILLs a healthy node: a killed process leaves its Fast DDS
+    shared-memory segments behind, and a later participant that reuses one can
+    lose messages (eProsima/Fast-DDS issues 2811, 5053, 5469); the tests that
+    are about SIGKILL send it themselves.
+    """
     for p in procs:
         if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
             p.kill()
-        p.wait(timeout=10)
+            p.wait(timeout=10)
 
 
 def _stamp(msg):
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+PROBE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'driver_probe.py')
+
+
+def _commands(path):
+    """Return the commands ``driver_probe.py`` wrote so far (complete lines only)."""
+    with open(path) as f:
+        text = f.read()
+    return [[float(v) for v in line.split(',')] for line in text.split('\n')[:-1] if line]
+
+
+def _wait(predicate, timeout):
+    """Poll ``predicate`` every 10 ms until it holds or ``timeout`` wall-clock seconds pass."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() >= deadline:
+            return bool(predicate())
+        time.sleep(0.01)
+    return True
 
 
 def test_lockstep_in_one_process_matches_offline_simulation():
@@ -65,6 +99,41 @@ def test_lockstep_in_one_process_matches_offline_simulation():
     # After K plant steps the sim holds state K, i.e. row K of a (K + 1)-step simulation.
     ref = simulate(cfg, duration=0.301)
     np.testing.assert_allclose(summary.q_final, ref.q[-1], rtol=0.0, atol=1e-9)
+
+
+def test_the_one_process_bringup_leaves_nothing_on_the_domain(ctx, spin_until, spin_for,
+                                                              tmp_path, wait_bounds):
+    # What run_closed_loop (tdectl demo) leaves in a process that goes on.  Two things
+    # were left: rclpy's LifecycleNode keeps its state machine, and with it the node,
+    # after destroy_node (tde_controller stayed visible); and a context that is shut
+    # down keeps its DDS participant until it is destroyed.  With either, a driver and
+    # a controller started afterwards in two other processes exchanged nothing for
+    # 15 s to over 150 s although they had matched.
+    run_closed_loop(RECOMMENDED, duration=0.2, lockstep=True)
+    node = rclpy.create_node('graph_probe', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        def names():
+            return {name for name, _ in node.get_node_names_and_namespaces()}
+
+        assert spin_until(executor, lambda: 'graph_probe' in names())
+        spin_for(executor, 3.0)         # discovery of any other participant of the domain
+        assert not names() & {'tde_controller', 'sim_robot'}, names()
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    out = tmp_path / 'commands.csv'
+    probe = subprocess.Popen([sys.executable, PROBE, str(out)], env=dict(os.environ),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ctrl = _start('controller_node')
+    try:
+        assert _wait(lambda: out.exists() and len(_commands(out)) >= 20
+                     and any(_commands(out)[-1]), wait_bounds.first), (
+            f'{len(_commands(out)) if out.exists() else 0} commands reached the driver; '
+            f'the controller said:\n{_output(ctrl)}')
+    finally:
+        _kill(ctrl, probe)
 
 
 def test_lockstep_across_two_processes_matches_offline_simulation(ctx, spin_until, wait_bounds):
@@ -167,39 +236,34 @@ def test_realtime_closed_loop_across_processes_tracks(ctx, spin_until, wait_boun
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_shutdown_publishes_zero_effort(ctx, spin_until, spin_for, wait_bounds, sig):
-    node = rclpy.create_node('driver_probe', context=ctx)
-    commands = []
-    node.create_subscription(Float64MultiArray, '/effort_controller/commands',
-                             lambda m: commands.append(list(m.data)),
-                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    pub = node.create_publisher(JointState, '/joint_states', 10)
-
-    def publish_state():
-        msg = JointState()
-        msg.header.stamp = node.get_clock().now().to_msg()
-        msg.name = ['joint1', 'joint2']
-        msg.position = [1.5, -1.0]      # far from the reference: a non-zero torque
-        pub.publish(msg)
-
-    node.create_timer(0.005, publish_state)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
+def test_shutdown_publishes_zero_effort(tmp_path, wait_bounds, sig):
+    # The driver is a process of its own (driver_probe.py): what it records is what a
+    # robot on the wire gets, apart from this test process and its history.
+    out = tmp_path / 'commands.csv'
+    probe = subprocess.Popen([sys.executable, PROBE, str(out)], env=dict(os.environ),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ctrl = _start('controller_node', '-p', 'safety.joint_state_timeout:=1.0')
     try:
+        assert _wait(out.exists, wait_bounds.wait), 'the driver probe did not start'
+
+        def stepping():
+            got = _commands(out)
+            return len(got) >= 20 and any(got[-1])
+
         # the first commands of a freshly started controller process (cold compile)
-        assert spin_until(executor, lambda: len(commands) >= 20 and any(commands[-1]),
-                          timeout=wait_bounds.first), _output(ctrl)
+        assert _wait(stepping, wait_bounds.first), (
+            f'{len(_commands(out))} commands received (last ones {_commands(out)[-3:]}); '
+            f'the controller said:\n{_output(ctrl)}')
         ctrl.send_signal(sig)
-        spin_until(executor, lambda: ctrl.poll() is not None)
+        assert _wait(lambda: ctrl.poll() is not None, wait_bounds.wait), _output(ctrl)
         assert ctrl.returncode == 0, _output(ctrl)
         # Its last command (the node waits for its acknowledgement before it exits) is
-        # queued here: take it, then whatever may be queued behind it (a 0.5 s window).
-        spin_until(executor, lambda: commands[-1] == [0.0, 0.0])
-        spin_for(executor, 0.5)
+        # on its way here: take it, then whatever may come behind it (a 0.5 s window).
+        _wait(lambda: _commands(out)[-1] == [0.0, 0.0], wait_bounds.wait)
+        window = time.monotonic() + 0.5
+        _wait(lambda: time.monotonic() >= window, 1.0)
     finally:
-        _kill(ctrl)
-        executor.shutdown()
-        node.destroy_node()
+        _kill(ctrl, probe)
+    commands = _commands(out)
     assert any(any(c) for c in commands)
     assert commands[-1] == [0.0, 0.0]

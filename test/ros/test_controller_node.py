@@ -511,6 +511,7 @@ def test_watchdog_thread_publishes_the_safe_command_when_the_executor_stops(
         ex2.shutdown()
         probe.destroy_node()
         rclpy.try_shutdown(context=ctx2)
+        ctx2.destroy()   # the DDS participant too, not at garbage collection
         h.close()
 
 

@@ -98,6 +98,7 @@ def test_the_key_rule_is_the_one_rclpy_applies(tmp_path, key, namespace):
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+        context.destroy()   # the DDS participant too, not at garbage collection
     assert node_key_matches(key, fqn) is applied, (key, fqn, applied)
     args = parse_ros_args(argv + ['-r', f'__ns:={namespace}'], 'tde_controller')
     assert args.fqn('tde_controller') == fqn
@@ -119,6 +120,7 @@ def test_a_matching_file_configures_the_controller(tmp_path):
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+        context.destroy()   # the DDS participant too, not at garbage collection
 
 
 @pytest.mark.parametrize('executable, args, says', [

@@ -72,6 +72,7 @@ def node():
     yield n
     n.destroy_node()
     rclpy.try_shutdown(context=ctx)
+    ctx.destroy()   # the DDS participant too, not at garbage collection
 
 
 def test_schedule_filter_remap_offset_rate(node, tmp_path):
@@ -115,6 +116,7 @@ def test_player_node_parameters(tmp_path):
         pn.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+        ctx.destroy()   # the DDS participant too, not at garbage collection
 
 
 def _replay(node, bag, spin_until, **kwargs):

@@ -43,6 +43,7 @@ def context():
     rclpy.init(context=ctx)
     yield ctx
     rclpy.try_shutdown(context=ctx)
+    ctx.destroy()   # the DDS participant too, not at garbage collection
 
 
 def _joint_state(k: int) -> JointState:

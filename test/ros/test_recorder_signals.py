@@ -64,6 +64,7 @@ def talker():
     ex.shutdown()
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
+    ctx.destroy()   # the DDS participant too, not at garbage collection
 
 
 def _start_recorder(tmp_path):

@@ -68,11 +68,24 @@ def _output(proc):
 
 
 def _kill(*procs):
+    """
+    Stop the node processes still running: SIGTERM (a clean exit), SIGKILL after 10 s.
+
+    Clean-up never SIGKILLs a healthy node: a killed process leaves its Fast DDS
+    shared-memory segments behind, and a later participant that reuses one can
+    lose messages (eProsima/Fast-DDS issues 2811, 5053, 5469); the tests that
+    are about SIGKILL send it themselves.
+    """
     for p in procs:
         if p.poll() is None:
-            p.send_signal(signal.SIGCONT)
+            p.send_signal(signal.SIGCONT)       # a stopped process cannot exit
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
             p.kill()
-        p.wait(timeout=10)
+            p.wait(timeout=10)
 
 
 class Probe:

@@ -181,6 +181,7 @@ def test_node_reads_the_tuned_file_with_params_file(tmp_path):
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+        context.destroy()   # the DDS participant too, not at garbage collection
 
 
 def test_settle_must_leave_a_window(recommended):
