@@ -2,10 +2,11 @@
 Start ``sim_robot`` and ``controller`` (and optional extra nodes) in one process.
 
 :func:`run_closed_loop` is what ``tdectl demo`` calls: one executor
-(:func:`tdectl_ros.ros.spin.make_executor`) spins every node until the simulator has run ``duration`` seconds of simulated
-time, in lock-step (deterministic, as fast as the machine allows; reproduces
-:func:`tdectl_ros.core.simulate`) or in
-real time (wall-clock paced, like a real robot).
+(:func:`tdectl_ros.ros.spin.make_executor`) spins every node until the
+simulator has run ``duration`` seconds of simulated time, in lock-step
+(deterministic, as fast as the machine allows; reproduces
+:func:`tdectl_ros.core.simulate`) or in real time (wall-clock paced, like a
+real robot).
 """
 
 from dataclasses import dataclass
