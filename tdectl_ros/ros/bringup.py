@@ -111,7 +111,7 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
         context = Context()
         rclpy.init(context=context)
     nodes: List[Any] = []
-    executor = make_executor(context)
+    executor = make_executor(context, events=bool(lockstep))     # see make_executor
     try:
         # No parameter services: nothing outside this process can reach them,
         # and each service adds entities to every executor wait (measured: the

@@ -22,23 +22,27 @@ from rclpy.executors import ExternalShutdownException
 __all__ = ['make_executor', 'run_node', 'spin_executor', 'spin_until_signal']
 
 
-def make_executor(context: Any = None) -> Any:
+def make_executor(context: Any = None, *, events: bool = False) -> Any:
     """
-    Return rclpy's ``SingleThreadedExecutor`` (its ``EventsExecutor``: ``TDECTL_EXECUTOR=events``).
+    Return rclpy's ``SingleThreadedExecutor``, or its ``EventsExecutor`` when ``events``.
 
-    The events executor dispatches callbacks without rebuilding a wait set for
-    every one (a bare 1 kHz timer's period p99 was 1.27x lower on it,
-    ``docs/benchmarks.md``), but rclpy 7.1's is experimental and it stalls: a
-    controller process started a few seconds after another node process went
-    away got its first joint state and then no timer or subscription callback
-    for 15 s to over 120 s (2 of 4 starts; its main thread waiting in
-    ``spin_once``, only the watchdog thread publishing the safe command), and
-    never on the single-threaded executor (0 of 5).  A controller must not
-    stall, so the events executor is opt-in.
+    ``TDECTL_EXECUTOR=events`` or ``=single`` overrides ``events``.  The events
+    executor dispatches callbacks without rebuilding a wait set for every one
+    (the one-process lock-step bring-up runs 3061 steps/s on it, 481 on the
+    single-threaded one, ``docs/benchmarks.md``), but rclpy 7.1's is
+    experimental and it stalls: a real-time controller process started a few
+    seconds after another node process went away got its first joint state and
+    then no timer or subscription callback for 15 s to over 120 s (2 of 4
+    starts; its main thread waiting in ``spin_once``, only the watchdog thread
+    publishing the safe command), never on the single-threaded executor (0 of
+    5).  A node that commands a robot must not stall: the executables spin the
+    single-threaded executor; the lock-step bring-up (no timer, no robot,
+    bounded by its timeout) takes the events executor.
     """
     from rclpy.executors import SingleThreadedExecutor
 
-    if os.environ.get('TDECTL_EXECUTOR', '') != 'events':
+    choice = os.environ.get('TDECTL_EXECUTOR', '')
+    if choice == 'single' or (choice != 'events' and not events):
         return SingleThreadedExecutor(context=context)
     try:
         from rclpy.experimental import EventsExecutor
