@@ -166,5 +166,5 @@ def run_closed_loop(config: Union[str, Path, Config], *, duration: float,
             rclpy.try_shutdown(context=context)
             # The DDS participant too, now: one left to the garbage collector stays on
             # the domain after the shutdown, and two other processes of this machine
-            # then exchanged nothing for minutes although they had matched.
+            # then exchanged nothing for 150 s although they had matched.
             context.destroy()

@@ -28,7 +28,7 @@ def make_executor(context: Any = None, *, events: bool = False) -> Any:
 
     ``TDECTL_EXECUTOR=events`` or ``=single`` overrides ``events``.  The events
     executor dispatches callbacks without rebuilding a wait set for every one
-    (the one-process lock-step bring-up runs 3061 steps/s on it, 481 on the
+    (the one-process lock-step bring-up ran 1333 steps/s on it, 481 on the
     single-threaded one, ``docs/benchmarks.md``), but rclpy 7.1's is
     experimental and it stalls: a real-time controller process started a few
     seconds after another node process went away got its first joint state and
