@@ -13,8 +13,8 @@ import pytest
 from tdectl_ros.core import build_controller, build_disturbance, build_model, Plant
 
 
-def delayed_loop(cfg, delay: int, skip: float = 0.0, duration: float = 3.0, seed: int = 0):
-    """Return the max |error| after 1 s of a loop with ``delay`` periods of command delay."""
+def _start(cfg, seed):
+    """Return the seeded generator, the controller (reset at q0), L, the plant, q0 and qd."""
     rng = np.random.default_rng(seed)
     model = build_model(cfg)
     ctrl = build_controller(cfg, model=model)
@@ -22,6 +22,12 @@ def delayed_loop(cfg, delay: int, skip: float = 0.0, duration: float = 3.0, seed
     plant = Plant(model, cfg.torque_limits, build_disturbance(cfg), L)
     q, qd = np.array(cfg.simulation.q0), np.zeros(2)
     ctrl.reset(0.0, q)
+    return rng, ctrl, L, plant, q, qd
+
+
+def delayed_loop(cfg, delay: int, skip: float = 0.0, duration: float = 3.0, seed: int = 0):
+    """Return the max |error| after 1 s of a loop with ``delay`` periods of command delay."""
+    rng, ctrl, L, plant, q, qd = _start(cfg, seed)
     line = [np.zeros(2)] * delay
     applied = np.zeros(2)
     worst = np.zeros(2)
@@ -67,13 +73,7 @@ def jittered_loop(cfg, late: float, report_effort: bool, duration: float = 3.0, 
     ticks, so a late one is skipped or held twice, as with the simulator node
     in real time.  ``report_effort``: the states carry the applied torque.
     """
-    rng = np.random.default_rng(seed)
-    model = build_model(cfg)
-    ctrl = build_controller(cfg, model=model)
-    L = cfg.control_period
-    plant = Plant(model, cfg.torque_limits, build_disturbance(cfg), L)
-    q, qd = np.array(cfg.simulation.q0), np.zeros(2)
-    ctrl.reset(0.0, q)
+    rng, ctrl, L, plant, q, qd = _start(cfg, seed)
     pending, held, held_k, applied = [], np.zeros(2), -1, np.zeros(2)
     worst, us = np.zeros(2), []
     for k in range(int(round(duration / L))):
