@@ -449,7 +449,10 @@ class SimRobotNode(Node):
 
 
 def _run_until_done(node: 'SimRobotNode') -> None:
-    executor = make_executor()
+    # The simulator (it commands no robot) keeps the events executor: on the
+    # single-threaded one it published 3 states in the 1 s a SIGSTOPped controller
+    # was away (test_safety_e2e), instead of the ~1000 a robot would.
+    executor = make_executor(events=True)
     executor.add_node(node)
     while rclpy.ok() and not node.done:
         executor.spin_once(timeout_sec=0.1)
