@@ -36,8 +36,9 @@ def make_executor(context: Any = None, *, events: bool = False) -> Any:
     starts; its main thread waiting in ``spin_once``, only the watchdog thread
     publishing the safe command), never on the single-threaded executor (0 of
     5).  A node that commands a robot must not stall: the executables spin the
-    single-threaded executor; the lock-step bring-up (no timer, no robot,
-    bounded by its timeout) takes the events executor.
+    single-threaded executor, except ``sim_robot`` (no robot; see its
+    ``_run_until_done``) and the lock-step bring-up (no timer, no robot,
+    bounded by its timeout), which take the events executor.
     """
     from rclpy.executors import SingleThreadedExecutor
 
