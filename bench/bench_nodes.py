@@ -165,6 +165,7 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
         stats = loop.planning.stats if loop.planning is not None else None
         plans0 = None if stats is None else (stats.installed, stats.seconds_total, stats.late,
                                              stats.requests)
+        answered0 = 0 if loop.planner is None else len(loop.planner.timing())
         end = time.monotonic() + duration
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.01)
@@ -176,8 +177,10 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
         planner = None
         if stats is not None and plans0 is not None:
             n = stats.installed - plans0[0]
+            timing = (np.zeros((0, 3)) if loop.planner is None
+                      else loop.planner.timing()[answered0:])
             planner = (n, (stats.seconds_total - plans0[1]) / max(n, 1), stats.seconds_max,
-                       stats.late - plans0[2], stats.requests - plans0[3])
+                       stats.late - plans0[2], stats.requests - plans0[3], timing)
         node.publish_safe_stop(wait=0.1)
         ex.shutdown()
         node.destroy_node()
@@ -226,10 +229,15 @@ def print_loop(label: str, rec: np.ndarray, T: float, bare99: float):
 def print_planner(label: str, run, T: float):
     if run[3] is None:
         return
-    n, mean, worst, late, requests = run[3]
+    n, mean, worst, late, requests, timing = run[3]
     print(f'anticipating planner ({label}): {requests} requests, {n} plans installed '
-          f'({n / T:.1f} per s), {mean * 1e3:.2f} ms per plan in the planner process on '
-          f'average (max {worst * 1e3:.2f} ms), {late} late')
+          f'({n / T:.1f} per s), {mean * 1e3:.2f} ms per installed plan in the planner process '
+          f'on average (max {worst * 1e3:.2f} ms), {late} late')
+    if len(timing):
+        p = np.percentile(timing * 1e3, [50, 99], axis=0)
+        print(f'  {len(timing)} answers: submit -> answer p50 / p99 {p[0, 0]:.1f} / '
+              f'{p[1, 0]:.1f} ms; the child per request: wall {p[0, 1]:.1f} / {p[1, 1]:.1f} ms, '
+              f'CPU {p[0, 2]:.1f} / {p[1, 2]:.1f} ms')
 
 
 def print_aims(label: str, proposed, anticipating, T: float, bare99: float):

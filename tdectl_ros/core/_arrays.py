@@ -1,11 +1,14 @@
 """Validation of arrays at the public boundary of the core."""
 
+import math
 from typing import Optional
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import ShapeError
+
+_F64 = np.dtype(np.float64)
 
 
 def as_vector(value: ArrayLike, n: int, name: str, *, allow_batch: bool = False,
@@ -20,6 +23,12 @@ def as_vector(value: ArrayLike, n: int, name: str, *, allow_batch: bool = False,
         with ``finite``, an entry is NaN or infinite.
 
     """
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,):
+        # the real-time path (a joint vector as the loop passes it): the same checks,
+        # without numpy's reduction machinery (a few microseconds a call)
+        if finite and not all(map(math.isfinite, value.tolist())):
+            raise ShapeError(f'{name}: expected finite values, got {value.tolist()}')
+        return value
     arr = np.asarray(value, dtype=float)
     ok = arr.shape == (n,) or (allow_batch and arr.ndim == 2 and arr.shape[1] == n)
     if not ok:

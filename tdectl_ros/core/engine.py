@@ -17,7 +17,7 @@ it.  ``diagnostics`` is a read-only mapping over the same buffer.
 """
 
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator, Mapping, Optional, Tuple
+from typing import Any, Callable, Dict, Iterator, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -34,6 +34,7 @@ __all__ = ['Diagnostics', 'Engine', 'PlantEngine', 'StepResult', 'make_engine',
 
 _F64 = np.dtype(np.float64)
 _ROW = {name: K.ROW[name] for name in wire.KERNEL_SIGNALS}
+_SIGNALS = frozenset(wire.DIAGNOSTIC_SIGNALS)
 
 
 @dataclass(frozen=True)
@@ -66,15 +67,39 @@ class StepResult:
 
 
 class Diagnostics(Mapping[str, np.ndarray]):
-    """Read-only mapping ``signal -> (..., n) array`` over a step's output buffer."""
+    """
+    Read-only mapping ``signal -> (..., n) array`` over a step's output buffer.
 
-    __slots__ = ('_rows',)
+    ``extra`` (see :meth:`with_signals`) holds signals that take the place of
+    the buffer's rows: a law composed over another law's step adds its own
+    without copying the others.
+    """
 
-    def __init__(self, rows: np.ndarray):
+    __slots__ = ('_rows', '_extra')
+
+    def __init__(self, rows: np.ndarray, extra: Optional[Dict[str, np.ndarray]] = None):
         self._rows = rows
+        self._extra = extra
+
+    def with_signals(self, extra: Dict[str, np.ndarray]) -> 'Diagnostics':
+        """
+        Return these diagnostics with the signals of ``extra`` in place of their own.
+
+        Nothing is copied or computed for the other signals.  Every key must be
+        one of :data:`~tdectl_ros.wire.DIAGNOSTIC_SIGNALS`.
+        """
+        if not extra.keys() <= _SIGNALS:
+            raise KeyError(f'not diagnostic signals: {sorted(set(extra) - _SIGNALS)}')
+        merged = extra if self._extra is None else {**self._extra, **extra}
+        return Diagnostics(self._rows, merged)
 
     def __getitem__(self, key: str) -> np.ndarray:
         """Return the signal ``key`` (a view into the step's own buffer; NaN if not computed)."""
+        extra = self._extra
+        if extra is not None:
+            value = extra.get(key)
+            if value is not None:
+                return value
         rows = self._rows
         row = _ROW.get(key)
         if row is None:
@@ -94,6 +119,16 @@ class Diagnostics(Mapping[str, np.ndarray]):
     def __repr__(self) -> str:
         """Show the signals as a dict would."""
         return repr(dict(self))
+
+
+def with_signals(diagnostics: Mapping[str, np.ndarray], extra: Dict[str, np.ndarray]
+                 ) -> Mapping[str, np.ndarray]:
+    """Return ``diagnostics`` with the signals of ``extra`` in place of theirs (see below)."""
+    if isinstance(diagnostics, Diagnostics):
+        return diagnostics.with_signals(extra)       # nothing copied
+    merged = dict(diagnostics)
+    merged.update(extra)
+    return merged
 
 
 def _result(rows: np.ndarray, sat: np.ndarray, _new: Callable[..., Any] = object.__new__

@@ -610,10 +610,36 @@ def put_tracking(OUT: Vec, o0: int, n: int, i: int, y: float, y_dot: float, e: f
     OUT[o0 + R_ERROR * n + i] = e
 
 
-def nan_row(OUT: Vec, o0: int, n: int, row: int) -> None:
-    """Fill output row ``row`` with NaN (a signal the law does not have)."""
-    for i in range(n):
-        OUT[o0 + row * n + i] = math.nan
+def put_joint(OUT: Vec, o0: int, n: int, i: int, tau: float, P: Vec, b: int, SAT: Vec, s0: int,
+              y: float, y_dot: float, e: float) -> float:
+    """
+    :func:`put_torque` and :func:`put_tracking` of joint ``i`` in one call; return ``u``.
+
+    One call instead of two per joint and step: on the ``python`` backend a call
+    costs about as much as the writes it makes.
+    """
+    lo = P[b]
+    hi = P[b + 1]
+    u = clip1(tau, lo, hi, P[b + 2])
+    OUT[o0 + R_TAU * n + i] = tau
+    OUT[o0 + R_U * n + i] = u
+    SAT[s0 + i] = tau > hi or tau < lo
+    OUT[o0 + R_YD * n + i] = y
+    OUT[o0 + R_YD_DOT * n + i] = y_dot
+    OUT[o0 + R_ERROR * n + i] = e
+    return u
+
+
+def nan_rows(OUT: Vec, o0: int, n: int, rows: Tuple[int, ...]) -> None:
+    """Fill the output rows ``rows`` with NaN (the signals a law does not have)."""
+    for row in rows:
+        for i in range(n):
+            OUT[o0 + row * n + i] = math.nan
+
+
+def rows_without(signals: Tuple[str, ...]) -> Tuple[int, ...]:
+    """Return the output rows of the :data:`KERNEL_SIGNALS` not in ``signals`` (not a kernel)."""
+    return tuple(ROW[name] for name in KERNEL_SIGNALS if name not in signals)
 
 
 def input_error(q: Vec, qd: Vec, has_qd: int, um: Vec, has_um: int, n: int) -> int:

@@ -204,3 +204,24 @@ def test_switching_backend_between_two_steps_changes_no_number(recommended, law)
         runs[label] = np.array(out)
     np.testing.assert_array_equal(runs['switched'], runs['python'])
     np.testing.assert_array_equal(runs['numba'], runs['python'])
+
+
+def test_diagnostics_with_signals_replace_some_and_keep_the_rest():
+    from tdectl_ros import wire
+    from tdectl_ros.core import load_config
+    from tdectl_ros.resources import config_path
+    cfg = load_config(config_path('recommended.yaml'))
+    ctrl = build_controller(cfg, backend='python')
+    ctrl.reset(0.0, [0.1, 0.2])
+    diag = ctrl.step(1e-3, [0.1, 0.2]).diagnostics
+    offset = np.array([1.0, -1.0])
+    both = diag.with_signals({'plan_offset': offset, 'yd': offset})
+    assert list(both) == list(wire.DIAGNOSTIC_SIGNALS) == list(diag)
+    assert both['plan_offset'] is offset and both['yd'] is offset
+    np.testing.assert_array_equal(both['error'], diag['error'])      # the rest: as they were
+    assert np.all(np.isnan(both['tau_plan']))
+    np.testing.assert_array_equal(diag['yd'], ctrl.reference.evaluate(1e-3)[0])  # unchanged
+    again = both.with_signals({'yd': -offset})                         # merged, newest wins
+    assert again['plan_offset'] is offset and np.array_equal(again['yd'], -offset)
+    with pytest.raises(KeyError, match='not diagnostic signals'):
+        diag.with_signals({'plan_ofset': offset})

@@ -183,6 +183,7 @@ from . import backstepping
 from .backstepping import BacksteppingParams
 from .spec import ChangeKind, LawSpec, stack_flat
 from ..controller import Controller, KernelController, PlannerStats, StepResult
+from ..engine import with_signals
 from ..errors import ConfigError
 from ..modes import UPrevSource
 from ..planning.planner import (compute_plan, MODE_FALLBACK, MODE_LEARNING, Plan,
@@ -314,6 +315,7 @@ class AnticipatingController(Controller):
             self._references = tuple(member_references)
         self.spec = spec
         self._offered: Optional[Plan] = None
+        self._constants_cache: Dict[Tuple[float, Tuple[int, ...]], np.ndarray] = {}
         self._next_request_id = 1        # unique over resets: a stale plan never matches
         self._inline = True
         self._state: Optional[AnticipatingState] = None
@@ -718,17 +720,15 @@ class AnticipatingController(Controller):
         at = self._plan_at(t)
         if at is None:
             res = self.tracker.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
-            offset = np.zeros_like(yd)
+            offset = self._constant(0.0, yd.shape)
         else:
             e, ed, w, j = at
             res = self.tracker.step_arrays(t, q, qd, yd + e, yd_dot + ed, yd_ddot + w, u_meas)
             offset = e
-        diag = dict(res.diagnostics)
-        diag['yd'] = yd
-        diag['yd_dot'] = yd_dot
-        diag['error'] = q - yd
-        diag['plan_offset'] = offset
-        self._plan_diagnostics(diag, None if at is None else at[3], yd.shape)
+        extra = {'yd': yd, 'yd_dot': yd_dot, 'error': q - yd, 'plan_offset': offset}
+        self._plan_diagnostics(extra, None if at is None else at[3], yd.shape)
+        # the tracker's other signals as they are: no copy, nothing built per step
+        diag = with_signals(res.diagnostics, extra)
         st.u_applied = res.u
         st.t_2, st.t_1 = st.t_1, float(t)
         st.q_2, st.q_1 = st.q_1, q
@@ -739,15 +739,23 @@ class AnticipatingController(Controller):
         st.k += 1
         return StepResult(res.tau_cmd, res.u, res.saturated, diag)
 
+    def _constant(self, value: float, shape: Tuple[int, ...]) -> np.ndarray:
+        """Return a read-only array of ``value`` shaped ``shape`` (made once, then reused)."""
+        key = (value, shape)
+        arr = self._constants_cache.get(key)
+        if arr is None:
+            arr = np.full(shape, value)
+            arr.flags.writeable = False
+            self._constants_cache[key] = arr
+        return arr
+
     def _plan_diagnostics(self, diag: Dict[str, Any], cell: Optional[int],
                           shape: Tuple[int, ...]) -> None:
         assert self._state is not None
         plan = self._state.plan
         if plan is None:
             code = MODE_FALLBACK if self._state.lost else MODE_LEARNING
-            mode = np.full(max(len(self._references), 1), float(code))
-            diag['anticipation_mode'] = np.broadcast_to(
-                mode[:, None] if self.batch is not None else mode, shape)
+            diag['anticipation_mode'] = self._constant(float(code), shape)
             return
         sl: Any = 0 if self.batch is None else slice(None)
         diag['anticipation_mode'] = plan.mode[sl].astype(float)

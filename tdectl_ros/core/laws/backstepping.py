@@ -59,7 +59,7 @@ from . import _tde
 from ._tde import tde_advance, tde_front, TDE_PARAMS, TDE_STATE
 from .spec import choice, gain_arrays, H_L, Kernel, KernelContext, LawSpec, RampFields, RateGain
 from ..errors import ConfigError
-from ..kernels import (ERR_INTERVAL, OK, put_torque, put_tracking, R_ACC_EST, R_D_HAT, R_E1, R_E2,
+from ..kernels import (ERR_INTERVAL, OK, put_joint, R_ACC_EST, R_D_HAT, R_E1, R_E2,
                        R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U, Vec)
 from ..modes import AuxSystem, Compensation, Integration, UPrevSource, VelocitySource
 
@@ -265,10 +265,9 @@ def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Ve
             tau = tau + P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * lam2 * theta
         elif comp == 2.0:
             tau = tau - P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * abs(lam2) * theta
-        u = put_torque(OUT, o0, n, i, tau, P, b, SAT, s0)
+        u = put_joint(OUT, o0, n, i, tau, P, b, SAT, s0, yd[r0 + i], y_dot, e)
         dtau = u - tau
         dsum = dsum + dtau * dtau
-        put_tracking(OUT, o0, n, i, yd[r0 + i], y_dot, e)
         OUT[o0 + R_E1 * n + i] = e1
         OUT[o0 + R_E2 * n + i] = e2
         OUT[o0 + R_D_HAT * n + i] = d_hat if observer else math.nan

@@ -20,9 +20,8 @@ import numpy as np
 from . import _tde
 from .spec import (BASE_PARAMS, BASE_STATE, choice, gain_arrays, H_L, Kernel, KernelContext,
                    LawSpec, pack_base, RampFields, RateGain)
-from ..kernels import (ERR_INTERVAL, model_gravity, nan_row, OK, put_torque, put_tracking,
-                       R_ACC_EST, R_D_HAT, R_E1, R_E2, R_LAMBDA1, R_LAMBDA2, R_QD_EST,
-                       R_THETA_HAT, snap, Vec)
+from ..kernels import (ERR_INTERVAL, model_gravity, nan_rows, OK, put_joint, R_QD_EST,
+                       rows_without, snap, Vec)
 from ..modes import VelocitySource
 
 __all__ = ['PDParams', 'KERNEL', 'LAWS']
@@ -38,6 +37,9 @@ H_VEL, H_GRAV = PARAMS.h_of('vel', 'grav')
 J_KP, J_KD = PARAMS.j_of('kp', 'kd')
 S_T = STATE.h('t')
 S_Q1 = STATE.j('q1')
+#: The diagnostic signals the step writes; the other rows are NaN.
+SIGNALS = ('qd_est', 'yd', 'yd_dot', 'error')
+NAN_ROWS = rows_without(SIGNALS)
 
 
 @dataclass(frozen=True)
@@ -110,12 +112,10 @@ def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Ve
         tau = -P[b + J_KP] * e - P[b + J_KD] * (x2 - y_dot)
         if grav:
             tau = tau + W[i]
-        put_torque(OUT, o0, n, i, tau, P, b, SAT, s0)
-        put_tracking(OUT, o0, n, i, yd[r0 + i], y_dot, e)
+        put_joint(OUT, o0, n, i, tau, P, b, SAT, s0, yd[r0 + i], y_dot, e)
         OUT[o0 + R_QD_EST * n + i] = x2
         S[s + S_Q1] = q[i]
-    for row in (R_ACC_EST, R_E1, R_E2, R_D_HAT, R_LAMBDA1, R_LAMBDA2, R_THETA_HAT):
-        nan_row(OUT, o0, n, row)
+    nan_rows(OUT, o0, n, NAN_ROWS)
     S[S_T] = t
     return OK
 
@@ -125,7 +125,7 @@ def _needs_model(cfg: Any) -> bool:
 
 
 KERNEL = Kernel(step=step, params=PARAMS, state=STATE, pack=pack, initial_state=initial_state,
-                signals=('qd_est', 'yd', 'yd_dot', 'error'))
+                signals=SIGNALS)
 
 LAWS: Tuple[LawSpec, ...] = (
     LawSpec('pd', 'joint PD (+ model gravity compensation)', 'PD', params_from_config, KERNEL,

@@ -19,8 +19,7 @@ import numpy as np
 from . import _tde
 from ._tde import tde_advance, tde_front, TDE_PARAMS, TDE_STATE
 from .spec import choice, gain_arrays, Kernel, KernelContext, LawSpec, RampFields, RateGain
-from ..kernels import (ERR_INTERVAL, nan_row, OK, put_torque, put_tracking, R_ACC_EST, R_D_HAT,
-                       R_E1, R_E2, R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_THETA_HAT, Vec)
+from ..kernels import ERR_INTERVAL, nan_rows, OK, put_joint, R_ACC_EST, R_QD_EST, rows_without, Vec
 from ..modes import UPrevSource, VelocitySource
 
 __all__ = ['TDCParams', 'KERNEL', 'LAWS']
@@ -33,6 +32,9 @@ STATE = TDE_STATE
 HDR, PW = PARAMS.hdr, PARAMS.pw
 SHDR, SW = STATE.hdr, STATE.pw
 J_MBAR, J_KP, J_KD = PARAMS.j_of('mbar', 'kp', 'kd')
+#: The diagnostic signals the step writes; the other rows are NaN.
+SIGNALS = ('qd_est', 'yd', 'yd_dot', 'error', 'acc_est')
+NAN_ROWS = rows_without(SIGNALS)
 
 
 @dataclass(frozen=True)
@@ -99,10 +101,8 @@ def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Ve
         e = q[i] - yd[r0 + i]
         tau = W[i] - mbar * acc + mbar * (yddd[r0 + i] - P[b + J_KD] * (x2 - y_dot)
                                           - P[b + J_KP] * e)
-        put_torque(OUT, o0, n, i, tau, P, b, SAT, s0)
-        put_tracking(OUT, o0, n, i, yd[r0 + i], y_dot, e)
-    for row in (R_E1, R_E2, R_D_HAT, R_LAMBDA1, R_LAMBDA2, R_THETA_HAT):
-        nan_row(OUT, o0, n, row)
+        put_joint(OUT, o0, n, i, tau, P, b, SAT, s0, yd[r0 + i], y_dot, e)
+    nan_rows(OUT, o0, n, NAN_ROWS)
     tde_advance(P, S, t, q, n, OUT, o0, SHDR, SW)
     return OK
 
@@ -115,7 +115,7 @@ def has_a_position_gain(cfg: Any) -> Optional[str]:
 
 
 KERNEL = Kernel(step=step, params=PARAMS, state=STATE, pack=pack, initial_state=initial_state,
-                signals=('qd_est', 'yd', 'yd_dot', 'error', 'acc_est'))
+                signals=SIGNALS)
 
 LAWS: Tuple[LawSpec, ...] = (
     LawSpec('tdc', 'classic time-delay control (Hsia and Gao; Youcef-Toumi and Ito)', 'TDC',

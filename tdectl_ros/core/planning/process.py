@@ -32,9 +32,17 @@ tdectl_ros.core.planning.process``) instead:
   runs once it is ready.
 
 Protocol on the pipes: frames of an 8-byte little-endian length and a
-pickle (protocol 5).  The child first sends the frame ``b'ready'``.
+pickle (protocol 5).  The child first sends the frame ``b'ready'``, then for
+each request the pickle of ``(answer, wall seconds, CPU seconds)``: the plan
+(or the text of its error) and what computing it cost the child.
+
+Timing (:meth:`PlannerProcess.timing`): for each answered request, the
+seconds from :meth:`~PlannerProcess.submit` to the answer's arrival, of which
+the child computed ``wall`` (using ``cpu`` of CPU time: a ``wall`` well above
+``cpu`` is a child waiting for a core) -- what tells a late plan's cause.
 """
 
+from collections import deque
 from dataclasses import replace
 import os
 import pickle
@@ -43,7 +51,9 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Deque, Dict, List, Optional, Tuple
+
+import numpy as np
 
 __all__ = ['PlannerProcess', 'main']
 
@@ -123,7 +133,10 @@ class PlannerProcess:
         self._python = python or sys.executable
         self._cond = threading.Condition()
         self._waiting: Any = None
+        self._waiting_since = 0.0
         self._in_flight_since: Optional[float] = None
+        self._submitted: Deque[float] = deque()      # submit times of the requests sent
+        self._timing: Deque[Tuple[float, float, float]] = deque(maxlen=10000)
         self._stopping = False
         self._proc: Optional[subprocess.Popen[bytes]] = None
         self._to_child: Optional[int] = None
@@ -168,6 +181,7 @@ class PlannerProcess:
             self._from_child = plan_r
             self._ready = False
             self._in_flight_since = None
+            self._submitted.clear()
         receiver = threading.Thread(target=self._receive_loop, args=(proc, plan_r),
                                     name='tdectl-plan-receive', daemon=True)
         receiver.start()
@@ -222,6 +236,18 @@ class PlannerProcess:
         with self._cond:
             return self._cond.wait_for(lambda: self._ready, timeout)
 
+    def timing(self) -> np.ndarray:
+        """
+        Return ``(round trip, child wall, child CPU)`` seconds of the last answered requests.
+
+        One row per answer (the last 10 000): from :meth:`submit` to the
+        answer's arrival in this process, the child's wall time on the
+        request and its CPU time.
+        """
+        with self._cond:
+            rows = list(self._timing)
+        return np.array(rows, dtype=float).reshape(-1, 3)
+
     def status(self) -> Dict[str, Any]:
         """Return the planner's state for diagnostics."""
         state = 'ready' if self._ready else ('starting' if self.pid is not None else 'lost')
@@ -236,6 +262,7 @@ class PlannerProcess:
             if self._stopping:
                 return
             self._waiting = request
+            self._waiting_since = time.monotonic()
             self._cond.notify_all()
 
     def _send_loop(self) -> None:
@@ -248,6 +275,7 @@ class PlannerProcess:
                 request, self._waiting = self._waiting, None
                 fd = self._to_child
                 self._in_flight_since = time.monotonic()
+                self._submitted.append(self._waiting_since)
             payload = pickle.dumps(replace(request, constants=None), protocol=5)
             try:
                 assert fd is not None
@@ -270,11 +298,14 @@ class PlannerProcess:
                     data = _read_frame(fd)
                     if data is None:
                         break
-                    answer = pickle.loads(data)
+                    answer, wall, cpu = pickle.loads(data)
                     failed = isinstance(answer, str)      # the plan failed: its text
                     if not failed:
                         self._deliver(answer)
+                    arrived = time.monotonic()
                     with self._cond:
+                        if self._submitted:
+                            self._timing.append((arrived - self._submitted.popleft(), wall, cpu))
                         self._in_flight_since = None
                         if failed:
                             self.failed += 1
@@ -358,6 +389,7 @@ def main(argv: Optional[List[str]] = None) -> int:      # pragma: no cover - run
         if data is None:
             return 0
         request = pickle.loads(data)
+        wall, cpu = time.perf_counter(), time.process_time()
         try:
             c = constants.get(request.settings)
             if c is None:
@@ -365,7 +397,8 @@ def main(argv: Optional[List[str]] = None) -> int:      # pragma: no cover - run
             answer: Any = compute_plan(replace(request, constants=c))
         except Exception as err:  # noqa: B902 - a failed plan is reported, the child goes on
             answer = f'{type(err).__name__}: {err}'
-        _write_frame(plan_fd, pickle.dumps(answer, protocol=5))
+        cost = (time.perf_counter() - wall, time.process_time() - cpu)
+        _write_frame(plan_fd, pickle.dumps((answer, *cost), protocol=5))
 
 
 if __name__ == '__main__':      # pragma: no cover

@@ -35,6 +35,12 @@ def test_plans_from_the_process_are_the_inline_plans(paper_cfg, make_loop):
                 planner.submit(req)
                 assert planner.wait_idle(WAIT)       # on time: done before install
         assert planner.completed == remote.law.stats.requests
+        timing = planner.timing()
+    # one row per answer: the round trip holds the child's wall time, which holds its
+    # CPU time (process_time can run a little ahead of perf_counter: a tolerance)
+    assert timing.shape == (planner.completed, 3)
+    assert np.all(timing[:, 0] >= timing[:, 1]) and np.all(timing[:, 2] > 0.0)
+    assert np.all(timing[:, 2] <= timing[:, 1] + 1e-3)
     assert remote.law.stats.installed == inline.law.stats.installed >= 30
     assert remote.law.stats.late == 0
     np.testing.assert_array_equal(remote.torques, inline.torques)
