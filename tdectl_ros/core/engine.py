@@ -339,7 +339,8 @@ class _PythonEngine(_OnPython):
 
     def step(self, t: float, q: Any, qd: Any = None, u_meas: Any = None) -> StepResult:
         """Step with validated inputs and the reference evaluated (``Controller.step``)."""
-        self._require_state()
+        if self.S is None:          # _require_state(), written out on this per-step path
+            self._require_state()
         if self.R is None:
             return super().step(t, q, qd, u_meas)
         q, qd, u_meas = self._inputs(q, qd, u_meas)

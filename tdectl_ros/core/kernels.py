@@ -666,10 +666,15 @@ def checked_step(law: LawStep, P: Vec, MP: Vec, S: Vec, R: Vec, t: float, q: Vec
     Returns :data:`ERR_Q`, :data:`ERR_QD` or :data:`ERR_UMEAS` for a
     non-finite input, before anything is changed.
     """
-    code = input_error(q, qd, has_qd, um, has_um, n)
-    if code != 0:
-        return code
-    wr = ref_slot(n)
+    # input_error() and ref_slot() written out: this is the python backend's per-step
+    # entry, where a call costs about what the checks do (numba inlines either way)
+    if not all_finite(q, n):
+        return ERR_Q
+    if has_qd != 0 and not all_finite(qd, n):
+        return ERR_QD
+    if has_um != 0 and not all_finite(um, n):
+        return ERR_UMEAS
+    wr = W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n
     yd = W[wr:wr + n]          # views of W when compiled, copies on the python backend
     ydd = W[wr + n:wr + 2 * n]
     yddd = W[wr + 2 * n:wr + 3 * n]

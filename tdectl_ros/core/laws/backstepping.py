@@ -57,10 +57,12 @@ import numpy as np
 
 from . import _tde
 from ._tde import tde_advance, tde_front, TDE_PARAMS, TDE_STATE
-from .spec import choice, gain_arrays, H_L, Kernel, KernelContext, LawSpec, RampFields, RateGain
+from .spec import (choice, gain_arrays, H_L, J_HI, J_LO, J_SAFE, Kernel, KernelContext, LawSpec,
+                   RampFields, RateGain)
 from ..errors import ConfigError
-from ..kernels import (ERR_INTERVAL, OK, put_joint, R_ACC_EST, R_D_HAT, R_E1, R_E2,
-                       R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U, Vec)
+from ..kernels import (clip1, ERR_INTERVAL, OK, R_ACC_EST, R_D_HAT, R_E1, R_E2, R_ERROR,
+                       R_LAMBDA1, R_LAMBDA2, R_QD_EST, R_TAU, R_THETA_HAT, R_U, R_YD, R_YD_DOT,
+                       Vec)
 from ..modes import AuxSystem, Compensation, Integration, UPrevSource, VelocitySource
 
 __all__ = ['BacksteppingParams', 'KERNEL', 'LAWS', 'PARAMS', 'STATE', 'params_from_config']
@@ -265,7 +267,17 @@ def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Ve
             tau = tau + P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * lam2 * theta
         elif comp == 2.0:
             tau = tau - P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * abs(lam2) * theta
-        u = put_joint(OUT, o0, n, i, tau, P, b, SAT, s0, yd[r0 + i], y_dot, e)
+        # kernels.put_joint written out: three laws run this step, and on the python
+        # backend a call per joint costs ~3 % of it (the compiled step inlines either way)
+        lo = P[b + J_LO]
+        hi = P[b + J_HI]
+        u = clip1(tau, lo, hi, P[b + J_SAFE])
+        OUT[o0 + R_TAU * n + i] = tau
+        OUT[o0 + R_U * n + i] = u
+        SAT[s0 + i] = tau > hi or tau < lo
+        OUT[o0 + R_YD * n + i] = yd[r0 + i]
+        OUT[o0 + R_YD_DOT * n + i] = y_dot
+        OUT[o0 + R_ERROR * n + i] = e
         dtau = u - tau
         dsum = dsum + dtau * dtau
         OUT[o0 + R_E1 * n + i] = e1
