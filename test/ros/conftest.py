@@ -8,6 +8,8 @@ other checkouts do not see each other's topics.
 
 import gc
 import os
+import subprocess
+import sys
 import time
 import types
 
@@ -15,6 +17,32 @@ import pytest
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
+
+
+@pytest.fixture(scope='session', autouse=True)
+def compiled_kernels():
+    """
+    Fill the compiled kernels' on-disk cache once, before the first node test runs.
+
+    A node process starts on the CPython kernels and, when the cache is cold, compiles
+    the numba ones in a child process of its own (README, "the first start"): 17-30 s
+    of CPU per process, 106 s with the other core busy.  On a fresh machine the first
+    real-time tests of this folder would each pay that compile beside the 1 kHz loops
+    they judge; seen: the cut-link test's loop at 84 % non-zero commands after the link
+    came back (aim 90 %) with a busy core and a cold cache, 100 % with the cache warm.
+    The cold start has its own measurements (``bench/bench_startup.py``) and a node
+    test of the switch (``test_controller_node.py``); here the kernels are compiled
+    once, in a child, as a node would.
+    """
+    from tdectl_ros.core.backend import numba_module
+    from tdectl_ros.core.laws import all_laws
+    if numba_module() is None:
+        return
+    laws = [a for name, spec in all_laws().items() if spec.kernel is not None
+            for a in ('--law', name)]
+    subprocess.run([sys.executable, '-m', 'tdectl_ros.core.warm', '--group', 'step',
+                    '--group', 'plant', *laws], check=True, timeout=900,
+                   stdout=subprocess.DEVNULL)
 
 
 @pytest.fixture

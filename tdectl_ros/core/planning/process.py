@@ -34,7 +34,12 @@ tdectl_ros.core.planning.process``) instead:
 Protocol on the pipes: frames of an 8-byte little-endian length and a
 pickle (protocol 5).  The child first sends the frame ``b'ready'``, then for
 each request the pickle of ``(answer, wall seconds, CPU seconds)``: the plan
-(or the text of its error) and what computing it cost the child.
+(or the text of its error) and what computing it cost the child.  A request
+travels as ``(request, previous id)``: when its ``previous`` plan is one this
+child made (the same object, delivered from it), the request goes without
+it and the child takes it from the plans it keeps (:data:`KEPT_PLANS`); the
+pickling in the control process, which holds its interpreter lock, is then
+the cells alone (measured: 194 us of which the previous plan 121, 85 kB).
 
 Timing (:meth:`PlannerProcess.timing`): for each answered request, the
 seconds from :meth:`~PlannerProcess.submit` to the answer's arrival, of which
@@ -61,6 +66,8 @@ _HEADER = struct.Struct('<Q')
 _READY = b'ready'
 #: Priority of the planner child relative to the control process (``nice`` increment).
 NICE = 5
+#: The child's last plans it keeps, for requests that name their previous plan by id.
+KEPT_PLANS = 4
 
 
 def _write_frame(fd: int, payload: bytes) -> None:
@@ -114,6 +121,8 @@ class PlannerProcess:
     completed, failed, losses, restarts : int
         Plans received; plans that raised in the child (their requests turn
         out late); children lost (died or hung); children restarted.
+    previous_by_id : int
+        Requests sent with their previous plan named by id (the child had it).
     last_error : str
         Why the last child was lost ('' if none was).
 
@@ -136,6 +145,7 @@ class PlannerProcess:
         self._waiting_since = 0.0
         self._in_flight_since: Optional[float] = None
         self._submitted: Deque[float] = deque()      # submit times of the requests sent
+        self._delivered: Dict[int, Any] = {}          # the current child's last plans, by id
         self._timing: Deque[Tuple[float, float, float]] = deque(maxlen=10000)
         self._stopping = False
         self._proc: Optional[subprocess.Popen[bytes]] = None
@@ -145,6 +155,7 @@ class PlannerProcess:
         self._hung = False
         self._threads: List[threading.Thread] = []
         self.completed = 0
+        self.previous_by_id = 0
         self.failed = 0
         self.losses = 0
         self.restarts = 0
@@ -182,6 +193,7 @@ class PlannerProcess:
             self._ready = False
             self._in_flight_since = None
             self._submitted.clear()
+            self._delivered = {}
         receiver = threading.Thread(target=self._receive_loop, args=(proc, plan_r),
                                     name='tdectl-plan-receive', daemon=True)
         receiver.start()
@@ -276,7 +288,14 @@ class PlannerProcess:
                 fd = self._to_child
                 self._in_flight_since = time.monotonic()
                 self._submitted.append(self._waiting_since)
-            payload = pickle.dumps(replace(request, constants=None), protocol=5)
+                prev = request.previous
+                known = prev is not None and self._delivered.get(prev.request_id) is prev
+            if known:      # the child has it: name it
+                self.previous_by_id += 1
+                message = (replace(request, constants=None, previous=None), prev.request_id)
+            else:
+                message = (replace(request, constants=None), None)
+            payload = pickle.dumps(message, protocol=5)
             try:
                 assert fd is not None
                 _write_frame(fd, payload)
@@ -301,6 +320,11 @@ class PlannerProcess:
                     answer, wall, cpu = pickle.loads(data)
                     failed = isinstance(answer, str)      # the plan failed: its text
                     if not failed:
+                        with self._cond:
+                            if proc is self._proc:
+                                self._delivered[answer.request_id] = answer
+                                while len(self._delivered) > KEPT_PLANS:
+                                    del self._delivered[next(iter(self._delivered))]
                         self._deliver(answer)
                     arrived = time.monotonic()
                     with self._cond:
@@ -383,18 +407,24 @@ def main(argv: Optional[List[str]] = None) -> int:      # pragma: no cover - run
     except OSError:
         pass
     constants: Dict[Any, PlannerConstants] = {}
+    plans: Dict[int, Any] = {}          # the last KEPT_PLANS plans made here, by id
     _write_frame(plan_fd, _READY)
     while True:
         data = _read_frame(req_fd)
         if data is None:
             return 0
-        request = pickle.loads(data)
+        request, previous_id = pickle.loads(data)
         wall, cpu = time.perf_counter(), time.process_time()
         try:
             c = constants.get(request.settings)
             if c is None:
                 c = constants[request.settings] = PlannerConstants(request.settings)
+            if previous_id is not None:
+                request = replace(request, previous=plans[previous_id])
             answer: Any = compute_plan(replace(request, constants=c))
+            plans[answer.request_id] = answer
+            while len(plans) > KEPT_PLANS:
+                del plans[next(iter(plans))]
         except Exception as err:  # noqa: B902 - a failed plan is reported, the child goes on
             answer = f'{type(err).__name__}: {err}'
         cost = (time.perf_counter() - wall, time.process_time() - cpu)

@@ -35,6 +35,8 @@ def test_plans_from_the_process_are_the_inline_plans(paper_cfg, make_loop):
                 planner.submit(req)
                 assert planner.wait_idle(WAIT)       # on time: done before install
         assert planner.completed == remote.law.stats.requests
+        # most requests named their previous plan (the child's own) instead of sending it
+        assert planner.previous_by_id > planner.completed // 2
         timing = planner.timing()
     # one row per answer: the round trip holds the child's wall time, which holds its
     # CPU time (process_time can run a little ahead of perf_counter: a tolerance)
