@@ -79,7 +79,7 @@ from tdectl_ros.ros.params import declare_node_parameters, read_config, updates_
 from tdectl_ros.ros.qos import profile
 from tdectl_ros.ros.rarelog import RareLog
 from tdectl_ros.ros.sections import DiagnosticsConfig, IoConfig
-from tdectl_ros.ros.spin import run_node, spin_executor
+from tdectl_ros.ros.spin import freeze_heap, run_node, spin_executor
 
 __all__ = ['ControllerNode', 'main']
 
@@ -285,6 +285,9 @@ class ControllerNode(LifecycleNode):
         """Start the loop from the next sample (bumpless, reference at t = 0)."""
         assert self.loop is not None
         self.loop.activate()
+        # before the first period: no full garbage collection of the set-up's objects
+        # inside the loop (one took ~100 ms in this process, spin.freeze_heap)
+        freeze_heap(collect=True)
         if self._timer is not None:
             self._timer.reset()
         self._start_watchdog()
@@ -346,6 +349,7 @@ class ControllerNode(LifecycleNode):
         if loop is None:
             return
         loop.request_backend('numba')
+        freeze_heap()               # numba's objects too (no collection: the loop runs)
         how = 'compiled (a cold cache)' if compiled else 'loaded from the cache'
         self.get_logger().info(f'numba kernels {how} in {seconds:.1f} s: the law steps on '
                                'them from the next period (the same numbers)')

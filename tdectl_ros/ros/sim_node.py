@@ -87,7 +87,7 @@ from tdectl_ros.ros.params import declare_node_parameters, read_config
 from tdectl_ros.ros.qos import profile
 from tdectl_ros.ros.rarelog import RareLog
 from tdectl_ros.ros.sections import IoConfig, SimConfig
-from tdectl_ros.ros.spin import make_executor, run_node
+from tdectl_ros.ros.spin import freeze_heap, make_executor, run_node
 
 __all__ = ['SimRobotNode', 'main']
 
@@ -258,6 +258,7 @@ class SimRobotNode(Node):
 
     def _on_kernels_ready(self, seconds: float, compiled: bool) -> None:
         self._plant_backend = 'numba'        # taken between two steps (_advance)
+        freeze_heap()           # numba's objects out of the collector's scans (spin.py)
         self.get_logger().info(f'numba plant kernel ready in {seconds:.1f} s: integrating on '
                                'it from the next step (the same numbers)')
 

@@ -19,7 +19,25 @@ from typing import Any, Callable, Iterator, List, Optional, Tuple, Type
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
-__all__ = ['make_executor', 'run_node', 'spin_executor', 'spin_until_signal']
+__all__ = ['freeze_heap', 'make_executor', 'run_node', 'spin_executor', 'spin_until_signal']
+
+
+def freeze_heap(*, collect: bool = False) -> None:
+    """
+    Put the objects alive now out of the cyclic garbage collector's reach (``gc.freeze``).
+
+    A full collection scans every tracked object, and a node process holds
+    ~125 000 after its imports (rclpy, numpy, numba): in the controller one took
+    94-107 ms (``gc.callbacks``, the anticipating phase of
+    ``bench/bench_nodes.py``), 100 periods of a 1 kHz loop.  Frozen, the
+    objects of the set-up are never scanned again; later collections see only
+    what was made after.  ``collect`` first frees the garbage there is (a pause:
+    for a moment before a loop runs); without it that garbage is kept.
+    """
+    import gc
+    if collect:
+        gc.collect()
+    gc.freeze()
 
 
 def make_executor(context: Any = None, *, events: bool = False) -> Any:
@@ -197,6 +215,7 @@ def run_node(args: Optional[List[str]], *, executable: str, table: Any, summary:
     code = 0
     try:
         node = factory()
+        freeze_heap(collect=True)      # the set-up's objects: never scanned again
         fqn = node.get_fully_qualified_name()
         if files and fqn != ros_args.fqn(name):
             check_sections(files, fqn)    # a remap this module does not read
