@@ -18,8 +18,10 @@ import numpy as np
 
 from . import _tde
 from ._tde import tde_advance, tde_front, TDE_PARAMS, TDE_STATE
-from .spec import choice, gain_arrays, Kernel, KernelContext, LawSpec, RampFields, RateGain
-from ..kernels import ERR_INTERVAL, nan_rows, OK, put_joint, R_ACC_EST, R_QD_EST, rows_without, Vec
+from .spec import (choice, gain_arrays, J_HI, J_LO, J_SAFE, Kernel, KernelContext, LawSpec,
+                   RampFields, RateGain)
+from ..kernels import (clip1, ERR_INTERVAL, nan_rows, OK, R_ACC_EST, R_ERROR, R_QD_EST, R_TAU, R_U,
+                       R_YD, R_YD_DOT, rows_without, Vec)
 from ..modes import UPrevSource, VelocitySource
 
 __all__ = ['TDCParams', 'KERNEL', 'LAWS']
@@ -101,7 +103,16 @@ def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Ve
         e = q[i] - yd[r0 + i]
         tau = W[i] - mbar * acc + mbar * (yddd[r0 + i] - P[b + J_KD] * (x2 - y_dot)
                                           - P[b + J_KP] * e)
-        put_joint(OUT, o0, n, i, tau, P, b, SAT, s0, yd[r0 + i], y_dot, e)
+        # kernels.put_joint written out (the python backend pays ~3 % of this step per
+        # call; the compiled step inlines either way)
+        lo = P[b + J_LO]
+        hi = P[b + J_HI]
+        OUT[o0 + R_TAU * n + i] = tau
+        OUT[o0 + R_U * n + i] = clip1(tau, lo, hi, P[b + J_SAFE])
+        SAT[s0 + i] = tau > hi or tau < lo
+        OUT[o0 + R_YD * n + i] = yd[r0 + i]
+        OUT[o0 + R_YD_DOT * n + i] = y_dot
+        OUT[o0 + R_ERROR * n + i] = e
     nan_rows(OUT, o0, n, NAN_ROWS)
     tde_advance(P, S, t, q, n, OUT, o0, SHDR, SW)
     return OK
