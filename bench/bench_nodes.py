@@ -22,6 +22,9 @@ In one run, one after the other on the same machine, each real-time phase with
    with the controller (this process) on core 0 and everything else
    (``sim_robot``, the planner process) on core 1 (``os.sched_setaffinity``):
    the controller's own cost apart from core sharing;
+5b. unpinned with ``loop.thread_priority: 50`` (the control thread under
+   SCHED_FIFO, as ros2_control's controller manager runs its loop; skipped
+   with the reason where the system refuses it): phases 2 and 4 again;
 6. lock-step throughput of the one-process bring-up (``run_closed_loop``), and
    the wall time of ``tdectl demo`` (10 s of simulated time) as a command.
 
@@ -185,6 +188,8 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
         ex.shutdown()
         node.destroy_node()
     finally:
+        from tdectl_ros.ros.spin import set_thread_priority
+        set_thread_priority(0)        # this thread ran the loop (loop.thread_priority)
         pin.__exit__()
         rclpy.try_shutdown(context=ctx)
         ctx.destroy()   # the DDS participant too, not at garbage collection
@@ -273,6 +278,13 @@ def main():
             bare_pin = np.diff(bare_timer(T, events=False))
         timer_pin = controller_realtime(T, CONFIG, pinned=True)
         anti_pin = controller_realtime(T, ANTICIPATING, pinned=True)
+    from tdectl_ros.ros.spin import set_thread_priority
+    fifo, why = set_thread_priority(50)
+    set_thread_priority(0)
+    if fifo:
+        rt = {'loop.thread_priority': 50}
+        timer_rt = controller_realtime(T, CONFIG, rt)
+        anti_rt = controller_realtime(T, ANTICIPATING, rt)
     # the reference: a bare timer on the nodes' executor (the single-threaded one)
     b50, b99, bmax = stats_us(bare_st)
     e50, e99, emax = stats_us(bare_ev)
@@ -300,20 +312,31 @@ def main():
                    f'{OTHER_CORE})', timer_pin[0], T, p99)
         print_loop(f'pinned: tde_controller, anticipating, timer (core {CONTROL_CORE}; sim '
                    f'and planner on {OTHER_CORE})', anti_pin[0], T, p99)
+    if fifo:
+        print_loop('loop.thread_priority 50: proposed, timer', timer_rt[0], T, b99)
+        print_loop('loop.thread_priority 50: anticipating, timer', anti_rt[0], T, b99)
+    else:
+        print(f'(loop.thread_priority phases skipped: {why})')
     print()
     runs = [('timer', timer), ('sample', sample), ('anticipating', anti)]
     if pinned:
         runs += [('pinned timer', timer_pin), ('pinned anticipating', anti_pin)]
+    if fifo:
+        runs += [('SCHED_FIFO timer', timer_rt), ('SCHED_FIFO anticipating', anti_rt)]
     for label, run in runs:
         print(f'loop counters over the window ({label}): {run[1]}; joint states in: '
               f'{run[4]:.1f} /s')
     print_planner('unpinned', anti, T)
     if pinned:
         print_planner('pinned', anti_pin, T)
+    if fifo:
+        print_planner('loop.thread_priority 50', anti_rt, T)
     print()
     print_aims('unpinned', timer, anti, T, b99)
     if pinned:
         print_aims('pinned', timer_pin, anti_pin, T, stats_us(bare_pin)[1])
+    if fifo:
+        print_aims('loop.thread_priority 50', timer_rt, anti_rt, T, b99)
     rate, steps = lockstep_throughput(min(T, 10.0))
     print(f'lock-step (one process, sim + controller): {steps} steps at {rate:.0f} steps/s')
     import tempfile

@@ -630,6 +630,12 @@ def put_joint(OUT: Vec, o0: int, n: int, i: int, tau: float, P: Vec, b: int, SAT
     return u
 
 
+def nan_row(OUT: Vec, o0: int, n: int, row: int) -> None:
+    """Fill output row ``row`` with NaN (a signal the law does not have)."""
+    for i in range(n):
+        OUT[o0 + row * n + i] = math.nan
+
+
 def nan_rows(OUT: Vec, o0: int, n: int, rows: Tuple[int, ...]) -> None:
     """Fill the output rows ``rows`` with NaN (the signals a law does not have)."""
     for row in rows:

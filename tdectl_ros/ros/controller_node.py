@@ -79,7 +79,7 @@ from tdectl_ros.ros.params import declare_node_parameters, read_config, updates_
 from tdectl_ros.ros.qos import profile
 from tdectl_ros.ros.rarelog import RareLog
 from tdectl_ros.ros.sections import DiagnosticsConfig, IoConfig
-from tdectl_ros.ros.spin import freeze_heap, run_node, spin_executor
+from tdectl_ros.ros.spin import freeze_heap, run_node, set_thread_priority, spin_executor
 
 __all__ = ['ControllerNode', 'main']
 
@@ -153,6 +153,7 @@ class ControllerNode(LifecycleNode):
         self._force_info: Any = None
         self._last_sample_extra: Any = None
         self._planner_seen = (0, 0)
+        self._priority_raised = False      # loop.thread_priority in force (while active)
         self._rare = RareLog(self.get_logger(), _THROTTLE)
         self.command_pub: Any = None
         if enable_communication_interface:
@@ -288,6 +289,7 @@ class ControllerNode(LifecycleNode):
         # before the first period: no full garbage collection of the set-up's objects
         # inside the loop (one took ~100 ms in this process, spin.freeze_heap)
         freeze_heap(collect=True)
+        self._raise_priority()
         if self._timer is not None:
             self._timer.reset()
         self._start_watchdog()
@@ -295,8 +297,27 @@ class ControllerNode(LifecycleNode):
         self.publish_diagnostics()         # every transition is reported at once
         return TransitionCallbackReturn.SUCCESS
 
+    def _raise_priority(self) -> None:
+        """Put this (the executor's) thread under SCHED_FIFO per ``loop.thread_priority``."""
+        assert self.loop is not None
+        priority = int(self.loop.config.loop.thread_priority)
+        if priority <= 0:
+            return
+        done, what = set_thread_priority(priority)
+        self._priority_raised = done
+        if done:
+            self.get_logger().info(f'control thread: {what} while active')
+        else:
+            self.get_logger().warning(f'control thread at normal priority: {what}')
+
+    def _lower_priority(self) -> None:
+        if self._priority_raised:
+            set_thread_priority(0)
+            self._priority_raised = False
+
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Publish the safe effort and stop stepping."""
+        self._lower_priority()
         self._stop_watchdog()
         if self.loop is not None:
             self.loop.deactivate()
@@ -323,6 +344,7 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def _release(self, why: str) -> None:
+        self._lower_priority()
         self._stop_watchdog()
         if self.loop is not None and self.command_pub is not None:
             self.loop.deactivate()

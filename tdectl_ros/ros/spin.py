@@ -19,7 +19,34 @@ from typing import Any, Callable, Iterator, List, Optional, Tuple, Type
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
-__all__ = ['freeze_heap', 'make_executor', 'run_node', 'spin_executor', 'spin_until_signal']
+__all__ = ['freeze_heap', 'make_executor', 'run_node', 'set_thread_priority', 'spin_executor',
+           'spin_until_signal']
+
+
+def set_thread_priority(priority: int) -> Tuple[bool, str]:
+    """
+    Run the calling thread under ``SCHED_FIFO`` at ``priority``, or back to normal with 0.
+
+    Returns ``(done, what)``: ``what`` names the policy in force, or why the
+    request was refused (no ``CAP_SYS_NICE`` and no rtprio limit, an OS without
+    ``SCHED_FIFO``).  Threads the calling thread starts afterwards inherit the
+    policy; processes are started here from other threads (the planner's, the
+    compile's), at normal priority.  The kernel's real-time throttling (95 %
+    of each second by default) still leaves the other tasks a share of a core a
+    runaway loop could otherwise take.
+    """
+    if not hasattr(os, 'sched_setscheduler'):      # pragma: no cover - not Linux
+        return False, 'SCHED_FIFO is not available on this system'
+    try:
+        if priority > 0:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            return True, f'SCHED_FIFO priority {priority}'
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        return True, 'SCHED_OTHER'
+    except (PermissionError, OSError) as err:
+        return False, (f'SCHED_FIFO priority {priority} refused ({err.strerror or err}; '
+                       'needs CAP_SYS_NICE or an rtprio limit, e.g. /etc/security/limits.conf '
+                       '"@realtime - rtprio 99")')
 
 
 def freeze_heap(*, collect: bool = False) -> None:
