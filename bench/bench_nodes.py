@@ -33,6 +33,7 @@ its compile or cache load is paid at ``configure``, before any phase starts.
 """
 
 import argparse
+import gc
 import os
 from pathlib import Path
 import subprocess
@@ -109,12 +110,14 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
     """
     Close the loop with ``sim_robot`` in a subprocess; return the timing records and more.
 
-    Returns ``(records, counters, backend, planner, input_rate)``: ``records``
+    Returns ``(records, counters, backend, planner, input_rate, extras)``: ``records``
     rows are ``(tick_ns, publish_ns, sample_received_ns)`` per published
     command; ``input_rate`` is the joint states per second that reached the
     subscription callback (``sim_robot``'s achieved rate as this process sees it);
     ``planner`` (a planning law) is ``(plans installed, mean and max seconds per
-    plan in the planner, late plans, requests)`` over the window.  ``pinned``:
+    plan in the planner, late plans, requests, the planner process's timing)`` over
+    the window; ``extras`` the command ``publish()`` times (µs) and the full garbage
+    collections (ms) in the window.  ``pinned``:
     this process (the controller) on ``CONTROL_CORE``, ``sim_robot`` and the
     planner process on ``OTHER_CORE``.
     """
@@ -147,6 +150,27 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
                 super()._on_joint_state(msg)
 
         node = Counted(context=ctx, parameter_overrides=overrides)
+        # the command publish's own time (rmw_fastrtps publishes synchronously) and the
+        # full garbage collections, over the window
+        publish_ns, gc_full = [], []
+        real_publish = node.command_pub.publish
+
+        def timed_publish(msg, _publish=real_publish):
+            t0 = time.perf_counter_ns()
+            _publish(msg)
+            publish_ns.append(time.perf_counter_ns() - t0)
+
+        node.command_pub.publish = timed_publish
+        gc_started = []
+
+        def on_gc(phase, info):
+            if info['generation'] == 2:
+                if phase == 'start':
+                    gc_started.append(time.perf_counter())
+                elif gc_started:
+                    gc_full.append(time.perf_counter() - gc_started.pop())
+
+        gc.callbacks.append(on_gc)
         ex = make_executor(ctx)
         ex.add_node(node)
         loop = node.loop
@@ -164,6 +188,8 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
             ex.spin_once(timeout_sec=0.01)
         node.timing = []
         arrivals.clear()
+        publish_ns.clear()
+        gc_full.clear()
         c0 = dict(loop.state.counters.as_dict())
         stats = loop.planning.stats if loop.planning is not None else None
         plans0 = None if stats is None else (stats.installed, stats.seconds_total, stats.late,
@@ -184,6 +210,9 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
                       else loop.planner.timing()[answered0:])
             planner = (n, (stats.seconds_total - plans0[1]) / max(n, 1), stats.seconds_max,
                        stats.late - plans0[2], stats.requests - plans0[3], timing)
+        extras = {'publish_us': np.array(publish_ns, dtype=float) / 1e3,
+                  'gc_full_ms': [1e3 * s for s in gc_full]}
+        gc.callbacks.remove(on_gc)
         node.publish_safe_stop(wait=0.1)
         ex.shutdown()
         node.destroy_node()
@@ -198,7 +227,7 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
             sim.wait(10)
         except subprocess.TimeoutExpired:
             sim.kill()
-    return records, counters, backend, planner, input_rate
+    return records, counters, backend, planner, input_rate, extras
 
 
 def lockstep_throughput(duration: float):
@@ -324,8 +353,12 @@ def main():
     if fifo:
         runs += [('SCHED_FIFO timer', timer_rt), ('SCHED_FIFO anticipating', anti_rt)]
     for label, run in runs:
+        pub = run[5]['publish_us']
         print(f'loop counters over the window ({label}): {run[1]}; joint states in: '
-              f'{run[4]:.1f} /s')
+              f'{run[4]:.1f} /s; command publish() p50 / p99 '
+              f'{np.percentile(pub, 50):.0f} / {np.percentile(pub, 99):.0f} µs; full garbage '
+              f'collections: {len(run[5]["gc_full_ms"])} '
+              f'{[round(x, 1) for x in run[5]["gc_full_ms"]]} ms')
     print_planner('unpinned', anti, T)
     if pinned:
         print_planner('pinned', anti_pin, T)

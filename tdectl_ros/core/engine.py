@@ -123,7 +123,12 @@ class Diagnostics(Mapping[str, np.ndarray]):
 
 def with_signals(diagnostics: Mapping[str, np.ndarray], extra: Dict[str, np.ndarray]
                  ) -> Mapping[str, np.ndarray]:
-    """Return ``diagnostics`` with the signals of ``extra`` in place of theirs (see below)."""
+    """
+    Return ``diagnostics`` with the signals of ``extra`` in place of theirs.
+
+    :meth:`Diagnostics.with_signals` (nothing copied) for a kernel step's
+    diagnostics; a merged dict for any other mapping.
+    """
     if isinstance(diagnostics, Diagnostics):
         return diagnostics.with_signals(extra)       # nothing copied
     merged = dict(diagnostics)
