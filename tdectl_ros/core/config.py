@@ -314,7 +314,7 @@ class LoopConfig:
                               'stalled process, a frozen driver)', lo=2, read_only=True,
                               nodes=_CTRL)
     thread_priority: int = _p(0, 'SCHED_FIFO priority of the control thread while active '
-                              '(1-99; ros2_control\'s controller manager takes 50), so the '
+                              "(1-99; ros2_control's controller manager takes 50), so the "
                               'loop preempts the simulator, the planner and everything else '
                               'at normal priority; 0: the normal scheduler. Needs CAP_SYS_NICE '
                               'or an rtprio limit: refused, the node says so once and runs at '

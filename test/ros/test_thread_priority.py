@@ -1,4 +1,4 @@
-"""``loop.thread_priority``: the control thread under SCHED_FIFO while active, or a clear refusal."""
+"""``loop.thread_priority``: the control thread under SCHED_FIFO while active, or a refusal."""
 
 import os
 import queue
