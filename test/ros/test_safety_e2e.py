@@ -253,7 +253,12 @@ def test_a_stopped_controller_restarts_the_law_instead_of_differencing_across_th
     length, z = max(runs)
     # a 0.5 s pause is hundreds of periods, even for a simulator slowed down by a busy
     # machine (seen: 280 ticks in the 0.5 s with other jobs on the two cores)
-    assert length > 100, (runs[-5:], pause, _output(sim)[-600:])
+    # (what the probe saw of the commands in the stop tells, when this fails, whether a
+    # command came from elsewhere or an old one was applied late)
+    in_stop = [(t, label) for t, _, label in probe.commands if stopped < t < resumed]
+    assert length > 100, (runs[-5:], pause, f'{len(in_stop)} commands seen in the stop',
+                          in_stop[:3], in_stop[-3:], stamps[(seen > stopped) & (seen < resumed)][
+                              :3].tolist(), _output(sim)[-600:], _output(ctrl)[-600:])
     held = 0
     while np.array_equal(efforts[z - 1 - held], efforts[z - 1]):
         held += 1
