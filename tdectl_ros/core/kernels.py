@@ -610,30 +610,9 @@ def put_tracking(OUT: Vec, o0: int, n: int, i: int, y: float, y_dot: float, e: f
     OUT[o0 + R_ERROR * n + i] = e
 
 
-def put_joint(OUT: Vec, o0: int, n: int, i: int, tau: float, P: Vec, b: int, SAT: Vec, s0: int,
-              y: float, y_dot: float, e: float) -> float:
-    """
-    :func:`put_torque` and :func:`put_tracking` of joint ``i`` in one call; return ``u``.
-
-    One call instead of two per joint and step: on the ``python`` backend a call
-    costs about as much as the writes it makes.
-    """
-    lo = P[b]
-    hi = P[b + 1]
-    u = clip1(tau, lo, hi, P[b + 2])
-    OUT[o0 + R_TAU * n + i] = tau
-    OUT[o0 + R_U * n + i] = u
-    SAT[s0 + i] = tau > hi or tau < lo
-    OUT[o0 + R_YD * n + i] = y
-    OUT[o0 + R_YD_DOT * n + i] = y_dot
-    OUT[o0 + R_ERROR * n + i] = e
-    return u
-
-
 def nan_row(OUT: Vec, o0: int, n: int, row: int) -> None:
     """Fill output row ``row`` with NaN (a signal the law does not have)."""
-    for i in range(n):
-        OUT[o0 + row * n + i] = math.nan
+    nan_rows(OUT, o0, n, (row,))
 
 
 def nan_rows(OUT: Vec, o0: int, n: int, rows: Tuple[int, ...]) -> None:
@@ -672,15 +651,10 @@ def checked_step(law: LawStep, P: Vec, MP: Vec, S: Vec, R: Vec, t: float, q: Vec
     Returns :data:`ERR_Q`, :data:`ERR_QD` or :data:`ERR_UMEAS` for a
     non-finite input, before anything is changed.
     """
-    # input_error() and ref_slot() written out: this is the python backend's per-step
-    # entry, where a call costs about what the checks do (numba inlines either way)
-    if not all_finite(q, n):
-        return ERR_Q
-    if has_qd != 0 and not all_finite(qd, n):
-        return ERR_QD
-    if has_um != 0 and not all_finite(um, n):
-        return ERR_UMEAS
-    wr = W_FIXED + (W_PER_JOINT - 3) * n + 4 * n * n
+    code = input_error(q, qd, has_qd, um, has_um, n)
+    if code != 0:
+        return code
+    wr = ref_slot(n)
     yd = W[wr:wr + n]          # views of W when compiled, copies on the python backend
     ydd = W[wr + n:wr + 2 * n]
     yddd = W[wr + 2 * n:wr + 3 * n]

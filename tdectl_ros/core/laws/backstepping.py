@@ -267,8 +267,8 @@ def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Ve
             tau = tau + P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * lam2 * theta
         elif comp == 2.0:
             tau = tau - P[b + J_COMP_GAIN] * math.tanh(P[b + J_SIGMA] * e2) * abs(lam2) * theta
-        # kernels.put_joint written out: three laws run this step, and on the python
-        # backend a call per joint costs ~3 % of it (the compiled step inlines either way)
+        # kernels.put_torque and put_tracking written out: three laws run this step, and on
+        # the python backend a call per joint costs ~3 % of it (numba inlines either way)
         lo = P[b + J_LO]
         hi = P[b + J_HI]
         u = clip1(tau, lo, hi, P[b + J_SAFE])

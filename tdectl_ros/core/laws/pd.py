@@ -20,8 +20,8 @@ import numpy as np
 from . import _tde
 from .spec import (BASE_PARAMS, BASE_STATE, choice, gain_arrays, H_L, Kernel, KernelContext,
                    LawSpec, pack_base, RampFields, RateGain)
-from ..kernels import (ERR_INTERVAL, model_gravity, nan_rows, OK, put_joint, R_QD_EST,
-                       rows_without, snap, Vec)
+from ..kernels import (ERR_INTERVAL, model_gravity, nan_rows, OK, put_torque, put_tracking,
+                       R_QD_EST, rows_without, snap, Vec)
 from ..modes import VelocitySource
 
 __all__ = ['PDParams', 'KERNEL', 'LAWS']
@@ -112,7 +112,8 @@ def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Ve
         tau = -P[b + J_KP] * e - P[b + J_KD] * (x2 - y_dot)
         if grav:
             tau = tau + W[i]
-        put_joint(OUT, o0, n, i, tau, P, b, SAT, s0, yd[r0 + i], y_dot, e)
+        put_torque(OUT, o0, n, i, tau, P, b, SAT, s0)
+        put_tracking(OUT, o0, n, i, yd[r0 + i], y_dot, e)
         OUT[o0 + R_QD_EST * n + i] = x2
         S[s + S_Q1] = q[i]
     nan_rows(OUT, o0, n, NAN_ROWS)

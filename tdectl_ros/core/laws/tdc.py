@@ -103,8 +103,8 @@ def step(P: Vec, MP: Vec, S: Vec, t: float, q: Vec, qd: Vec, has_qd: int, yd: Ve
         e = q[i] - yd[r0 + i]
         tau = W[i] - mbar * acc + mbar * (yddd[r0 + i] - P[b + J_KD] * (x2 - y_dot)
                                           - P[b + J_KP] * e)
-        # kernels.put_joint written out (the python backend pays ~3 % of this step per
-        # call; the compiled step inlines either way)
+        # kernels.put_torque and put_tracking written out (the python backend pays ~3 % of
+        # this step per call; numba inlines either way)
         lo = P[b + J_LO]
         hi = P[b + J_HI]
         OUT[o0 + R_TAU * n + i] = tau
