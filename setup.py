@@ -116,7 +116,8 @@ setup(
     # anticipation_doc/template.md: that of docs/anticipation.md (tdectl anticipation)
     package_data={PACKAGE: ['py.typed', 'reproduce/template.md',
                             'anticipation_doc/template.md'],
-                  PACKAGE + '.layouts': ['*.json', '*.xml']},
+                  PACKAGE + '.layouts': ['*.json', '*.xml'],
+                  PACKAGE + '.ros': ['*.xml']},     # the DDS discovery profile
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

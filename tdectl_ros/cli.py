@@ -260,6 +260,20 @@ def cmd_params(args) -> int:
     return run_params(write=args.write)
 
 
+def cmd_dds_profile(args) -> int:
+    """Print the path of the DDS discovery profile the executables use by default."""
+    import os
+    from .ros.discovery import chosen_profile, LOOPBACK_UDP, PROFILE
+    if args.loopback_udp:
+        print(LOOPBACK_UDP)
+        return 0
+    print(PROFILE)
+    reason = chosen_profile(os.environ)
+    if reason is not None:
+        sys.stderr.write(f'tdectl dds-profile: the executables do not use it here: {reason}\n')
+    return 0
+
+
 def cmd_layouts(args) -> int:
     """Write the Foxglove and PlotJuggler layouts for a set of joints."""
     from .layouts import run_layouts
@@ -423,6 +437,18 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('params', help='print the parameter table of every node')
     p.add_argument('--write', metavar='README', help='regenerate the table in this file')
     p.set_defaults(func=cmd_params)
+
+    p = sub.add_parser('dds-profile', help="print the path of the executables' DDS discovery "
+                       'profile', description='Print the path of the Fast DDS profile that '
+                       "tdectl_ros's executables use when the deployment names none "
+                       '(FASTRTPS_DEFAULT_PROFILES_FILE unset): announcements for 3 s after '
+                       'start, then every second. Export it for the other processes of a '
+                       'deployment (a driver, a recorder) so that they find each other as fast.')
+    p.add_argument('--loopback-udp', action='store_true',
+                   help='the profile for one host without shared memory instead (UDP on '
+                        'the loopback interface only; with ROS_AUTOMATIC_DISCOVERY_RANGE='
+                        'SYSTEM_DEFAULT): what the test suite runs on')
+    p.set_defaults(func=cmd_dds_profile)
 
     p = sub.add_parser('layouts', help='write the Foxglove and PlotJuggler layouts',
                        description='Write the Foxglove and PlotJuggler layouts of the recorded '

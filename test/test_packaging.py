@@ -138,9 +138,12 @@ def test_pip_config_copied_into_package(pip_prefix):
     for name in _LAYOUTS:          # the Foxglove and PlotJuggler layouts
         assert (_site_packages(pip_prefix) / 'tdectl_ros' / 'layouts' / name).read_bytes() == \
             (ROOT / 'tdectl_ros' / 'layouts' / name).read_bytes()
-    # the templates of docs/reproduction.md and docs/anticipation.md ship with their commands
+    # the templates of docs/reproduction.md and docs/anticipation.md ship with their commands,
+    # the executables' DDS discovery profile with the executables
     for template in (Path('tdectl_ros') / 'reproduce' / 'template.md',
-                     Path('tdectl_ros') / 'anticipation_doc' / 'template.md'):
+                     Path('tdectl_ros') / 'anticipation_doc' / 'template.md',
+                     Path('tdectl_ros') / 'ros' / 'fastdds_discovery.xml',
+                     Path('tdectl_ros') / 'ros' / 'fastdds_loopback_udp.xml'):
         assert (_site_packages(pip_prefix) / template).read_bytes() == \
             (ROOT / template).read_bytes()
 

@@ -23,7 +23,7 @@ every law, a law's step is compiled once for its signature
 (:data:`LAW_SIGNATURE`), and a call with other types fails instead of
 compiling inside a control period.  :func:`numba_kernels` returns the entry
 points of some groups, :func:`numba_law` a law's compiled step; a node calls
-:func:`warm_up` (or :func:`prepare_in_background`) before its loop runs.
+:func:`warm_up` (or :meth:`BackgroundCompile.load`) before its loop runs.
 
 The on-disk cache.  numba keys each cached function by the content of its own
 source file; a kernel also freezes in code and constants from other files
@@ -48,8 +48,8 @@ from . import kernels as _k
 from .errors import ConfigError
 
 __all__ = ['BACKENDS', 'BackgroundCompile', 'GROUPS', 'INSTALL_HINT', 'cache_dir',
-           'compile_kernel', 'numba_available', 'numba_law', 'numba_module', 'numba_kernels',
-           'numba_step',
+           'compile_kernel', 'is_cached', 'mark_cached', 'numba_available', 'numba_law',
+           'numba_module', 'numba_kernels', 'numba_step',
            'python_kernels', 'resolve_backend', 'warm_up']
 
 BACKENDS = ('auto', 'numba', 'python')
@@ -386,71 +386,126 @@ def warm_up(backend: str = 'auto', groups: Sequence[str] = (),
 
 
 # --------------------------------------------------------------------------- in the background
+def _units(laws: Sequence[Callable[..., int]], groups: Sequence[str]) -> Tuple[str, ...]:
+    """Return the names of the cache's units a warm-up of ``laws`` and ``groups`` fills."""
+    units = [f'group-{g}' for g in groups]
+    for step in laws:
+        units.append(f'law-{_law_tag(step)}')
+        if 'step' in groups:
+            units.append(f'step-{_law_tag(step)}')
+    return tuple(units)
+
+
+def mark_cached(laws: Sequence[Callable[..., int]], groups: Sequence[str]) -> None:
+    """
+    Record in the cache that ``laws`` and ``groups`` are in it (after a warm-up here).
+
+    One empty file per unit under ``cache_dir()/ready``: what :func:`is_cached`
+    looks for.  Written by the child of :class:`BackgroundCompile` once its
+    warm-up has compiled or loaded everything.
+    """
+    ready = cache_dir() / 'ready'
+    ready.mkdir(parents=True, exist_ok=True)
+    for unit in _units(laws, groups):
+        (ready / unit).touch()
+
+
+def is_cached(laws: Sequence[Callable[..., int]], groups: Sequence[str]) -> bool:
+    """Whether a warm-up of ``laws`` and ``groups`` would only load (see :func:`mark_cached`)."""
+    if numba_module() is None:
+        return False
+    ready = cache_dir() / 'ready'
+    return all((ready / unit).is_file() for unit in _units(laws, groups))
+
+
 class BackgroundCompile:
     """
-    Fill the compiled kernels' cache in another process, then load them here, off the loop.
+    The compiled kernels of a node: loaded before its loop runs, or compiled in another process.
 
-    A node starts its loop on the ``python`` kernels (ready at once) and hands
-    this object the steps and groups it will run; :meth:`start` runs, in a
-    thread: (1) ``python -m tdectl_ros.core.warm ...``, a child
-    that compiles the kernels or finds them in the cache (so a cold compile,
-    17-30 s, never holds this process's interpreter lock); (2) the load of
-    the cached kernels into this process.  Then :attr:`ready` is set and
-    ``on_ready(seconds, compiled)`` runs: the node switches its controller (or
-    plant) to ``numba`` at its next period boundary, which changes no number
-    (both backends run the same kernels).  A failure leaves the node on the
-    ``python`` kernels and calls ``on_error(message)``.
+    A loop must never wait for numba while it runs.  Measured with a 1 kHz
+    ticker thread beside the load of cached kernels into the same process
+    (``import numba`` then the ``step`` group and a law's step, ~0.5 s): the
+    ticker was held up to 31-68 ms at a time, 80-110 ticks more than 5 ms late,
+    although the switch interval was 0.5 ms (numba holds the interpreter lock
+    in C).  So:
+
+    * :meth:`cached` tells whether the on-disk cache holds the kernels (a child
+      of an earlier start or ``python -m tdectl_ros.core.warm`` filled it), and
+      :meth:`load` loads them into this process, in the caller's thread: a node
+      calls it while no loop of it runs (``configure``, ``activate``, before
+      the simulator's first step), ~0.5 s;
+    * otherwise :meth:`start` runs ``python -m tdectl_ros.core.warm ...`` from a
+      thread: a child that compiles the kernels (17-30 s on two cores) without
+      this process's interpreter lock and records them in the cache
+      (:func:`mark_cached`); then ``on_cached(seconds, compiled)`` runs (in
+      that thread) and the node loads them at its next stop of the loop.  A
+      failure calls ``on_error(message)``; the node stays on the ``python``
+      kernels, which compute the same numbers.
     """
 
     def __init__(self, laws: Sequence[str] = (), groups: Sequence[str] = (), *,
-                 on_ready: Optional[Callable[[float, bool], None]] = None,
+                 on_cached: Optional[Callable[[float, bool], None]] = None,
                  on_error: Optional[Callable[[str], None]] = None,
                  python: Optional[str] = None):
         self.laws = tuple(laws)
         self.groups = tuple(groups)
-        self._on_ready = on_ready
+        self._on_cached = on_cached
         self._on_error = on_error
         self._python = python or sys.executable
-        self.ready = threading.Event()
+        self.done = threading.Event()
         self.failed = ''
         self.seconds = float('nan')
         self.compiled = False
         self._thread: Optional[threading.Thread] = None
 
+    def _steps(self) -> Tuple[Callable[..., int], ...]:
+        from .laws import get_law
+        return tuple(get_law(name).kernel.step for name in self.laws)
+
+    def cached(self) -> bool:
+        """Whether the kernels are in the on-disk cache (or loaded in this process already)."""
+        return self._loaded() or is_cached(self._steps(), self.groups)
+
+    def load(self) -> float:
+        """Load (or, when the cache lacks them, compile) the kernels here; return the seconds."""
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(interval, 5e-4))
+        try:
+            return warm_up('numba', self.groups, self._steps())
+        finally:
+            sys.setswitchinterval(interval)
+
     def start(self) -> None:
-        """Start the work in a daemon thread."""
+        """Fill the cache in a child process, from a daemon thread (see the class)."""
         self._thread = threading.Thread(target=self._run, name='tdectl-kernels', daemon=True)
         self._thread.start()
 
     def join(self, timeout: Optional[float] = None) -> bool:
-        """Wait for the work to end; return whether the kernels are ready."""
+        """Wait for the child; return whether the kernels are in the cache now."""
         if self._thread is not None:
             self._thread.join(timeout)
-        return self.ready.is_set()
+        return self.done.is_set() and not self.failed
 
     def _loaded(self) -> bool:
-        """Whether this process has the kernels already (another node compiled them)."""
-        if numba_module() is None or 'numba' not in sys.modules:
+        """Whether this process has the kernels already (another node loaded them)."""
+        if 'numba' not in sys.modules or numba_module() is None:
             return False
-        from .laws import get_law
-        sig = str(_signatures()['law'])
+        sigs = _signatures()
         with _LOCK:
             have = set(_COMPILED)
-        steps = {(get_law(name).kernel.step, sig) for name in self.laws}
-        groups = {(getattr(_k, entry), str(_signatures()[entry]))
-                  for group in self.groups for entry in GROUPS[group]}
-        return (steps | groups) <= have
+        want = {(getattr(_k, entry), str(sigs[entry]), '')
+                for group in self.groups for entry in GROUPS[group]}
+        for step in self._steps():
+            want.add((step, str(sigs['law']), ''))
+            if 'step' in self.groups:
+                want.add((_k.bound_checked_step, str(sigs['bound_checked_step']),
+                          _law_tag(step)))
+        return want <= have
 
     def _run(self) -> None:
         import json
         import subprocess
         t0 = time.perf_counter()
-        if self._loaded():
-            self.seconds = time.perf_counter() - t0
-            self.ready.set()
-            if self._on_ready is not None:
-                self._on_ready(self.seconds, False)
-            return
         cmd = [self._python, '-m', 'tdectl_ros.core.warm']
         cmd += [f'--law={name}' for name in self.laws]
         cmd += [f'--group={name}' for name in self.groups]
@@ -461,22 +516,13 @@ class BackgroundCompile:
                 raise RuntimeError(lines[-1] if lines else f'exit code {out.returncode}')
             report = json.loads(out.stdout.strip().splitlines()[-1])
             self.compiled = bool(report.get('compiled'))
-            from .laws import get_law
-            steps = [get_law(name).kernel.step for name in self.laws]
-            # Loading the cached kernels is short Python work between foreign calls (which
-            # release the lock); a short switch interval keeps the loop's waits short.
-            interval = sys.getswitchinterval()
-            sys.setswitchinterval(min(interval, 5e-4))
-            try:
-                warm_up('numba', self.groups, steps)
-            finally:
-                sys.setswitchinterval(interval)
         except Exception as err:  # noqa: B902 - any failure leaves the python kernels running
             self.failed = f'{type(err).__name__}: {err}'
+            self.done.set()
             if self._on_error is not None:
                 self._on_error(self.failed)
             return
         self.seconds = time.perf_counter() - t0
-        self.ready.set()
-        if self._on_ready is not None:
-            self._on_ready(self.seconds, self.compiled)
+        self.done.set()
+        if self._on_cached is not None:
+            self._on_cached(self.seconds, self.compiled)

@@ -4,7 +4,9 @@
 The child process of :class:`~tdectl_ros.core.backend.BackgroundCompile`: it
 fills the compiled kernels' on-disk cache (a cold compile takes 17-30 s on a
 2-core machine) without holding the interpreter lock of the node that waits
-for them, and prints one JSON line: the seconds it took and whether anything
+for them, records them in it (:func:`~tdectl_ros.core.backend.mark_cached`: a
+node loads them before its loop runs only when they are there), and prints
+one JSON line: the seconds it took and whether anything
 had to be compiled.  Exit code 2 without numba.
 """
 
@@ -32,7 +34,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from .laws import get_law
     t0 = time.perf_counter()
     steps = [get_law(name).kernel.step for name in args.law]
-    backend.warm_up('numba', tuple(args.group) or tuple(backend.GROUPS), steps)
+    groups = tuple(args.group) or tuple(backend.GROUPS)
+    backend.warm_up('numba', groups, steps)
+    backend.mark_cached(steps, groups)      # what a node looks for before it loads them
     print(json.dumps({'seconds': time.perf_counter() - t0,
                       'compiled': backend.compiled_anything()}))
     return 0

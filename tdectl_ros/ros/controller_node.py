@@ -222,7 +222,8 @@ class ControllerNode(LifecycleNode):
                             effort_scale=cfg.input.effort_scale)
             adapter = make_output_adapter(cfg, jmap)
             # The CPython kernels are ready at once; the compiled ones (the same numbers)
-            # are compiled or loaded in the background and switched to at a period boundary.
+            # are loaded here when the cache holds them, else compiled by a child process
+            # for the next activation: never loaded while the loop runs (BackgroundCompile).
             compiled = numba_available()
             controller = build_controller(cfg, backend='python' if compiled else 'auto')
         except (ConfigError, ConversionError, CoreError) as err:
@@ -238,12 +239,19 @@ class ControllerNode(LifecycleNode):
         self.loop = ControlLoop(cfg, controller,
                                 planner=None if cfg.loop.lockstep else self._start_planner)
         self._kernels = None
+        kernels = 'python (CPython)'
         if compiled:
             self._kernels = BackgroundCompile(
-                (cfg.law,), ('step',), on_ready=self._on_kernels_ready,
+                (cfg.law,), ('step',), on_cached=self._on_kernels_cached,
                 on_error=lambda why: self.get_logger().warning(
                     f'numba kernels not available ({why}): staying on the CPython kernels'))
-            self._kernels.start()
+            loaded = self._load_kernels()
+            if loaded is not None:
+                kernels = f'numba (loaded from the cache in {loaded:.1f} s)'
+            elif self._kernels is not None:
+                kernels += ('; the compiled ones are not in the cache: a separate process '
+                            'compiles them for the next activation (the same numbers)')
+                self._kernels.start()
         self._seq = 0
         io = cfg.section(IoConfig)
         topic = cfg.output.topic or io.command_topic
@@ -277,14 +285,18 @@ class ControllerNode(LifecycleNode):
             f'configured: law {cfg.law} on joints {list(cfg.joints)} at '
             f'{1.0 / cfg.control_period:g} Hz, '
             f"{'lock-step' if cfg.loop.lockstep else 'real time, ' + cfg.loop.trigger.value}; "
-            f'{adapter.kind.value} commands on {topic}; kernels: {controller.backend}'
-            + (' (CPython) until the compiled ones are ready (numba, compiling or loading '
-               'in the background)' if compiled else ''))
+            f'{adapter.kind.value} commands on {topic}; kernels: {kernels}')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Start the loop from the next sample (bumpless, reference at t = 0)."""
         assert self.loop is not None
+        if self._kernels is not None and self.loop.controller.backend != 'numba' \
+                and self._kernels.done.is_set() and not self._kernels.failed:
+            loaded = self._load_kernels()        # compiled by the child meanwhile
+            if loaded is not None:
+                self.get_logger().info(f'numba kernels loaded from the cache in {loaded:.1f} s: '
+                                       'the law steps on them from now on (the same numbers)')
         self.loop.activate()
         # before the first period: no full garbage collection of the set-up's objects
         # inside the loop (one took ~100 ms in this process, spin.freeze_heap)
@@ -365,16 +377,34 @@ class ControllerNode(LifecycleNode):
             self.loop.close()
         self.loop = None
 
-    def _on_kernels_ready(self, seconds: float, compiled: bool) -> None:
-        """Switch to the compiled kernels at the next period boundary (background thread)."""
-        loop = self.loop
-        if loop is None:
-            return
+    def _load_kernels(self) -> Optional[float]:
+        """
+        Load the compiled kernels from the cache into this process, no loop running.
+
+        Return the seconds it took, or None when the cache lacks them (or the load
+        failed: logged, the law stays on the CPython kernels).  The law steps on
+        them from its next step.
+        """
+        kernels, loop = self._kernels, self.loop
+        if kernels is None or loop is None or not kernels.cached():
+            return None
+        try:
+            seconds = kernels.load()
+        except Exception as err:  # noqa: B902 - any failure leaves the python kernels running
+            self.get_logger().warning(f'numba kernels not loaded ({type(err).__name__}: {err}): '
+                                      'staying on the CPython kernels')
+            self._kernels = None
+            return None
         loop.request_backend('numba')
-        freeze_heap()               # numba's objects too (no collection: the loop runs)
-        how = 'compiled (a cold cache)' if compiled else 'loaded from the cache'
-        self.get_logger().info(f'numba kernels {how} in {seconds:.1f} s: the law steps on '
-                               'them from the next period (the same numbers)')
+        return seconds
+
+    def _on_kernels_cached(self, seconds: float, compiled: bool) -> None:
+        """Log that the child filled the cache (its thread): they load at the next activation."""
+        how = 'compiled (a cold cache)' if compiled else 'found in the cache'
+        self.get_logger().info(
+            f'numba kernels {how} by a separate process in {seconds:.1f} s: the law uses them '
+            'from its next activation (loading them now would hold this loop up to ~70 ms); '
+            'until then the CPython kernels run (the same numbers)')
 
     def _start_planner(self, planning: Planning) -> PlannerProcess:
         """Start the planner process of a planning law (its losses are logged once each)."""

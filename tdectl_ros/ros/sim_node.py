@@ -87,7 +87,7 @@ from tdectl_ros.ros.params import declare_node_parameters, read_config
 from tdectl_ros.ros.qos import profile
 from tdectl_ros.ros.rarelog import RareLog
 from tdectl_ros.ros.sections import IoConfig, SimConfig
-from tdectl_ros.ros.spin import freeze_heap, make_executor, run_node
+from tdectl_ros.ros.spin import make_executor, run_node
 
 __all__ = ['SimRobotNode', 'main']
 
@@ -138,15 +138,28 @@ class SimRobotNode(Node):
         self.config = cfg
         self.lockstep = bool(cfg.loop.lockstep)
         self.period = cfg.control_period
-        # The CPython kernels integrate from the first step; the compiled ones (the same
-        # numbers) are compiled or loaded in the background and switched to between steps.
+        # The compiled plant kernel (the same numbers as the CPython one) is loaded here,
+        # before the first step, when the cache holds it; else a separate process compiles
+        # it for the next start and the CPython kernel integrates (BackgroundCompile: a
+        # load while the 1 kHz loop runs would hold it up to ~70 ms).
         compiled = numba_available()
         self.plant = Plant(build_model(cfg), cfg.torque_limits, build_disturbance(cfg),
                            cfg.control_period, cfg.simulation.substeps,
                            backend='python' if compiled else 'auto')
-        self._plant_backend: Optional[str] = None
         if compiled and self.plant.engine is not None:
-            BackgroundCompile((), ('plant',), on_ready=self._on_kernels_ready).start()
+            kernels = BackgroundCompile((), ('plant',), on_cached=self._on_kernels_cached)
+            if kernels.cached():
+                try:
+                    seconds = kernels.load()
+                except Exception as err:  # noqa: B902 - the CPython kernel integrates
+                    self.get_logger().warning(f'numba plant kernel not loaded ({err}): '
+                                              'integrating on the CPython one')
+                else:
+                    self.plant.switch_backend('numba')
+                    self.get_logger().info(f'numba plant kernel loaded from the cache in '
+                                           f'{seconds:.1f} s')
+            else:
+                kernels.start()
         duration = cfg.section(SimConfig).duration
         self.max_steps = int(round(duration / self.period)) if duration > 0.0 else None
         self.k = 0
@@ -256,17 +269,14 @@ class SimRobotNode(Node):
             self.clock_pub.publish(clock)
         self._waiting_since = time.monotonic()
 
-    def _on_kernels_ready(self, seconds: float, compiled: bool) -> None:
-        self._plant_backend = 'numba'        # taken between two steps (_advance)
-        freeze_heap()           # numba's objects out of the collector's scans (spin.py)
-        self.get_logger().info(f'numba plant kernel ready in {seconds:.1f} s: integrating on '
-                               'it from the next step (the same numbers)')
+    def _on_kernels_cached(self, seconds: float, compiled: bool) -> None:
+        how = 'compiled (a cold cache)' if compiled else 'found in the cache'
+        self.get_logger().info(f'numba plant kernel {how} by a separate process in '
+                               f'{seconds:.1f} s: used from the next start; the CPython one '
+                               'integrates until then (the same numbers)')
 
     def _advance(self, u: np.ndarray) -> None:
         """Integrate ``[t_k, t_k + L]`` under ``u`` and move to ``k + 1``."""
-        if self._plant_backend is not None:
-            self.plant.switch_backend(self._plant_backend)
-            self._plant_backend = None
         self.applied = self.plant.limits.clip(u)
         if self.trace is not None:
             self.trace.append((self.k, self.q.copy(), np.array(u, dtype=float),
@@ -312,6 +322,8 @@ class SimRobotNode(Node):
                 self.late_commands += 1
                 return
             self.u = u
+            if not self._got_command:
+                self.get_logger().info('first effort command received: applying it')
             self._got_command = True
             self._command_ns = time.monotonic_ns()
             return

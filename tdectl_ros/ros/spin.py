@@ -199,8 +199,9 @@ def run_node(args: Optional[List[str]], *, executable: str, table: Any, summary:
     ``--help`` prints the parameters of ``table`` (exit 0).  Otherwise every
     ``--params-file`` is read and must configure the node
     (:func:`tdectl_ros.ros.rosargs.check_params_files`; ``node_name``
-    defaults to the factory's ``node_name`` default), then rclpy is
-    initialised (without its signal handlers when ``own_signals``: the node's
+    defaults to the factory's ``node_name`` default), then the DDS discovery
+    profile is chosen (:func:`tdectl_ros.ros.discovery.use_discovery_profile`),
+    rclpy is initialised (without its signal handlers when ``own_signals``: the node's
     ``run`` installs its own, see :func:`spin_until_signal`), ``factory()``
     builds the node and ``run(node)`` runs it; Ctrl-C ends it quietly.  A
     parameter file that does not configure the node, arguments rcl refuses,
@@ -226,6 +227,8 @@ def run_node(args: Optional[List[str]], *, executable: str, table: Any, summary:
         ros_args, files = check_params_files(sys.argv if args is None else args, name)
     except ConfigError as err:
         return fail('invalid configuration', str(err))
+    from tdectl_ros.ros.discovery import use_discovery_profile
+    use_discovery_profile()     # before the first participant: see tdectl_ros.ros.discovery
     try:
         with _c_stderr_held() as held:
             if own_signals:

@@ -396,6 +396,9 @@ def _next_line(lines, timeout):
 def test_cut_link_the_guard_zeroes_the_robot_and_the_loop_recovers(namespaces, tmp_path,
                                                                    wait_bounds):
     env = dict(os.environ)
+    # the suite's loopback-only profile (test/conftest.py) cannot reach the other
+    # namespace: the executables' own discovery profile instead
+    env.pop('FASTRTPS_DEFAULT_PROFILES_FILE', None)
     env.update({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
                 # shared memory would cross the namespaces: UDP only, so a cut is a cut
                 'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})
