@@ -132,11 +132,26 @@ def _source_files() -> Iterable[Path]:
     yield core.parent / 'wire.py'
 
 
+def _numba_version() -> str:
+    """Return the installed numba's version without importing numba ('' when unavailable)."""
+    if not numba_available():
+        return ''
+    from importlib import metadata
+    try:
+        return metadata.version('numba')
+    except metadata.PackageNotFoundError:
+        return ''
+
+
 @functools.lru_cache(maxsize=None)
 def source_hash() -> str:
-    """Return the hash of every source that compiled kernels freeze in (and numba's version)."""
-    numba = numba_module()
-    h = hashlib.sha256(str(getattr(numba, '__version__', '')).encode())
+    """
+    Return the hash of every source that compiled kernels freeze in (and numba's version).
+
+    numba is not imported (its import holds a running loop's thread up to ~40 ms:
+    :class:`BackgroundCompile`).
+    """
+    h = hashlib.sha256(_numba_version().encode())
     h.update(sys.version.encode())
     for path in _source_files():
         h.update(str(path.name).encode())
@@ -412,7 +427,7 @@ def mark_cached(laws: Sequence[Callable[..., int]], groups: Sequence[str]) -> No
 
 def is_cached(laws: Sequence[Callable[..., int]], groups: Sequence[str]) -> bool:
     """Whether a warm-up of ``laws`` and ``groups`` would only load (see :func:`mark_cached`)."""
-    if numba_module() is None:
+    if not numba_available():
         return False
     ready = cache_dir() / 'ready'
     return all((ready / unit).is_file() for unit in _units(laws, groups))
