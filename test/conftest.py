@@ -19,8 +19,9 @@ hold a writer's buffers, and a killed process leaves its segments and ports in
 /dev/shm for a later participant of the same domain (eProsima/Fast-DDS issues
 2811, 5053, 5469): full runs of this suite, whose tests kill processes and reuse
 the 100 domain ids, showed 0-6 simulator ticks during a 0.5 s SIGSTOP of the
-controller instead of ~500 (and, with a busy core, a real-time loop that lost half
-its samples: the same cause is suspected, not shown).
+controller instead of ~500.  (The real-time test that lost half its samples with a
+busy core had another cause: the compiled kernels loaded while its loop ran,
+core.backend.BackgroundCompile.)
 The tests are about the nodes, not that transport; README ("Safety") says what it
 means for a deployment.  A test that needs other interfaces (the network
 namespaces of test_safety_e2e) sets its own environment.
