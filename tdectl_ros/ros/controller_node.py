@@ -382,8 +382,9 @@ class ControllerNode(LifecycleNode):
         Load the compiled kernels from the cache into this process, no loop running.
 
         Return the seconds it took, or None when the cache lacks them (or the load
-        failed: logged, the law stays on the CPython kernels).  The law steps on
-        them from its next step.
+        failed: logged, the law stays on the CPython kernels).  No loop runs (the
+        node is configuring or activating), so the law is switched here: its next
+        step and what /diagnostics reports are on numba.
         """
         kernels, loop = self._kernels, self.loop
         if kernels is None or loop is None or not kernels.cached():
@@ -395,7 +396,7 @@ class ControllerNode(LifecycleNode):
                                       'staying on the CPython kernels')
             self._kernels = None
             return None
-        loop.request_backend('numba')
+        loop.controller.switch_backend('numba')
         return seconds
 
     def _on_kernels_cached(self, seconds: float, compiled: bool) -> None:

@@ -105,9 +105,11 @@ def test_a_warm_cache_is_loaded_at_configure(tmp_path, operator, spin_until, wai
     proc = _controller(tmp_path, _cache_copy(tmp_path, ready=True))
     try:
         assert _closes_the_loop(operator), _log(proc)
+        # every report says numba, the first ones (configure, activate) included
         assert spin_until(operator.executor, lambda: _backend_of(operator.diag) is not None,
                           timeout=wait_bounds.wait)
-        assert _backend_of(operator.diag) == 'numba', _log(proc)
+        reported = {_backend_of([m]) for m in operator.diag} - {None}
+        assert reported == {'numba'}, (reported, _log(proc))
     finally:
         _stop(proc)
     text = _log(proc)
