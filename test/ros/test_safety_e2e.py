@@ -183,15 +183,22 @@ def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx, spin_until, s
     finally:
         probe.close()
     # The states carry the torque applied over the period before them.  After the
-    # controller died, the last non-zero torque applied is its last command, held
-    # for a run of periods, then zero for good.
-    last = np.array(probe.commands[-1][1])
+    # controller died, the last non-zero torque applied is one of its last commands,
+    # held for a run of periods, then zero for good.  One of its last, not always the
+    # very last the probe saw: over UDP a datagram the killed writer can no longer
+    # resend may miss the simulator, and the simulator drops a command that answers a
+    # state older than its timeout (seen once in 10 runs: the probe's last command
+    # was not applied, the one before it was).
     efforts = [s[2] for s in probe.states]
     nonzero = [i for i, e in enumerate(efforts) if np.any(e != 0.0)]
     end = nonzero[-1]
     assert end < len(efforts) - 100, ('the robot did not stay at zero torque',
                                       len(efforts), end, _output(sim))
-    assert np.array_equal(efforts[end], last)
+    last = efforts[end]
+    recent = [np.array(c[1]) for c in probe.commands[-5:]]
+    assert any(np.array_equal(last, c) for c in recent), (
+        'the robot held a torque that is none of the last 5 commands', last.tolist(),
+        [c.tolist() for c in recent], _output(sim)[-600:])
     start = end
     while start > 0 and np.array_equal(efforts[start - 1], last):
         start -= 1
