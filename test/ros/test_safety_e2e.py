@@ -187,8 +187,8 @@ def test_sigkill_of_the_controller_zeroes_the_simulated_robot(ctx, spin_until, s
     # held for a run of periods, then zero for good.  One of its last, not always the
     # very last the probe saw: over UDP a datagram the killed writer can no longer
     # resend may miss the simulator, and the simulator drops a command that answers a
-    # state older than its timeout (seen once in 10 runs: the probe's last command
-    # was not applied, the one before it was).
+    # state older than its timeout (seen once in a fresh-clone run: the probe's last
+    # command was not applied, an earlier one was held).
     efforts = [s[2] for s in probe.states]
     nonzero = [i for i, e in enumerate(efforts) if np.any(e != 0.0)]
     end = nonzero[-1]
