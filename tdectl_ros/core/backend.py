@@ -467,11 +467,6 @@ class BackgroundCompile:
         self._on_cached = on_cached
         self._on_error = on_error
         self._python = python or sys.executable
-        self.done = threading.Event()
-        self.failed = ''
-        self.seconds = float('nan')
-        self.compiled = False
-        self._thread: Optional[threading.Thread] = None
 
     def _steps(self) -> Tuple[Callable[..., int], ...]:
         from .laws import get_law
@@ -492,14 +487,7 @@ class BackgroundCompile:
 
     def start(self) -> None:
         """Fill the cache in a child process, from a daemon thread (see the class)."""
-        self._thread = threading.Thread(target=self._run, name='tdectl-kernels', daemon=True)
-        self._thread.start()
-
-    def join(self, timeout: Optional[float] = None) -> bool:
-        """Wait for the child; return whether the kernels are in the cache now."""
-        if self._thread is not None:
-            self._thread.join(timeout)
-        return self.done.is_set() and not self.failed
+        threading.Thread(target=self._run, name='tdectl-kernels', daemon=True).start()
 
     def _loaded(self) -> bool:
         """Whether this process has the kernels already (another node loaded them)."""
@@ -529,15 +517,10 @@ class BackgroundCompile:
             if out.returncode != 0:
                 lines = (out.stderr or out.stdout).strip().splitlines()
                 raise RuntimeError(lines[-1] if lines else f'exit code {out.returncode}')
-            report = json.loads(out.stdout.strip().splitlines()[-1])
-            self.compiled = bool(report.get('compiled'))
+            compiled = bool(json.loads(out.stdout.strip().splitlines()[-1]).get('compiled'))
         except Exception as err:  # noqa: B902 - any failure leaves the python kernels running
-            self.failed = f'{type(err).__name__}: {err}'
-            self.done.set()
             if self._on_error is not None:
-                self._on_error(self.failed)
+                self._on_error(f'{type(err).__name__}: {err}')
             return
-        self.seconds = time.perf_counter() - t0
-        self.done.set()
         if self._on_cached is not None:
-            self._on_cached(self.seconds, self.compiled)
+            self._on_cached(time.perf_counter() - t0, compiled)

@@ -291,9 +291,8 @@ class ControllerNode(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Start the loop from the next sample (bumpless, reference at t = 0)."""
         assert self.loop is not None
-        if self._kernels is not None and self.loop.controller.backend != 'numba' \
-                and self._kernels.done.is_set() and not self._kernels.failed:
-            loaded = self._load_kernels()        # compiled by the child meanwhile
+        if self.loop.controller.backend != 'numba':
+            loaded = self._load_kernels()        # when a child has filled the cache since
             if loaded is not None:
                 self.get_logger().info(f'numba kernels loaded from the cache in {loaded:.1f} s: '
                                        'the law steps on them from now on (the same numbers)')

@@ -11,7 +11,6 @@ holds a 1 kHz loop up to ~70 ms: core.backend.BackgroundCompile).
 
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -27,6 +26,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from tdectl_ros import wire  # noqa: E402
 from tdectl_ros.core import backend  # noqa: E402
+from test_closed_loop import _kill, _output  # noqa: E402
 from test_lifecycle_refusals import _ros, Caller, PD  # noqa: E402
 
 pytestmark = pytest.mark.skipif(backend.numba_module() is None, reason='needs numba')
@@ -51,21 +51,6 @@ def _controller(tmp_path, cache):
         stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path, env=env)
     proc.log = log
     return proc
-
-
-def _log(proc):
-    proc.log.seek(0)
-    return proc.log.read().decode(errors='replace')
-
-
-def _stop(proc):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=10)
 
 
 @pytest.fixture
@@ -104,15 +89,15 @@ def _cache_copy(tmp_path, ready):
 def test_a_warm_cache_is_loaded_at_configure(tmp_path, operator, spin_until, wait_bounds):
     proc = _controller(tmp_path, _cache_copy(tmp_path, ready=True))
     try:
-        assert _closes_the_loop(operator), _log(proc)
+        assert _closes_the_loop(operator), _output(proc)
         # every report says numba, the first ones (configure, activate) included
         assert spin_until(operator.executor, lambda: _backend_of(operator.diag) is not None,
                           timeout=wait_bounds.wait)
         reported = {_backend_of([m]) for m in operator.diag} - {None}
-        assert reported == {'numba'}, (reported, _log(proc))
+        assert reported == {'numba'}, (reported, _output(proc))
     finally:
-        _stop(proc)
-    text = _log(proc)
+        _kill(proc)
+    text = _output(proc)
     assert 'kernels: numba (loaded from the cache in' in text, text
     assert 'separate process' not in text, text
 
@@ -122,11 +107,11 @@ def test_a_cold_cache_is_filled_by_a_child_and_loaded_at_the_next_activation(
     cache = _cache_copy(tmp_path, ready=False)
     proc = _controller(tmp_path, cache)
     try:
-        assert _closes_the_loop(operator), _log(proc)
-        assert 'kernels: python (CPython); the compiled ones are not in the cache' in _log(proc)
+        assert _closes_the_loop(operator), _output(proc)
+        assert 'kernels: python (CPython); the compiled ones are not in the cache' in _output(proc)
         # the child fills the cache (from numba's own files here: no compile)
-        assert spin_until(operator.executor, lambda: 'by a separate process' in _log(proc),
-                          timeout=wait_bounds.first), _log(proc)
+        assert spin_until(operator.executor, lambda: 'by a separate process' in _output(proc),
+                          timeout=wait_bounds.first), _output(proc)
         ready = cache / backend.cache_dir().name / 'ready'
         assert any(p.name.startswith('law-') for p in ready.iterdir())
         # while active it stays on the CPython kernels: no load in the loop
@@ -135,20 +120,20 @@ def test_a_cold_cache_is_filled_by_a_child_and_loaded_at_the_next_activation(
                           timeout=wait_bounds.wait)
         assert _backend_of(operator.diag) == 'python'
         assert _closes_the_loop(operator)
-        assert 'numba kernels loaded' not in _log(proc)
+        assert 'numba kernels loaded' not in _output(proc)
         # the next activation loads them; the numbers are the same
         assert operator.transition(Transition.TRANSITION_DEACTIVATE) is True
         assert operator.transition(Transition.TRANSITION_ACTIVATE) is True
-        assert 'numba kernels loaded from the cache in' in _log(proc), _log(proc)
+        assert 'numba kernels loaded from the cache in' in _output(proc), _output(proc)
         assert _closes_the_loop(operator)
         n = len(operator.diag)
         deadline = time.monotonic() + wait_bounds.wait
         while time.monotonic() < deadline and _backend_of(operator.diag[n:]) != 'numba':
             operator.command_after_a_state()
-        assert _backend_of(operator.diag[n:]) == 'numba', _log(proc)
+        assert _backend_of(operator.diag[n:]) == 'numba', _output(proc)
     finally:
-        _stop(proc)
-    assert 'Traceback' not in _log(proc)
+        _kill(proc)
+    assert 'Traceback' not in _output(proc)
 
 
 def test_the_records_name_what_was_warmed(tmp_path, monkeypatch):
