@@ -46,13 +46,17 @@ def _wait_until(deadline_ns):
             time.sleep((left - 200_000) / 1e9)
 
 
-def replay_steps(ctrl, cfg, q, u, *, worker=None, paced=False):
+def replay_steps(ctrl, cfg, q, u, *, worker=None, paced=False, node=False, taken=None):
     """
     Time each step of ``ctrl`` replaying positions ``q`` (``(K, n)``), in ns.
 
     For the anticipating law (worker mode) each request is planned outside the timed
     call: by ``compute_plan`` right away (its time is returned), or by ``worker``.
     ``paced``: start step ``k`` at ``k L`` of wall time, as a real-time loop does.
+    ``node``: the node's path, ``Controller.step`` (inputs checked, reference evaluated
+    by the law; one compiled call for both laws on numba) instead of ``step_arrays``
+    with the reference evaluated outside; ``taken`` (a list) then gets the time of each
+    ``take_request`` that returned a request (the node calls it after its publish).
     """
     ref = build_reference(cfg)
     L = cfg.control_period
@@ -70,11 +74,17 @@ def replay_steps(ctrl, cfg, q, u, *, worker=None, paced=False):
         if paced:
             _wait_until(start + int(round(t * 1e9)))
         t0 = time.perf_counter_ns()
-        ctrl.step_arrays(t, q[k], None, grid[0][k], grid[1][k], grid[2][k], applied)
+        if node:
+            ctrl.step(t, q[k], None, applied)
+        else:
+            ctrl.step_arrays(t, q[k], None, grid[0][k], grid[1][k], grid[2][k], applied)
         times[k] = time.perf_counter_ns() - t0
         applied = u[k]
         if anticipating:
+            t1 = time.perf_counter_ns()
             req = ctrl.planning.take_request()
+            if req is not None and taken is not None:
+                taken.append(time.perf_counter_ns() - t1)
             if req is not None:
                 if worker is None:
                     p0 = time.perf_counter()
@@ -105,6 +115,18 @@ def main(argv=None):
     print(f'  proposed                         {p[0]:7.1f} {p[1]:7.1f} {p[2]:8.1f}')
     print(f'  anticipating (worker mode)       {a[0]:7.1f} {a[1]:7.1f} {a[2]:8.1f}'
           f'   ratio of medians {a[0] / p[0]:.2f}')
+    taken = []
+    n_p = _percentiles(replay_steps(build_controller(cfg.with_params({'law': 'proposed'})),
+                                    cfg, q, u, node=True)[0])
+    n_a = _percentiles(replay_steps(build_controller(cfg), cfg, q, u, node=True,
+                                    taken=taken)[0])
+    print('  the node path (Controller.step: inputs checked, reference evaluated by the law):')
+    print(f'  proposed                         {n_p[0]:7.1f} {n_p[1]:7.1f} {n_p[2]:8.1f}')
+    print(f'  anticipating (worker mode)       {n_a[0]:7.1f} {n_a[1]:7.1f} {n_a[2]:8.1f}'
+          f'   ratio of medians {n_a[0] / n_p[0]:.2f}, of p99 {n_a[1] / n_p[1]:.2f}')
+    tk = np.asarray(taken) / 1e3
+    print(f'  take_request with a request (after the publish in a node): {tk.size} calls, '
+          f'median {np.median(tk):.1f} us, max {tk.max():.1f} us')
     pl = np.asarray(plans) * 1e3
     print(f'planner: {len(pl)} plans, time per plan median {np.median(pl):.2f} ms, '
           f'p95 {np.percentile(pl, 95):.2f} ms, max {pl.max():.2f} ms '

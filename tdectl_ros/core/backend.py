@@ -47,8 +47,9 @@ from typing import Any, Callable, Dict, Iterable, Optional, Sequence, Tuple
 from . import kernels as _k
 from .errors import ConfigError
 
-__all__ = ['BACKENDS', 'BackgroundCompile', 'GROUPS', 'INSTALL_HINT', 'cache_dir',
-           'compile_kernel', 'is_cached', 'mark_cached', 'numba_available', 'numba_law',
+__all__ = ['BACKENDS', 'BackgroundCompile', 'BOUND', 'GROUPS', 'INSTALL_HINT', 'cache_dir',
+           'compile_kernel', 'is_cached', 'mark_cached', 'numba_available', 'numba_bound',
+           'numba_law',
            'numba_module', 'numba_kernels', 'numba_step',
            'python_kernels', 'resolve_backend', 'warm_up']
 
@@ -65,7 +66,13 @@ GROUPS: Dict[str, Tuple[str, ...]] = {
     'plant': ('plant_step',),
     'simulate': ('closed_loop',),
     'batch': ('batch_loop',),
+    # law anticipating's kernels (core/plan_kernels.py): its helpers for the numpy path
+    'anticipate': ('plan_eval', 'log_step', 'finish'),
 }
+
+#: The entry of a group compiled once per law, with the law bound into it
+#: (:func:`numba_bound`): the real-time step of one robot.
+BOUND: Dict[str, str] = {'step': 'bound_checked_step', 'anticipate': 'bound_anticipating_step'}
 
 _LOCK = threading.RLock()
 
@@ -174,6 +181,15 @@ def cache_dir() -> Path:
 
 
 # --------------------------------------------------------------------------- compiling
+def _entry(name: str) -> Any:
+    """Return the kernel function of an entry point (:mod:`.kernels` or :mod:`.plan_kernels`)."""
+    fn = getattr(_k, name, None)
+    if fn is None:
+        from . import plan_kernels
+        fn = getattr(plan_kernels, name)
+    return fn
+
+
 def _is_kernel_function(value: Any) -> bool:
     if not isinstance(value, types.FunctionType):
         return False
@@ -203,6 +219,11 @@ def _signatures() -> Dict[str, Any]:
                          f1, f1, f1, b1, f1, f1, f1, f1),
         'batch_loop': i(fn, f2, f2, f2, r1, r1, r1, f2, f1, f2, float64, i, i, i, i, i, i, i,
                         f1, f1, f1, b1, f2, f2, f2, f2),
+        'plan_eval': i(r1, float64, i, f1, f1, f1),
+        'log_step': void(f1, f1, f1, f1, f1, f1, f1, float64, r1, r1, i, i),
+        'finish': void(f1, f1, float64, r1, r1, i, i),
+        'bound_anticipating_step': i(f1, f1, f1, f1, float64, r1, r1, i, r1, i, i, f1, b1, f1,
+                                     f1, f1, f1, f1, f1, f1, f1, r1, f1),
     }
 
 
@@ -258,7 +279,7 @@ def compile_kernel(fn: Any, signature: Any = None, *, bind: Optional[Dict[str, A
 def _group(group: str) -> Tuple[float, Dict[str, Any]]:
     signatures = _signatures()
     t0 = time.perf_counter()
-    entries = {name: compile_kernel(getattr(_k, name), signatures[name])
+    entries = {name: compile_kernel(_entry(name), signatures[name])
                for name in GROUPS[group]}
     return time.perf_counter() - t0, entries
 
@@ -289,7 +310,7 @@ def numba_kernels(*groups: str) -> types.SimpleNamespace:
     helpers = types.SimpleNamespace(**{
         name: compile_kernel(value) for name, value in vars(_k).items()
         if _is_kernel_function(value) and value.__module__ == _k.__name__
-        and name not in sum(GROUPS.values(), ('bound_checked_step',))})
+        and name not in sum(GROUPS.values(), tuple(BOUND.values()))})
     return types.SimpleNamespace(**entries, helpers=helpers, compile_seconds=seconds)
 
 
@@ -317,17 +338,27 @@ def _law_tag(step: Callable[..., int]) -> str:
     return ''.join(c if c.isalnum() else '_' for c in name)
 
 
+def numba_bound(entry: str, step: Callable[..., int]) -> Any:
+    """
+    Return the entry ``entry`` (a value of :data:`BOUND`) with the law ``step`` bound, compiled.
+
+    A law passed as an argument costs numba a lookup of its compiled overload
+    on every call; bound at compile time, the call is direct.  Once per process
+    per law; cached on disk like every entry point.
+    """
+    law = numba_law(step)
+    return compile_kernel(_entry(entry), _signatures()[entry],
+                          bind={'LAW': law.dispatcher}, tag=_law_tag(step))
+
+
 def numba_step(step: Callable[..., int]) -> Any:
     """
     Return :func:`~tdectl_ros.core.kernels.bound_checked_step` of the law ``step``, compiled.
 
     The real-time step of one robot: the law is bound at compile time, so a
-    call costs what the step costs (``bench/bench_core.py``).  Once per
-    process per law; cached on disk like every entry point.
+    call costs what the step costs (``bench/bench_core.py``).
     """
-    law = numba_law(step)
-    return compile_kernel(_k.bound_checked_step, _signatures()['bound_checked_step'],
-                          bind={'LAW': law.dispatcher}, tag=_law_tag(step))
+    return numba_bound(BOUND['step'], step)
 
 
 class CompiledLaw:
@@ -395,8 +426,9 @@ def warm_up(backend: str = 'auto', groups: Sequence[str] = (),
     numba_kernels(*groups)
     for step in laws:
         numba_law(step)
-        if 'step' in groups:
-            numba_step(step)
+        for group in groups:
+            if group in BOUND:
+                numba_bound(BOUND[group], step)
     return time.perf_counter() - t0
 
 
@@ -406,8 +438,7 @@ def _units(laws: Sequence[Callable[..., int]], groups: Sequence[str]) -> Tuple[s
     units = [f'group-{g}' for g in groups]
     for step in laws:
         units.append(f'law-{_law_tag(step)}')
-        if 'step' in groups:
-            units.append(f'step-{_law_tag(step)}')
+        units += [f'{group}-{_law_tag(step)}' for group in groups if group in BOUND]
     return tuple(units)
 
 
@@ -496,13 +527,12 @@ class BackgroundCompile:
         sigs = _signatures()
         with _LOCK:
             have = set(_COMPILED)
-        want = {(getattr(_k, entry), str(sigs[entry]), '')
+        want = {(_entry(entry), str(sigs[entry]), '')
                 for group in self.groups for entry in GROUPS[group]}
         for step in self._steps():
             want.add((step, str(sigs['law']), ''))
-            if 'step' in self.groups:
-                want.add((_k.bound_checked_step, str(sigs['bound_checked_step']),
-                          _law_tag(step)))
+            want |= {(_entry(BOUND[group]), str(sigs[BOUND[group]]), _law_tag(step))
+                     for group in self.groups if group in BOUND}
         return want <= have
 
     def _run(self) -> None:

@@ -406,6 +406,28 @@ class _NumbaEngine(_OnNumba):
             self._fail(code, t, q, qd, u_meas)
         return _result(out.reshape(K.NROWS, n), sat)
 
+    def call(self, entry: Any, t: float, q: Any, qd: Any, u_meas: Any, more_rows: int,
+             *more: Any) -> Tuple[np.ndarray, np.ndarray]:
+        """
+        Run a compiled entry of :meth:`step`'s convention with ``more`` arguments after ``W``.
+
+        For a composed law's fused step (law ``anticipating``): the inputs are
+        converted and checked as in :meth:`step`, the output has
+        ``NROWS + more_rows`` rows; returns them ``(rows, n)`` and the
+        saturation flags (an error status raises as :meth:`step`'s).
+        """
+        self._require_state()
+        qa, qd, u_meas = self._inputs(q, qd, u_meas)
+        n = self.n
+        out = np.empty(self.olen + more_rows * n)
+        sat = np.empty(n, dtype=np.bool_)
+        code = entry(self.P, self.MP, self.S, self.R, t, qa, qa if qd is None else qd,
+                     0 if qd is None else 1, qa if u_meas is None else u_meas,
+                     0 if u_meas is None else 1, n, out, sat, self.W, *more)
+        if code:
+            self._fail(code, t, q, qd, u_meas)
+        return out.reshape(-1, n), sat
+
     def step_arrays(self, t: float, q: Any, qd: Any, yd: Any, yd_dot: Any, yd_ddot: Any,
                     u_meas: Any = None) -> StepResult:
         """Unchecked step with the reference given (``Controller.step_arrays``)."""

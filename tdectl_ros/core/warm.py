@@ -24,7 +24,8 @@ __all__ = ['main']
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Compile or load the entry points of the groups and the laws' steps; print a report."""
     parser = argparse.ArgumentParser(prog='python -m tdectl_ros.core.warm')
-    parser.add_argument('--law', action='append', default=[], help='a law whose step to compile')
+    parser.add_argument('--law', action='append', default=[],
+                        help="a law whose step to compile (with the law's kernel_groups)")
     parser.add_argument('--group', action='append', default=[],
                         help=f'entry points to compile (of {list(backend.GROUPS)}; default all)')
     args = parser.parse_args(argv)
@@ -33,10 +34,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     from .laws import get_law
     t0 = time.perf_counter()
-    steps = [get_law(name).kernel.step for name in args.law]
     groups = tuple(args.group) or tuple(backend.GROUPS)
-    backend.warm_up('numba', groups, steps)
-    backend.mark_cached(steps, groups)      # what a node looks for before it loads them
+    backend.warm_up('numba', groups)
+    backend.mark_cached((), groups)
+    for name in args.law:      # a law's step, with the groups it uses beside them
+        spec = get_law(name)
+        own = groups + tuple(g for g in spec.kernel_groups if g not in groups)
+        backend.warm_up('numba', own, (spec.kernel.step,))
+        backend.mark_cached((spec.kernel.step,), own)   # what a node looks for first
     print(json.dumps({'seconds': time.perf_counter() - t0,
                       'compiled': backend.compiled_anything()}))
     return 0

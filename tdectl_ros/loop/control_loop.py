@@ -744,6 +744,7 @@ class ControlLoop:
             return Action(ActionKind.HOLD, 'sample not after the last step', s.last_u,
                           s.last_stamp_ns, sample=sample)
         t = law_ns * 1e-9
+        self.submit_plan_request()        # one the node did not take after its publish
         try:
             if s.needs_reset:
                 if not self._reset_law(sample, law_ns, t):
@@ -766,10 +767,6 @@ class ControlLoop:
             s.history = []
             return self._safe(s.last_error, sample.stamp_ns)
         self._remember(law_ns, sample.q)
-        if self.planner is not None and self.planning is not None:
-            request = self.planning.take_request()
-            if request is not None:
-                self.planner.submit(request)
         s.counters.steps += 1
         if np.any(res.saturated):
             s.counters.saturated_steps += 1
@@ -780,6 +777,20 @@ class ControlLoop:
         s.last_u = res.u
         s.last_stamp_ns = sample.stamp_ns
         return Action(ActionKind.STEP, 'stepped', res.u, sample.stamp_ns, t, res, sample)
+
+    def submit_plan_request(self) -> None:
+        """
+        Hand the plan request of the last step, if any, to the planner.
+
+        A real-time node calls this after publishing the step's command: the
+        request (copies of the law's logged cells) is built here, not in the
+        step, so the command goes out first.  The next step calls it too, before
+        stepping, for a request nobody took.
+        """
+        if self.planner is not None and self.planning is not None:
+            request = self.planning.take_request()
+            if request is not None:
+                self.planner.submit(request)
 
     def _reset_law(self, sample: Sample, law_ns: int, t: float) -> bool:
         """

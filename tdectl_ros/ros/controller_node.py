@@ -68,6 +68,7 @@ from tdectl_ros.core import build_controller, ConfigError, CoreError
 from tdectl_ros.core.backend import BackgroundCompile, numba_available
 from tdectl_ros.core.config import Config, CONTROLLER
 from tdectl_ros.core.controller import Planning
+from tdectl_ros.core.laws import get_law
 from tdectl_ros.core.modes import Trigger as LoopTrigger
 from tdectl_ros.core.planning.process import PlannerProcess
 from tdectl_ros.loop import Action, ActionKind, ControlLoop, Sample, SampleVerdict
@@ -242,7 +243,8 @@ class ControllerNode(LifecycleNode):
         kernels = 'python (CPython)'
         if compiled:
             self._kernels = BackgroundCompile(
-                (cfg.law,), ('step',), on_cached=self._on_kernels_cached,
+                (cfg.law,), ('step',) + get_law(cfg.law).kernel_groups,
+                on_cached=self._on_kernels_cached,
                 on_error=lambda why: self.get_logger().warning(
                     f'numba kernels not available ({why}): staying on the CPython kernels'))
             loaded = self._load_kernels()
@@ -456,6 +458,7 @@ class ControllerNode(LifecycleNode):
         action = loop.tick(tick, from_sample=from_sample)
         if action.publishes:
             self._publish(action, tick)
+        loop.submit_plan_request()        # after the command: the request's copies wait
 
     def _check_publishers(self) -> None:
         loop = self.loop

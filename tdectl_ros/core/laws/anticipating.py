@@ -23,6 +23,10 @@ itself.  No ``M(q)``, ``C``, ``G``, disturbance model or optimal trajectory.
    torque applied around them (mean of the two intervals, the reported
    effort when the tracker uses it) to cells of ``Delta`` seconds
    (``anticipation.grid``), in place (no allocation in the control step).
+   The logging and the plan's evaluation are kernels
+   (:mod:`~tdectl_ros.core.plan_kernels`); in a node, one robot's whole
+   control step is one compiled call, and a plan request (copies of the
+   cells) is built after the command is published.
 
 2. *Demand models* (:mod:`~tdectl_ros.core.planning.demand`).  The torque
    the arm needs is learned per joint by linear regression on the logged
@@ -172,19 +176,22 @@ learning, 2 active, 3 fallback); ``yd``, ``yd_dot`` and ``error`` refer to
 the desired trajectory, the other signals are the tracker's (relative to
 ``r``).
 """
-import bisect
 from dataclasses import dataclass, field, fields
 import math
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+import time
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
 from . import backstepping
 from .backstepping import BacksteppingParams
 from .spec import ChangeKind, LawSpec, stack_flat
+from .. import plan_kernels as PK
+from ..backend import BOUND, numba_bound, numba_kernels
 from ..controller import Controller, KernelController, PlannerStats, StepResult
-from ..engine import with_signals
+from ..engine import _result, with_signals
 from ..errors import ConfigError
+from ..kernels import NROWS
 from ..modes import UPrevSource
 from ..planning.planner import (compute_plan, MODE_FALLBACK, MODE_LEARNING, Plan,
                                 PlannerConstants, PlannerSettings, PlanRequest, return_plan)
@@ -252,44 +259,109 @@ def stack(params: Sequence[AnticipatingParams]) -> AnticipatingParams:
     return AnticipatingParams(stack_flat([p.tracker for p in params]), params[0].planner)
 
 
+def _scalar(slot: int, kind: type = float) -> Any:
+    """Return a property over ``A[slot]`` of :class:`AnticipatingState` (read as ``kind``)."""
+    def get(self: 'AnticipatingState') -> Any:
+        return kind(self.A[slot])
+
+    def put(self: 'AnticipatingState', value: Any) -> None:
+        self.A[slot] = value
+    return property(get, put)
+
+
+def _block(block: int) -> Any:
+    """Return a read-only property: block ``block`` of ``V`` shaped like ``q`` (a view)."""
+    def get(self: 'AnticipatingState') -> np.ndarray:
+        m = self.V.size // PK.V_BLOCKS
+        view: np.ndarray = self.V[block * m:(block + 1) * m].reshape(self.shape)
+        return view
+    return property(get)
+
+
 @dataclass
 class AnticipatingState:
-    """Mutable state of :class:`AnticipatingController` (the tracker keeps its own)."""
+    """
+    Mutable state of :class:`AnticipatingController` (the tracker keeps its own).
 
-    k: int
-    t_reset: float
-    t_1: float
-    t_2: float
-    q_1: np.ndarray
-    q_2: np.ndarray
-    u_last: np.ndarray          # torque over the last interval (applied or reported), N m
-    u_applied: np.ndarray       # the torque this law returned at the last step, N m
-    cell: int                   # index of the cell being accumulated
-    acc_t: float
-    acc_u: np.ndarray
-    acc_a: np.ndarray
-    acc_n: int
-    log_t: np.ndarray           # ring buffers of completed cells
-    log_u: np.ndarray
-    log_a: np.ndarray
-    log_len: int
-    log_head: int
-    acc_q: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    acc_qd: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    What the control step changes lives in flat vectors that the kernels of
+    :mod:`~tdectl_ros.core.plan_kernels` read and write: ``A`` the scalars
+    (``k``, ``t_1``, the cell being accumulated, ...; properties by name), ``V``
+    the per-joint vectors (``q_1``, ``acc_u``, ...; views shaped like ``q``),
+    the ring buffers of completed cells (``log_*``, and their flat views
+    ``flat``) and the packed plan in force ``PL``.
+    """
+
+    shape: Tuple[int, ...]
+    A: np.ndarray
+    V: np.ndarray
+    log_t: np.ndarray = field(default_factory=lambda: np.zeros(0))     # ring buffers of
+    log_u: np.ndarray = field(default_factory=lambda: np.zeros(0))     # completed cells
+    log_a: np.ndarray = field(default_factory=lambda: np.zeros(0))
     log_q: np.ndarray = field(default_factory=lambda: np.zeros(0))
     log_qd: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    scratch: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    flat: Tuple[np.ndarray, ...] = ()        # (log_t, log_u, log_a, log_q, log_qd) flat
     plan: Optional[Plan] = None
-    # the plan's cell boundaries after its start
-    plan_edges: List[float] = field(default_factory=list)
-    plan_jumps: List[Tuple[int, int, Tuple[Tuple[float, float, float], ...]]] = field(
-        default_factory=list)   # (member, joint, jumps) with jumps
+    PL: np.ndarray = field(default_factory=lambda: np.zeros(1))      # the plan packed
+    plan_signals: Dict[str, np.ndarray] = field(default_factory=dict)
     pending: Optional[Tuple[int, int]] = None        # (request id, install step)
-    queued: Optional[PlanRequest] = None             # for take_request()
+    due: Optional[Tuple[float, int, int]] = None     # a request noted: (t, step, id)
+    queued: Optional[PlanRequest] = None             # a request built, for take_request()
     forget: bool = False
     lost: bool = False                               # no planner: reactive from now on
     returned: bool = False                           # the return plan has replaced the plan
     stats: PlannerStats = field(default_factory=PlannerStats)
+
+    k = _scalar(PK.A_K, int)
+    t_reset = _scalar(PK.A_TRESET)
+    t_1 = _scalar(PK.A_T1)
+    t_2 = _scalar(PK.A_T2)
+    cell = _scalar(PK.A_CELL, int)
+    acc_t = _scalar(PK.A_ACCT)
+    acc_n = _scalar(PK.A_ACCN, int)
+    log_len = _scalar(PK.A_LEN, int)
+    log_head = _scalar(PK.A_HEAD, int)
+    q_1 = _block(PK.V_Q1)
+    q_2 = _block(PK.V_Q2)
+    u_last = _block(PK.V_ULAST)
+    u_applied = _block(PK.V_UAPP)
+    acc_u = _block(PK.V_ACCU)
+    acc_a = _block(PK.V_ACCA)
+    acc_q = _block(PK.V_ACCQ)
+    acc_qd = _block(PK.V_ACCQD)
+
+    def allocate_logs(self, capacity: int) -> None:
+        """Start empty ring buffers of ``capacity`` cells (and an empty cell)."""
+        B = 1 if len(self.shape) == 1 else self.shape[0]
+        n = self.shape[-1]
+        self.log_t = np.zeros(capacity)
+        self.log_u, self.log_a, self.log_q, self.log_qd = (np.zeros((capacity, B, n))
+                                                           for _ in range(4))
+        self.flat = (self.log_t,) + tuple(a.reshape(-1) for a in
+                                          (self.log_u, self.log_a, self.log_q, self.log_qd))
+        self.log_len = self.log_head = 0
+        self.acc_n = 0
+        self.acc_t = 0.0
+        m = self.V.size // PK.V_BLOCKS
+        self.V[PK.V_ACCU * m:(PK.V_ACCQD + 1) * m] = 0.0
+
+
+def pack_plan(plan: Optional[Plan]) -> np.ndarray:
+    """Return ``plan`` as the vector ``PL`` of :mod:`~tdectl_ros.core.plan_kernels` (read-only)."""
+    if plan is None:
+        packed = np.zeros(1)
+    else:
+        N = plan.w.shape[-1]
+        if plan.e.shape[-1] != N + 1 or plan.edges.shape != (N + 1,):
+            raise ValueError(f'plan: expected {N + 1} cell boundaries for {N} cells, got '
+                             f'{plan.edges.shape} and e {plan.e.shape}')
+        n = plan.e.shape[1]
+        jumps = [(b * n + i, tj, dy, dv) for b, member in enumerate(plan.jumps)
+                 for i, joint in enumerate(member) for tj, dy, dv in joint]
+        packed = np.concatenate([
+            [1.0, plan.t_start, float(N), float(len(jumps))], plan.edges, plan.e.ravel(),
+            plan.ed.ravel(), plan.w.ravel(), np.asarray(jumps, dtype=float).ravel()])
+    packed.flags.writeable = False
+    return packed
 
 
 class AnticipatingController(Controller):
@@ -314,7 +386,7 @@ class AnticipatingController(Controller):
                                   f'({batch}), got {got}')
             self._references = tuple(member_references)
         self.spec = spec
-        self._offered: Optional[Plan] = None
+        self._offered: Optional[Tuple[Plan, np.ndarray]] = None
         self._constants_cache: Dict[Tuple[float, Tuple[int, ...]], np.ndarray] = {}
         self._next_request_id = 1        # unique over resets: a stale plan never matches
         self._inline = True
@@ -323,8 +395,8 @@ class AnticipatingController(Controller):
                                         batch=batch, backend=backend)
         super().__init__(params, reference, limits, period, batch=batch)
         self._derive(params)
-        # the law's steps are the tracker's (the planner is numpy): report its backend
-        self.backend = self.tracker.backend
+        self._scratch = np.zeros(PK.X_LEN * self.n_joints)
+        self._use_kernels(self.tracker.backend)
         if batch is None and reference is not None:
             self._references = (reference,)
         self._set_periods()
@@ -365,10 +437,12 @@ class AnticipatingController(Controller):
         if not isinstance(params, AnticipatingParams):
             raise ConfigError(f'expected AnticipatingParams, got {type(params).__name__}')
         changed = params.planner != self.params.planner
+        self._keep_due()
         self._derive(params)
         self.tracker.set_params(params.tracker)
         self.params = params
         self._set_periods()
+        self._set_settings()
         if changed:
             self._forget()
 
@@ -392,14 +466,37 @@ class AnticipatingController(Controller):
         """Whether the tracker takes u(t - L) from the reported effort."""
         return self.tracker.reported_effort
 
+    def _use_kernels(self, backend: str) -> None:
+        """
+        Run the law's own kernels (:mod:`~tdectl_ros.core.plan_kernels`) on ``backend``.
+
+        ``numba``: the helpers of the ``anticipate`` group and, for one robot,
+        the fused step with the tracker bound (compiled or loaded from the
+        cache here: call it where no loop runs); ``python``: the functions as
+        they are.  The backend reported is the tracker's (it runs the same one).
+        """
+        self.backend = backend
+        self._fused: Any = None
+        if backend != 'numba':
+            self._pk: Any = PK
+            return
+        self._pk = numba_kernels('anticipate')
+        if self.batch is None:
+            self._fused = numba_bound(BOUND['anticipate'], TRACKER.kernel.step)
+
     def warm_up(self) -> float:
-        """Compile or load the tracker's kernels now; return the seconds it took."""
-        return self.tracker.warm_up()
+        """Compile or load the tracker's and the law's kernels now; return the seconds it took."""
+        if self.backend != 'numba':
+            return 0.0
+        t0 = time.perf_counter()
+        self.tracker.warm_up()
+        self._use_kernels('numba')
+        return time.perf_counter() - t0
 
     def switch_backend(self, backend: str) -> None:
-        """Run the tracker's following steps on ``backend`` (same numbers)."""
+        """Run the following steps on ``backend`` (same numbers; see :meth:`_use_kernels`)."""
         self.tracker.switch_backend(backend)
-        self.backend = self.tracker.backend
+        self._use_kernels(self.tracker.backend)
 
     # ----------------------------------------------------------- reference
     def _reference_changed(self, value: Optional[Reference]) -> None:
@@ -407,6 +504,7 @@ class AnticipatingController(Controller):
             self.tracker.reference = value
         if not getattr(self, '_init_done', False):
             return
+        self._keep_due()
         if self.batch is None:
             self._references = () if value is None else (value,)
         self._set_periods()
@@ -429,17 +527,15 @@ class AnticipatingController(Controller):
         st = self._state
         if st is None:
             return
-        B = 1 if self.batch is None else self.batch
-        cap = self._capacity
-        st.log_t = np.zeros(cap)
-        st.log_u, st.log_a, st.log_q, st.log_qd = (np.zeros((cap, B, self.n_joints))
-                                                   for _ in range(4))
-        st.log_len = st.log_head = 0
-        st.acc_n = 0
-        st.acc_t = 0.0
-        for arr in (st.acc_u, st.acc_a, st.acc_q, st.acc_qd):
-            arr.fill(0.0)
+        st.allocate_logs(self._capacity)
         st.forget = True
+
+    def _set_settings(self) -> None:
+        """Copy the settings the step kernels read into the state (``A``)."""
+        st = self._state
+        if st is not None:
+            st.A[PK.A_GRID] = self.params.planner.grid
+            st.A[PK.A_USEU] = float(self.params.tracker.u_prev_source is UPrevSource.MEASURED)
 
     @property
     def periods(self) -> Tuple[Optional[float], ...]:
@@ -451,19 +547,19 @@ class AnticipatingController(Controller):
         """Reset the tracker and the law's own state (logs, plans) from a measurement."""
         q, qd, u_prev = self._vectors(q, qd, u_prev)
         self.tracker.reset(t, q, qd, u_prev)
-        shape = q.shape
-        B = 1 if self.batch is None else self.batch
-        n = self.n_joints
-        cap = self._capacity
         self._offered = None
         lost = self._state.lost if self._state is not None else False
-        self._state = AnticipatingState(
-            k=0, t_reset=float(t), t_1=float(t), t_2=float(t), q_1=q.copy(), q_2=q.copy(),
-            u_last=u_prev.copy(), u_applied=u_prev.copy(), cell=0, acc_t=0.0,
-            acc_u=np.zeros(shape), acc_a=np.zeros(shape), acc_n=0, log_t=np.zeros(cap),
-            log_u=np.zeros((cap, B, n)), log_a=np.zeros((cap, B, n)), log_len=0, log_head=0,
-            acc_q=np.zeros(shape), acc_qd=np.zeros(shape), log_q=np.zeros((cap, B, n)),
-            log_qd=np.zeros((cap, B, n)), scratch=np.zeros((2,) + shape), lost=lost)
+        m = q.size
+        V = np.zeros(PK.V_BLOCKS * m)
+        for block, value in ((PK.V_Q1, q), (PK.V_Q2, q), (PK.V_ULAST, u_prev),
+                             (PK.V_UAPP, u_prev)):
+            V[block * m:(block + 1) * m] = np.ravel(value)
+        st = AnticipatingState(shape=q.shape, A=np.zeros(PK.A_LEN_ALL), V=V, lost=lost)
+        st.t_reset = st.t_1 = st.t_2 = float(t)
+        st.A[PK.A_J] = -1.0
+        st.allocate_logs(self._capacity)
+        self._state = st
+        self._set_settings()
 
     def snapshot(self) -> Optional[Dict[str, Any]]:
         """Return copies of the tracker's state and of the law's own (``None`` before a reset)."""
@@ -507,20 +603,24 @@ class AnticipatingController(Controller):
         plans itself).  The plan must be offered back before the request's
         ``install_step``.
         """
-        if self._state is None:
+        st = self._state
+        if st is None:
             return None
-        req, self._state.queued = self._state.queued, None
+        if st.queued is None:
+            return self._build_due()
+        req, st.queued = st.queued, None
         return req
 
     def offer(self, plan: Plan) -> None:
         """
         Offer a finished plan (callable from another thread).
 
-        The hand-over is one reference assignment; the law reads it once, at
-        the install step of the pending request, and uses it only if it
+        The plan is packed for the step kernels here, in the caller's thread;
+        the hand-over is then one reference assignment; the law reads it once,
+        at the install step of the pending request, and uses it only if it
         answers that request.
         """
-        self._offered = plan
+        self._offered = (plan, pack_plan(plan))
 
     def planner_lost(self) -> None:
         """
@@ -540,106 +640,44 @@ class AnticipatingController(Controller):
             self._state.returned = False
 
     # ----------------------------------------------------------- one step
-    def _log(self, t: float, q: np.ndarray, u_meas: Optional[np.ndarray]) -> None:
-        st = self._state
-        assert st is not None
-        reported = u_meas is not None and \
-            self.params.tracker.u_prev_source is UPrevSource.MEASURED
-        u_now: np.ndarray = u_meas if reported and u_meas is not None else st.u_applied
-        if self._capacity and st.k >= 2:
-            h1 = t - st.t_1
-            h2 = st.t_1 - st.t_2
-            if h1 > 0.0 and h2 > 0.0:
-                cell = int(math.floor((st.t_1 - st.t_reset) / self.params.planner.grid + 1e-9))
-                if cell != st.cell:
-                    self._flush()
-                    st.cell = cell
-                # in place, no allocation: the position, velocity and acceleration at
-                # t - L (centred differences) and the torque applied around it
-                d1, d2 = st.scratch[0], st.scratch[1]
-                np.subtract(q, st.q_1, out=d1)
-                np.subtract(st.q_1, st.q_2, out=d2)
-                d1 *= 1.0 / h1
-                d2 *= 1.0 / h2
-                np.subtract(d1, d2, out=d2)
-                d2 *= 2.0 / (h1 + h2)
-                st.acc_a += d2
-                np.subtract(q, st.q_2, out=d1)
-                d1 *= 1.0 / (h1 + h2)
-                st.acc_qd += d1
-                st.acc_q += st.q_1
-                np.add(st.u_last, u_now, out=d1)
-                d1 *= 0.5
-                st.acc_u += d1
-                st.acc_t += st.t_1
-                st.acc_n += 1
-        st.u_last = u_now
-
-    def _flush(self) -> None:
-        st = self._state
-        assert st is not None
-        if st.acc_n == 0:
-            return
-        cap = self._capacity
-        i = st.log_head
-        inv = 1.0 / st.acc_n
-        st.log_t[i] = st.acc_t * inv
-        for acc, log in ((st.acc_u, st.log_u), (st.acc_a, st.log_a), (st.acc_q, st.log_q),
-                         (st.acc_qd, st.log_qd)):
-            np.multiply(acc.reshape(log.shape[1:]), inv, out=log[i])
-            acc.fill(0.0)
-        st.log_head = (i + 1) % cap
-        st.log_len = min(st.log_len + 1, cap)
-        st.acc_t = 0.0
-        st.acc_n = 0
-
     def _install(self) -> None:
         st = self._state
         assert st is not None and st.pending is not None
         rid = st.pending[0]
         st.pending = None
-        plan = self._offered
-        if plan is not None and plan.request_id == rid:
-            self._set_plan(plan)
+        offered = self._offered
+        if offered is not None and offered[0].request_id == rid:
+            self._set_plan(*offered)
             st.forget = False
+            plan = offered[0]
             st.stats.installed += 1
             st.stats.seconds_total += plan.compute_seconds
             st.stats.seconds_max = max(st.stats.seconds_max, plan.compute_seconds)
         else:
             st.stats.late += 1
 
-    def _set_plan(self, plan: Optional[Plan]) -> None:
-        """Put ``plan`` in force (its cell boundaries and the reference's jumps in it)."""
+    def _set_plan(self, plan: Optional[Plan], packed: Optional[np.ndarray] = None) -> None:
+        """Put ``plan`` in force (packed for the kernels, its per-plan signals made once)."""
         st = self._state
         assert st is not None
         st.plan = plan
-        st.plan_edges = [] if plan is None else plan.edges.tolist()
-        st.plan_jumps = [] if plan is None else [
-            (b, i, jumps) for b, member in enumerate(plan.jumps)
-            for i, jumps in enumerate(member) if jumps]
+        st.PL = pack_plan(plan) if packed is None else packed
+        st.plan_signals = {}
+        if plan is not None:
+            sl: Any = 0 if self.batch is None else slice(None)
+            st.plan_signals = {'anticipation_mode': plan.mode[sl].astype(float),
+                               'inertia_hat': plan.inertia[sl],
+                               'model_error': plan.model_error[sl]}
 
     def _plan_at(self, t: float) -> Optional[Tuple[np.ndarray, np.ndarray, np.ndarray, int]]:
         """Return ``(e, ed, w, cell)`` of the plan in force at ``t``, or None outside it."""
         st = self._state
         assert st is not None
-        plan = st.plan
-        if plan is None:
+        e, ed, w = (np.empty(st.shape) for _ in range(3))
+        j = self._pk.plan_eval(st.PL, float(t), e.size, e.reshape(-1), ed.reshape(-1),
+                               w.reshape(-1))
+        if j < 0:
             return None
-        rel = t - plan.t_start
-        j = bisect.bisect_right(st.plan_edges, rel + 1e-9) - 1
-        if rel < -1e-9 or j >= plan.w.shape[-1]:
-            return None
-        tau = rel - st.plan_edges[j]
-        w = plan.w[:, :, j]
-        e = plan.e[:, :, j] + plan.ed[:, :, j] * tau + 0.5 * w * tau * tau
-        ed = plan.ed[:, :, j] + w * tau
-        for b, i, jumps in st.plan_jumps:     # a step of the reference in the plan
-            for tj, dy, dv in jumps:
-                if t >= tj:
-                    e[b, i] -= dy + dv * (t - tj)
-                    ed[b, i] -= dv
-        if self.batch is None:
-            return e[0], ed[0], w[0], j
         return e, ed, w, j
 
     def _log_copy(self, arr: np.ndarray) -> np.ndarray:
@@ -661,34 +699,57 @@ class AnticipatingController(Controller):
         at = self._plan_at(t_start) if self._state.plan is not None else None
         if at is None:
             return self._zeros_bn, self._zeros_bn, self._zeros_bn
-        e, ed, w = (a.reshape(self._zeros_bn.shape).copy() for a in at[:3])
+        e, ed, w = (a.reshape(self._zeros_bn.shape) for a in at[:3])
         for arr in (e, ed, w):
             arr.flags.writeable = False
         return e, ed, w
 
-    def _request(self, t: float) -> None:
+    def _request(self, t: float, k: int) -> None:
+        """
+        Request a plan at the step ``k`` at ``t``, to install ``install_delay`` later.
+
+        Inline, the plan is computed here.  Otherwise the request is only
+        noted: :meth:`take_request` builds it (copies of the logged cells), so
+        a real-time loop can publish its command first; the state it is built
+        from does not change before the next step, which builds it first if
+        nobody took it (:meth:`_keep_due`).
+        """
         st = self._state
         assert st is not None
-        install = st.k + self._install_steps
+        rid = self._next_request_id
+        self._next_request_id += 1
+        st.pending = (rid, k + self._install_steps)
+        st.stats.requests += 1
+        st.due = (t, k, rid)
+        if self._inline:
+            req = self._build_due()
+            assert req is not None
+            self.offer(compute_plan(req))
+
+    def _build_due(self) -> Optional[PlanRequest]:
+        """Build the noted request (see :meth:`_request`), once; ``None`` when none is due."""
+        st = self._state
+        if st is None or st.due is None:
+            return None
+        t, k, rid = st.due
+        st.due = None
         t_start = t + self._install_steps * self.period
-        plan = st.plan
         e0, ed0, w0 = self._current(t_start)
-        req = PlanRequest(
-            request_id=self._next_request_id, step=st.k, install_step=install, t_start=t_start,
+        return PlanRequest(
+            request_id=rid, step=k, install_step=k + self._install_steps, t_start=t_start,
             e0=e0, ed0=ed0, w0=w0, cell_t=self._log_copy(st.log_t),
             cell_u=self._log_copy(st.log_u), cell_acc=self._log_copy(st.log_a),
             cell_q=self._log_copy(st.log_q), cell_qd=self._log_copy(st.log_qd),
             references=self._references, periods=self._periods, mbar=self._mbar_bn,
             lower=self.limits.lower_array, upper=self.limits.upper_array,
             settings=self.params.planner, constants=self._constants,
-            previous=None if st.forget else plan)
-        self._next_request_id += 1
-        st.pending = (req.request_id, install)
-        st.stats.requests += 1
-        if self._inline:
-            self._offered = compute_plan(req)
-        else:
-            st.queued = req
+            previous=None if st.forget else st.plan)
+
+    def _keep_due(self) -> None:
+        """Build a noted request now, before the state it reads changes (for take_request)."""
+        st = self._state
+        if st is not None and st.due is not None:
+            st.queued = self._build_due()
 
     def _go_reactive(self, t: float) -> None:
         """Replace the plan in force by the return plan from its state at ``t`` (bumpless)."""
@@ -698,25 +759,66 @@ class AnticipatingController(Controller):
             st.pending = None
             st.stats.late += 1
         st.queued = None
+        st.due = None
         if st.plan is None or st.plan.is_zero():
             self._set_plan(None)
             return
         e0, ed0, w0 = self._current(t)
         self._set_plan(return_plan(st.plan, t, e0, ed0, w0, self._constants))
 
-    def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
-                    yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
-                    u_meas: Optional[np.ndarray] = None) -> StepResult:
-        """One control period: log, install a due plan, track ``yd + e``, maybe request."""
+    def _begin(self, t: float) -> AnticipatingState:
+        """Before the step at ``t``: back to ``yd`` if the planner is lost, install a due plan."""
         st = self._state
         if st is None:
             raise RuntimeError('controller.step() called before reset()')
+        self._keep_due()
         if st.lost and not st.returned:
             self._go_reactive(t)
             st.returned = True
-        self._log(t, q, u_meas)
         if st.pending is not None and st.k >= st.pending[1]:
             self._install()
+        return st
+
+    def _end(self, st: AnticipatingState, t: float) -> None:
+        """After the step ``st.k - 1`` at ``t``: request a plan when one is due."""
+        k = st.k - 1
+        if self._capacity and not st.lost and st.pending is None \
+                and k >= self._first_step and (k - self._first_step) % self._replan_steps == 0:
+            self._request(t, k)
+
+    def step(self, t: float, q: Any, qd: Any = None, u_meas: Any = None) -> StepResult:
+        """
+        One control period on the measurement ``q`` at ``t`` (see :meth:`Controller.step`).
+
+        One robot on the numba kernels with a reference they can evaluate:
+        one compiled call (:func:`~tdectl_ros.core.plan_kernels.bound_anticipating_step`)
+        checks the inputs, evaluates the reference and the plan, steps the
+        tracker and logs the sample; otherwise the checks, the reference and
+        :meth:`step_arrays` run as for every law.  The same numbers either way.
+        """
+        fused = self._fused
+        engine: Any = self.tracker.engine          # a numba engine when fused is set
+        if fused is None or engine.R is None:
+            return super().step(t, q, qd, u_meas)
+        t = float(t)
+        st = self._begin(t)
+        rows, sat = engine.call(fused, t, q, qd, u_meas, 1, st.A, st.V, *st.flat, st.PL,
+                                self._scratch)
+        n = self.n_joints
+        res = _result(rows[:NROWS], sat)
+        j = int(st.A[PK.A_J])
+        extra = {'plan_offset': rows[NROWS]}
+        self._plan_diagnostics(extra, None if j < 0 else j, (n,))
+        diag = with_signals(res.diagnostics, extra)
+        self._end(st, t)
+        return StepResult(res.tau_cmd, res.u, res.saturated, diag)
+
+    def step_arrays(self, t: float, q: np.ndarray, qd: Optional[np.ndarray],
+                    yd: np.ndarray, yd_dot: np.ndarray, yd_ddot: np.ndarray,
+                    u_meas: Optional[np.ndarray] = None) -> StepResult:
+        """One control period: install a due plan, track ``yd + e``, log, maybe request."""
+        t = float(t)
+        st = self._begin(t)
         at = self._plan_at(t)
         if at is None:
             res = self.tracker.step_arrays(t, q, qd, yd, yd_dot, yd_ddot, u_meas)
@@ -725,18 +827,17 @@ class AnticipatingController(Controller):
             e, ed, w, j = at
             res = self.tracker.step_arrays(t, q, qd, yd + e, yd_dot + ed, yd_ddot + w, u_meas)
             offset = e
+        qf = np.ascontiguousarray(q, dtype=float).reshape(-1)
+        m = qf.size
+        um = qf if u_meas is None else np.ascontiguousarray(u_meas, dtype=float).reshape(-1)
+        pk = self._pk
+        pk.log_step(st.A, st.V, *st.flat, t, qf, um, int(u_meas is not None), m)
+        pk.finish(st.A, st.V, t, qf, np.ascontiguousarray(res.u, dtype=float).reshape(-1), 0, m)
         extra = {'yd': yd, 'yd_dot': yd_dot, 'error': q - yd, 'plan_offset': offset}
         self._plan_diagnostics(extra, None if at is None else at[3], yd.shape)
         # the tracker's other signals as they are: no copy, nothing built per step
         diag = with_signals(res.diagnostics, extra)
-        st.u_applied = res.u
-        st.t_2, st.t_1 = st.t_1, float(t)
-        st.q_2, st.q_1 = st.q_1, q
-        if self._capacity and not st.lost and st.pending is None \
-                and st.k >= self._first_step \
-                and (st.k - self._first_step) % self._replan_steps == 0:
-            self._request(float(t))
-        st.k += 1
+        self._end(st, t)
         return StepResult(res.tau_cmd, res.u, res.saturated, diag)
 
     def _constant(self, value: float, shape: Tuple[int, ...]) -> np.ndarray:
@@ -751,21 +852,21 @@ class AnticipatingController(Controller):
 
     def _plan_diagnostics(self, diag: Dict[str, Any], cell: Optional[int],
                           shape: Tuple[int, ...]) -> None:
-        assert self._state is not None
-        plan = self._state.plan
+        st = self._state
+        assert st is not None
+        plan = st.plan
         if plan is None:
-            code = MODE_FALLBACK if self._state.lost else MODE_LEARNING
+            code = MODE_FALLBACK if st.lost else MODE_LEARNING
             diag['anticipation_mode'] = self._constant(float(code), shape)
             return
-        sl: Any = 0 if self.batch is None else slice(None)
-        diag['anticipation_mode'] = plan.mode[sl].astype(float)
-        diag['inertia_hat'] = plan.inertia[sl]
-        diag['model_error'] = plan.model_error[sl]
+        diag.update(st.plan_signals)
         if cell is not None:
-            diag['tau_plan'] = plan.tau[sl, :, cell] if self.batch is not None \
-                else plan.tau[0, :, cell]
-            diag['demand_hat'] = plan.demand[sl, :, cell] if self.batch is not None \
-                else plan.demand[0, :, cell]
+            if self.batch is None:
+                diag['tau_plan'] = plan.tau[0, :, cell]
+                diag['demand_hat'] = plan.demand[0, :, cell]
+            else:
+                diag['tau_plan'] = plan.tau[:, :, cell]
+                diag['demand_hat'] = plan.demand[:, :, cell]
 
 
 def planner_fits_the_period(cfg: Any) -> Optional[str]:
@@ -796,5 +897,5 @@ LAWS: Tuple[LawSpec, ...] = (
             tunable=TRACKER.tunable, uses_mbar=True, options=TRACKER.options,
             measured_velocity=TRACKER.measured_velocity,
             reported_effort=TRACKER.reported_effort, controller=_controller, plans=True,
-            member_references=True, stack=stack),
+            member_references=True, stack=stack, kernel_groups=('anticipate',)),
 )

@@ -418,6 +418,10 @@ class LawSpec:
         ``reported_effort(params) -> bool``: the law takes ``u(t - L)`` from the
         effort the robot reports (a sample without one then uses its fallback,
         which the control loop announces).
+    kernel_groups : tuple of str
+        Groups of compiled entry points the law's controller uses beside
+        ``step`` (keys of :data:`tdectl_ros.core.backend.GROUPS`): a node has
+        them compiled or loaded with the law's step before its loop runs.
 
     """
 
@@ -438,6 +442,7 @@ class LawSpec:
     stack: Optional[Callable[[Sequence[Any]], Any]] = None
     measured_velocity: Callable[[Any], bool] = field(default=lambda params: False)
     reported_effort: Callable[[Any], bool] = field(default=lambda params: False)
+    kernel_groups: Tuple[str, ...] = ()
     module: str = field(default='', compare=False)
 
     def change(self, old: Any, new: Any) -> ChangeKind:

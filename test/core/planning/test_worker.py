@@ -88,7 +88,7 @@ def test_a_slow_plan_is_counted_late_and_the_last_plan_stays(paper_cfg, make_loo
         # The stale plan arrives after its install step: offered, never installed.
         release.set()
         assert worker.wait_idle(timeout=60.0)
-        assert law._offered.request_id == req.request_id
+        assert law._offered[0].request_id == req.request_id
         while True:
             nxt = loop.step()
             if nxt is not None:
