@@ -387,6 +387,8 @@ class AnticipatingController(Controller):
             self._references = tuple(member_references)
         self.spec = spec
         self._offered: Optional[Tuple[Plan, np.ndarray]] = None
+        self._newest: Optional[Plan] = None        # the last plan offered (installed or not)
+        self._learned_from = 1      # request ids before this one learned from forgotten data
         self._constants_cache: Dict[Tuple[float, Tuple[int, ...]], np.ndarray] = {}
         self._next_request_id = 1        # unique over resets: a stale plan never matches
         self._inline = True
@@ -529,6 +531,7 @@ class AnticipatingController(Controller):
             return
         st.allocate_logs(self._capacity)
         st.forget = True
+        self._learned_from = self._next_request_id
 
     def _set_settings(self) -> None:
         """Copy the settings the step kernels read into the state (``A``)."""
@@ -548,6 +551,7 @@ class AnticipatingController(Controller):
         q, qd, u_prev = self._vectors(q, qd, u_prev)
         self.tracker.reset(t, q, qd, u_prev)
         self._offered = None
+        self._newest = None
         lost = self._state.lost if self._state is not None else False
         m = q.size
         V = np.zeros(PK.V_BLOCKS * m)
@@ -621,6 +625,7 @@ class AnticipatingController(Controller):
         answers that request.
         """
         self._offered = (plan, pack_plan(plan))
+        self._newest = plan
 
     def planner_lost(self) -> None:
         """
@@ -743,7 +748,23 @@ class AnticipatingController(Controller):
             references=self._references, periods=self._periods, mbar=self._mbar_bn,
             lower=self.limits.lower_array, upper=self.limits.upper_array,
             settings=self.params.planner, constants=self._constants,
-            previous=None if st.forget else st.plan)
+            previous=None if st.forget else st.plan, learned=self._learned(st))
+
+    def _learned(self, st: AnticipatingState) -> Optional[Plan]:
+        """
+        Return the newest plan when it is newer than the one in force (``PlanRequest.learned``).
+
+        A plan that came after its install step is dropped, but its fitted
+        models are newer than those of the plan in force: a request continues
+        from them instead of fitting again (measured: late plans otherwise cost
+        the planner twice the CPU, and are later still).  Inline every plan is
+        installed, so this is ``None`` there; nothing learned before the last
+        :meth:`_forget` is used.
+        """
+        newest = self._newest
+        if newest is None or newest is st.plan or newest.request_id < self._learned_from:
+            return None
+        return newest
 
     def _keep_due(self) -> None:
         """Build a noted request now, before the state it reads changes (for take_request)."""

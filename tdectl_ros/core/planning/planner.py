@@ -50,7 +50,8 @@ across the step within the limits.
 Everything here is a pure function of a :class:`PlanRequest` (an immutable,
 picklable snapshot the law takes at a defined step: the logged cells, the
 references, the settings and the previous plan, whose fitted models are
-reused until ``refit_period`` of new data has been logged), so a plan
+reused until ``refit_period`` of new data has been logged; in real time the
+newest plan when the one in force is older, ``PlanRequest.learned``), so a plan
 computed inline and one computed by a worker thread or process from the same
 request are identical.
 """
@@ -280,6 +281,15 @@ class PlanRequest:
     settings: PlannerSettings
     constants: Optional[PlannerConstants] = field(compare=False, repr=False)
     previous: Optional['Plan'] = field(default=None, compare=False, repr=False)
+    #: The newest plan computed for this law when it is not ``previous`` (a plan that
+    #: arrived after its install step): the newest learning state, its fitted models,
+    #: inertia prior and ``ever_active`` are taken from it.  ``None``: ``previous``'s.
+    learned: Optional['Plan'] = field(default=None, compare=False, repr=False)
+
+
+def _learning(req: 'PlanRequest') -> Optional['Plan']:
+    """Return the plan whose learning state (models, prior, ever_active) a request continues."""
+    return req.learned if req.learned is not None else req.previous
 
 
 @dataclass(frozen=True)
@@ -447,7 +457,7 @@ class MemberModels:
 
 def _models(req: PlanRequest, b: int, prior: np.ndarray) -> MemberModels:
     """
-    Return the models of member ``b`` for this request: refitted, or the previous plan's.
+    Return the models of member ``b`` for this request: refitted, or those it continues.
 
     A model is refitted once ``refit_period`` of new data has been logged
     since its fit, at most one of the two per request (the older first): a
@@ -457,7 +467,8 @@ def _models(req: PlanRequest, b: int, prior: np.ndarray) -> MemberModels:
     """
     s = req.settings
     period = req.periods[b]
-    prev = req.previous.models[b] if req.previous is not None else MemberModels()
+    learned = _learning(req)
+    prev = learned.models[b] if learned is not None else MemberModels()
     if not req.cell_t.size:
         return MemberModels()
     now = float(req.cell_t[-1])
@@ -713,8 +724,9 @@ def _member_plan(req: PlanRequest, b: int, out: Dict[str, Any]) -> int:
     rng = req.upper - req.lower
     e0, ed0, w0 = req.e0[b], req.ed0[b], req.w0[b]
     mbar = req.mbar[b]
-    ever = prev.ever_active[b].copy() if prev is not None else np.zeros(n, dtype=bool)
-    prior = prev.prior[b] if prev is not None else np.diag(mbar)
+    learned = _learning(req)
+    ever = learned.ever_active[b].copy() if learned is not None else np.zeros(n, dtype=bool)
+    prior = learned.prior[b] if learned is not None else np.diag(mbar)
     active: List[Any] = [None] * n
     mode = np.full(n, MODE_LEARNING)
     models = _models(req, b, prior)

@@ -35,11 +35,14 @@ Protocol on the pipes: frames of an 8-byte little-endian length and a
 pickle (protocol 5).  The child first sends the frame ``b'ready'``, then for
 each request the pickle of ``(answer, wall seconds, CPU seconds)``: the plan
 (or the text of its error) and what computing it cost the child.  A request
-travels as ``(request, previous id)``: when its ``previous`` plan is one this
-child made (the same object, delivered from it), the request goes without
-it and the child takes it from the plans it keeps (:data:`KEPT_PLANS`); the
-pickling in the control process, which holds its interpreter lock, is then
-the cells alone (measured: 194 us of which the previous plan 121, 85 kB).
+travels as ``(request, previous id, learned id)``: when its ``previous`` plan
+is one this child made (the same object, delivered from it), the request goes
+without it and the child takes it from the plans it keeps (:data:`KEPT_PLANS`;
+the plan in force can be several late plans old); the pickling in the control
+process, which holds its interpreter lock, is then the cells alone (measured:
+194 us of which the previous plan 121, 85 kB).  Its ``learned`` plan (the
+newest, when it came too late to be installed) goes only by id, and is left
+out when the child lacks it (it only saves the child a fit).
 
 Timing (:meth:`PlannerProcess.timing`): for each answered request, the
 seconds from :meth:`~PlannerProcess.submit` to the answer's arrival, of which
@@ -67,7 +70,7 @@ _READY = b'ready'
 #: Priority of the planner child relative to the control process (``nice`` increment).
 NICE = 5
 #: The child's last plans it keeps, for requests that name their previous plan by id.
-KEPT_PLANS = 4
+KEPT_PLANS = 16
 
 
 def _write_frame(fd: int, payload: bytes) -> None:
@@ -290,11 +293,18 @@ class PlannerProcess:
                 self._submitted.append(self._waiting_since)
                 prev = request.previous
                 known = prev is not None and self._delivered.get(prev.request_id) is prev
-            if known:      # the child has it: name it
+                learned_id = getattr(request.learned, 'request_id', None)
+                if learned_id is not None and \
+                        self._delivered.get(learned_id) is not request.learned:
+                    learned_id = None
+            # a plan the child has is named by id; a learned plan it lacks is left out
+            # (it only saves the child a fit)
+            if known:
                 self.previous_by_id += 1
-                message = (replace(request, constants=None, previous=None), prev.request_id)
+                message = (replace(request, constants=None, previous=None, learned=None),
+                           prev.request_id, learned_id)
             else:
-                message = (replace(request, constants=None), None)
+                message = (replace(request, constants=None, learned=None), None, learned_id)
             payload = pickle.dumps(message, protocol=5)
             try:
                 assert fd is not None
@@ -413,7 +423,7 @@ def main(argv: Optional[List[str]] = None) -> int:      # pragma: no cover - run
         data = _read_frame(req_fd)
         if data is None:
             return 0
-        request, previous_id = pickle.loads(data)
+        request, previous_id, learned_id = pickle.loads(data)
         wall, cpu = time.perf_counter(), time.process_time()
         try:
             c = constants.get(request.settings)
@@ -421,6 +431,8 @@ def main(argv: Optional[List[str]] = None) -> int:      # pragma: no cover - run
                 c = constants[request.settings] = PlannerConstants(request.settings)
             if previous_id is not None:
                 request = replace(request, previous=plans[previous_id])
+            if learned_id is not None:
+                request = replace(request, learned=plans[learned_id])
             answer: Any = compute_plan(replace(request, constants=c))
             plans[answer.request_id] = answer
             while len(plans) > KEPT_PLANS:

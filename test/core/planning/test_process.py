@@ -118,3 +118,73 @@ def test_a_hung_planner_is_killed_and_counted(paper_cfg, make_loop):
             assert loop.step() is None
         assert loop.k == steps + 100
         assert law.stats.requests == law.stats.installed + law.stats.late
+
+
+def _late_then_next(loop):
+    """Run until plans shape the reference, then make one plan late; return the requests."""
+    from tdectl_ros.core.planning.planner import compute_plan
+    while True:
+        req = loop.step()
+        if req is not None:
+            loop.law.planning.offer(compute_plan(req))
+            if loop.k > 2500:
+                break
+    late = loop.step()
+    while late is None:
+        late = loop.step()
+    in_force = loop.law.state.plan
+    while loop.k <= late.install_step:
+        assert loop.step() is None
+    late_plan = compute_plan(late)
+    loop.law.planning.offer(late_plan)           # after its install step: dropped
+    nxt = loop.step()
+    while nxt is None:
+        nxt = loop.step()
+    return in_force, late_plan, nxt
+
+
+def test_a_request_after_a_late_plan_continues_its_learning(paper_cfg, make_loop):
+    # A late plan is dropped, but what it fitted is newer than the plan in force's: the next
+    # request names it (learned) and the planner continues from its models instead of
+    # fitting again; without it the request continues from the plan in force.
+    from dataclasses import replace
+    from tdectl_ros.core.planning.planner import compute_plan
+    loop = make_loop(paper_cfg, inline=False)
+    in_force, late_plan, nxt = _late_then_next(loop)
+    assert loop.law.stats.late == 1
+    assert nxt.previous is in_force and nxt.learned is late_plan
+    plan = compute_plan(nxt)
+    alone = compute_plan(replace(nxt, learned=None))
+    m, m_late, m_alone = plan.models[0], late_plan.models[0], alone.models[0]
+    m_force = in_force.models[0]
+    fitted = [f for f in ('state', 'fourier') if getattr(m_late, f) is not getattr(m_force, f)]
+    assert fitted                                       # the late plan fitted a model
+    for f in fitted:      # with it: kept (or fitted anew now); without: never seen
+        assert getattr(m, f) is getattr(m_late, f) or \
+            getattr(m, f + '_time') > getattr(m_late, f + '_time')
+        assert getattr(m_alone, f) is not getattr(m_late, f)
+    assert m.state_time >= m_late.state_time and m.fourier_time >= m_late.fourier_time
+    np.testing.assert_array_equal(plan.e[..., 0], alone.e[..., 0])   # from the plan in force
+    # over the process the learned plan goes by id: the child's plan equals the inline one
+    remote = make_loop(paper_cfg, inline=False)
+    with _process(remote.law) as planner:
+        assert planner.wait_ready(WAIT)
+        k_late = None
+        while True:
+            req = remote.step()
+            if req is None:
+                continue
+            if remote.k > 2500 and k_late is None:
+                k_late = req                                 # answered after its install
+                while remote.k <= req.install_step:
+                    assert remote.step() is None
+                planner.submit(req)
+                assert planner.wait_idle(WAIT)
+                continue
+            planner.submit(req)
+            assert planner.wait_idle(WAIT)
+            if k_late is not None:
+                break
+        assert req.learned is not None and req.learned.request_id == k_late.request_id
+        assert remote.law.stats.late == 1
+        np.testing.assert_array_equal(remote.law._newest.w, compute_plan(req).w)
