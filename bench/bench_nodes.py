@@ -130,7 +130,7 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
 
     sim = subprocess.Popen(
         [sys.executable, '-m', 'tdectl_ros.ros.sim_node', '--ros-args', '--params-file',
-         str(config), '-p', f'sim.duration:={duration + 5.0}'],
+         str(config), '-p', f'sim.duration:={duration + 130.0}'],   # terminated at the end
         env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         preexec_fn=_other_core if pinned else None)
     ctx = Context()
@@ -181,6 +181,11 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
                 loop.controller.backend == 'numba'
                 and (loop.planner is None or loop.planner.ready)):
             ex.spin_once(timeout_sec=0.01)
+        if loop.controller.backend != 'numba' or (loop.planner is not None
+                                                  and not loop.planner.ready):
+            raise SystemExit(f'{config.name}: the loop did not settle in 120 s (kernels '
+                             f'{loop.controller.backend}, planner ready: '
+                             f'{None if loop.planner is None else loop.planner.ready})')
         if pinned and loop.planner is not None and loop.planner.pid is not None:
             os.sched_setaffinity(loop.planner.pid, {OTHER_CORE})
         steps = loop.state.counters.steps + 1000
@@ -198,6 +203,8 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
         end = time.monotonic() + duration
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.01)
+        if sim.poll() is not None:
+            raise SystemExit(f'sim_robot exited (code {sim.returncode}) before the window ended')
         records = np.array(node.timing, dtype=np.int64)
         input_rate = len(arrivals) / duration
         c1 = loop.state.counters.as_dict()
@@ -297,6 +304,11 @@ def main():
     print(f'command: python bench/bench_nodes.py --duration {T:g}'
           + (' --no-pinned' if args.no_pinned else ''))
 
+    # the compiled kernels in the cache first: a node with a cold cache runs the CPython
+    # kernels until its next activation (README, "First start"), which is not what is timed
+    warm = subprocess.run([sys.executable, '-m', 'tdectl_ros.core.warm', '--law', 'proposed',
+                           '--law', 'anticipating'], check=True, capture_output=True, text=True)
+    print(f'kernels in the cache: {warm.stdout.strip()}')
     bare_ev = np.diff(bare_timer(T, events=True))
     bare_st = np.diff(bare_timer(T, events=False))
     timer = controller_realtime(T, CONFIG)
