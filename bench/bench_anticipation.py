@@ -162,8 +162,8 @@ def main(argv=None):
         t0 = time.perf_counter()
         simulate(c, duration=T)
         runs[law] = time.perf_counter() - t0
-    print(f'offline run T = {T:g} s: proposed {runs["proposed"]:.1f} s, anticipating '
-          f'{runs["anticipating"]:.1f} s (ratio {runs["anticipating"] / runs["proposed"]:.1f})')
+    print(f'offline run T = {T:g} s: proposed {runs["proposed"]:.3f} s, anticipating '
+          f'{runs["anticipating"]:.3f} s (ratio {runs["anticipating"] / runs["proposed"]:.1f})')
     rng = np.random.default_rng(0)
     members = [cfg.with_params({'plant.masses': [2.0 * s1, 0.85 * s2],
                                 'disturbance.scale': float(d)})
@@ -174,8 +174,8 @@ def main(argv=None):
         t0 = time.perf_counter()
         simulate_batch([m.with_params({'law': law}) for m in members], duration=T)
         batch[law] = time.perf_counter() - t0
-    print(f'batch of {B} x {T:g} s: proposed {batch["proposed"]:.1f} s, anticipating '
-          f'{batch["anticipating"]:.1f} s (ratio {batch["anticipating"] / batch["proposed"]:.1f});'
+    print(f'batch of {B} x {T:g} s: proposed {batch["proposed"]:.2f} s, anticipating '
+          f'{batch["anticipating"]:.2f} s (ratio {batch["anticipating"] / batch["proposed"]:.1f});'
           f' 200 members would take ~{batch["anticipating"] * 200 / B / 60:.0f} min')
     return 0
 
