@@ -20,7 +20,8 @@ In one run, one after the other on the same machine, each real-time phase with
    second, late plans and the planner's own time per plan;
 5. pinned (``--no-pinned`` skips it): phases 1 (single-threaded), 2 and 4 again
    with the controller (this process) on core 0 and everything else
-   (``sim_robot``, the planner process) on core 1 (``os.sched_setaffinity``):
+   (``sim_robot``; the planner process by ``loop.planner_cpu: 1``) on core 1
+   (``os.sched_setaffinity``):
    the controller's own cost apart from core sharing;
 5b. unpinned with ``loop.thread_priority: 50`` (the control thread under
    SCHED_FIFO, as ros2_control's controller manager runs its loop; skipped
@@ -138,6 +139,8 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
     pin = Pinned(pinned)
     pin.__enter__()
     try:
+        if pinned:      # the planner process (of a planning law) beside the simulator
+            extra = {**(extra or {}), 'loop.planner_cpu': OTHER_CORE}
         overrides = to_overrides(load_config(config)) + [
             Parameter('io.state_decimation', value=10)] + [
             Parameter(k, value=v) for k, v in (extra or {}).items()]
@@ -186,8 +189,6 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
             raise SystemExit(f'{config.name}: the loop did not settle in 120 s (kernels '
                              f'{loop.controller.backend}, planner ready: '
                              f'{None if loop.planner is None else loop.planner.ready})')
-        if pinned and loop.planner is not None and loop.planner.pid is not None:
-            os.sched_setaffinity(loop.planner.pid, {OTHER_CORE})
         steps = loop.state.counters.steps + 1000
         while loop.state.counters.steps < steps and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)

@@ -319,6 +319,12 @@ class LoopConfig:
                               'at normal priority; 0: the normal scheduler. Needs CAP_SYS_NICE '
                               'or an rtprio limit: refused, the node says so once and runs at '
                               'normal priority', lo=0, hi=99, read_only=True, nodes=_CTRL)
+    planner_cpu: int = _p(-1, 'the CPU the planner process of a planning law runs on '
+                          '(sched_setaffinity), so that it never takes the control '
+                          "thread's core (e.g. the controller under taskset -c 0, this 1); "
+                          "-1: the controller's CPUs. A CPU the machine refuses: the node "
+                          "says so once and the planner runs on the controller's CPUs",
+                          lo=-1, read_only=True, nodes=_CTRL)
 
 
 @dataclass(frozen=True)

@@ -410,9 +410,17 @@ class ControllerNode(LifecycleNode):
 
     def _start_planner(self, planning: Planning) -> PlannerProcess:
         """Start the planner process of a planning law (its losses are logged once each)."""
+        assert self.config is not None      # configured just before the loop is built
+        cpu = int(self.config.loop.planner_cpu)
         planner = PlannerProcess(planning.offer, on_lost=planning.planner_lost,
-                                 on_restored=planning.planner_restored)
+                                 on_restored=planning.planner_restored,
+                                 cpu=None if cpu < 0 else cpu)
         planner.start()
+        if planner.placement is not None:
+            refused = 'refused' in planner.placement
+            (self.get_logger().warning if refused else self.get_logger().info)(
+                f'planner process on {planner.placement} (loop.planner_cpu)'
+                + (": it runs on the controller's CPUs" if refused else ''))
         return planner
 
     # ------------------------------------------------------------------ input

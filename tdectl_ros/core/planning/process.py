@@ -22,7 +22,8 @@ tdectl_ros.core.planning.process``) instead:
   be late);
 * the child runs at a lower priority (``nice`` +5) with one BLAS thread, so
   on a machine with as many cores as busy processes the control loop keeps
-  the CPU and a plan is late rather than a period;
+  the CPU and a plan is late rather than a period; with ``cpu`` it runs on
+  that CPU alone (``loop.planner_cpu``: off the control thread's core);
 * if the child dies (EOF on its pipe) or hangs (no answer to a request for
   ``hang_timeout`` seconds: it is then killed), the planner is *lost*: the
   ``on_lost`` callback runs once (the loop tells the law, which returns
@@ -135,8 +136,11 @@ class PlannerProcess:
                  on_lost: Optional[Callable[[], None]] = None,
                  on_restored: Optional[Callable[[], None]] = None,
                  hang_timeout: float = 2.0, restart_delay: float = 1.0, max_restarts: int = 3,
-                 python: Optional[str] = None):
+                 python: Optional[str] = None, cpu: Optional[int] = None):
         self._deliver = deliver
+        self.cpu = cpu
+        #: Where the child runs: ``'CPU n'``, or why the CPU ``cpu`` was refused (None: not set).
+        self.placement: Optional[str] = None
         self._on_lost = on_lost
         self._on_restored = on_restored
         self.hang_timeout = float(hang_timeout)
@@ -189,6 +193,12 @@ class PlannerProcess:
                                 close_fds=True)
         os.close(req_r)
         os.close(plan_w)
+        if self.cpu is not None:      # before the child's imports: microseconds after the fork
+            try:
+                os.sched_setaffinity(proc.pid, {self.cpu})
+                self.placement = f'CPU {self.cpu}'
+            except (OSError, ValueError, OverflowError) as err:
+                self.placement = f'CPU {self.cpu} refused ({err})'
         with self._cond:
             self._proc = proc
             self._to_child = req_w

@@ -188,3 +188,18 @@ def test_a_request_after_a_late_plan_continues_its_learning(paper_cfg, make_loop
         assert req.learned is not None and req.learned.request_id == k_late.request_id
         assert remote.law.stats.late == 1
         np.testing.assert_array_equal(remote.law._newest.w, compute_plan(req).w)
+
+
+def test_the_planner_runs_on_the_cpu_it_is_given_and_a_refused_cpu_is_said(
+        paper_cfg, make_loop):
+    cpu = max(os.sched_getaffinity(0))
+    for wanted, placement, affinity in (
+            (cpu, f'CPU {cpu}', {cpu}),
+            (1 << 20, 'refused', os.sched_getaffinity(0))):    # no such CPU: the parent's set
+        loop = make_loop(paper_cfg, inline=False)
+        with _process(loop.law, cpu=wanted) as planner:
+            assert planner.wait_ready(WAIT)
+            assert placement in planner.placement, planner.placement
+            assert os.sched_getaffinity(planner.pid) == affinity
+            # and it plans: the requests are answered
+            assert _run_until(loop, planner, lambda: planner.completed >= 3, 3000, [])
