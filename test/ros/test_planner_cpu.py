@@ -19,13 +19,18 @@ pytestmark = pytest.mark.skipif(not hasattr(os, 'sched_setaffinity'), reason='Li
 
 
 def _children(pid):
-    """Return the pids of the children of ``pid`` (every thread's, from /proc)."""
+    """Return the pids of the processes whose parent is ``pid`` (from /proc/*/stat)."""
     out = []
-    for task in Path(f'/proc/{pid}/task').iterdir():
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
         try:
-            out += [int(c) for c in (task / 'children').read_text().split()]
-        except OSError:
-            pass
+            stat = (entry / 'stat').read_text()
+        except OSError:           # gone meanwhile
+            continue
+        # pid (comm) state ppid ...: comm may hold spaces, so split after its ')'
+        if int(stat.rsplit(')', 1)[1].split()[1]) == pid:
+            out.append(int(entry.name))
     return out
 
 
