@@ -141,11 +141,19 @@ def main():
     parser.add_argument('--dds', choices=('both', 'profile', 'defaults'), default='both',
                         help="the executables' DDS discovery: their profile, Fast DDS's "
                              'defaults, or both one after the other (default)')
+    parser.add_argument('--bin', type=Path, default=None, metavar='DIR',
+                        help='the executables of another install, e.g. a colcon '
+                             "workspace's install/tdectl_ros/lib/tdectl_ros (with its "
+                             'setup.bash sourced); default: those beside this interpreter')
     parser.add_argument('--sim-first', type=float, default=0.0, metavar='S',
                         help='start sim_robot S seconds before the controller and time from '
                              "the controller's launch (default 0: both at once)")
     args = parser.parse_args()
+    global BIN
+    if args.bin is not None:
+        BIN = args.bin.resolve()
     print(describe())
+    print(f'executables: {BIN}')
     print(f'command: python bench/bench_startup.py --repeat {args.repeat} --law {args.law} '
           f'--dds {args.dds}' + (f' --sim-first {args.sim_first:g}' if args.sim_first else ''))
     rows = []

@@ -48,6 +48,7 @@ from . import kernels as _k
 from .errors import ConfigError
 
 __all__ = ['BACKENDS', 'BackgroundCompile', 'BOUND', 'GROUPS', 'INSTALL_HINT', 'cache_dir',
+           'child_cwd',
            'compile_kernel', 'is_cached', 'mark_cached', 'numba_available', 'numba_bound',
            'numba_law',
            'numba_module', 'numba_kernels', 'numba_step',
@@ -133,6 +134,18 @@ def python_kernels() -> types.ModuleType:
 
 
 # --------------------------------------------------------------------------- the cache
+def child_cwd() -> str:
+    """
+    Return the directory to start a ``python -m tdectl_ros...`` child in.
+
+    ``-m`` puts the working directory first on the child's ``sys.path``: started
+    where another ``tdectl_ros`` source tree lies (a checkout, a workspace), the
+    child would import that one instead of the package of its parent.  Started
+    in the directory that holds this package, it imports the same.
+    """
+    return str(Path(__file__).resolve().parents[2])
+
+
 def _source_files() -> Iterable[Path]:
     core = Path(__file__).resolve().parent
     yield from sorted(core.rglob('*.py'))
@@ -543,7 +556,8 @@ class BackgroundCompile:
         cmd += [f'--law={name}' for name in self.laws]
         cmd += [f'--group={name}' for name in self.groups]
         try:
-            out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            out = subprocess.run(cmd, capture_output=True, text=True, check=False,
+                                 cwd=child_cwd())
             if out.returncode != 0:
                 lines = (out.stderr or out.stdout).strip().splitlines()
                 raise RuntimeError(lines[-1] if lines else f'exit code {out.returncode}')

@@ -140,3 +140,24 @@ def test_warm_up_compiles_once_and_steps_never_compile(recommended):
 def test_warm_up_without_numba_costs_nothing(no_numba):
     assert backend.warm_up() == 0.0
     assert build_controller(Config()).warm_up() == 0.0
+
+
+def test_the_compile_child_imports_this_package_whatever_the_working_directory(
+        tmp_path, monkeypatch):
+    # python -m puts the working directory first on sys.path: the child must compile
+    # and mark this package's kernels, not those of a tdectl_ros lying there
+    import threading
+    from tdectl_ros.core.backend import BackgroundCompile, numba_module
+    if numba_module() is None:
+        pytest.skip('numba not installed')
+    decoy = tmp_path / 'tdectl_ros'
+    decoy.mkdir()
+    (decoy / '__init__.py').write_text('raise SystemExit(7)\n')
+    monkeypatch.chdir(tmp_path)
+    done, said = threading.Event(), []
+    compile_ = BackgroundCompile(groups=('step',),
+                                 on_cached=lambda s, c: (said.append('cached'), done.set()),
+                                 on_error=lambda m: (said.append(m), done.set()))
+    compile_.start()
+    assert done.wait(300.0)            # a cold compile with a busy core: ~100 s
+    assert said == ['cached']

@@ -187,8 +187,9 @@ class PlannerProcess:
         for var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
             env[var] = '1'
         env.setdefault('TDECTL_NUMBA', '0')     # the planner is numpy; skip numba's import
+        from ..backend import child_cwd     # not in the child: it needs none of backend's imports
         cmd = [self._python, '-m', 'tdectl_ros.core.planning.process', str(req_r), str(plan_w)]
-        proc = subprocess.Popen(cmd, pass_fds=(req_r, plan_w), env=env,
+        proc = subprocess.Popen(cmd, pass_fds=(req_r, plan_w), env=env, cwd=child_cwd(),
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 close_fds=True)
         os.close(req_r)

@@ -203,3 +203,17 @@ def test_the_planner_runs_on_the_cpu_it_is_given_and_a_refused_cpu_is_said(
             assert os.sched_getaffinity(planner.pid) == affinity
             # and it plans: the requests are answered
             assert _run_until(loop, planner, lambda: planner.completed >= 3, 3000, [])
+
+
+def test_the_child_imports_this_package_whatever_the_working_directory(
+        paper_cfg, make_loop, tmp_path, monkeypatch):
+    # python -m puts the working directory first on sys.path: a tdectl_ros there (a
+    # checkout, a workspace) must not be what the child runs
+    decoy = tmp_path / 'tdectl_ros'
+    decoy.mkdir()
+    (decoy / '__init__.py').write_text('raise SystemExit(7)\n')
+    monkeypatch.chdir(tmp_path)
+    loop = make_loop(paper_cfg, inline=False)
+    with _process(loop.law) as planner:
+        assert planner.wait_ready(WAIT), planner.last_error
+        assert _run_until(loop, planner, lambda: planner.completed >= 2, 3000, [])
