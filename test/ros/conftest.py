@@ -6,10 +6,14 @@ started otherwise, one is derived from the process id so parallel runs of
 other checkouts do not see each other's topics.
 """
 
+import contextlib
 import gc
 import os
+import queue
+import signal
 import subprocess
 import sys
+import threading
 import time
 import types
 
@@ -91,6 +95,49 @@ FEED_PERIOD = 0.002
 def wait_bounds():
     """Return the wait bounds, s: ``wait`` (:data:`WAIT`) and ``first`` (:data:`FIRST_WAIT`)."""
     return types.SimpleNamespace(wait=WAIT, first=FIRST_WAIT)
+
+
+@pytest.fixture
+def controller_until():
+    """Return :func:`_controller_until`."""
+    return _controller_until
+
+
+@contextlib.contextmanager
+def _controller_until(params_file, overrides, needle, *, timeout=FIRST_WAIT):
+    """
+    Run the controller node as a process until it logs a line holding ``needle``.
+
+    Yields ``(proc, line)``: the process, still running, and that line (the
+    wait is bounded by ``timeout``, wall clock; a process that exits before
+    fails the test with its output).  The process gets SIGTERM on exit.
+    """
+    cmd = [sys.executable, '-m', 'tdectl_ros.ros.controller_node', '--ros-args',
+           '--params-file', str(params_file)]
+    for override in overrides:
+        cmd += ['-p', override]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=dict(os.environ))
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
+    said = []
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not any(needle in x for x in said):
+            try:
+                said.append(lines.get(timeout=0.5))
+            except queue.Empty:
+                assert proc.poll() is None, ''.join(said)
+        line = next((x for x in said if needle in x), None)
+        assert line is not None, ''.join(said)
+        yield proc, line
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
 
 
 @pytest.fixture
