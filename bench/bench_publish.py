@@ -5,7 +5,11 @@ Run:  python bench/bench_publish.py [--count 5000]
 
 In one run, one after the other: a bare rclpy publisher (this process, the
 command topic's QoS: reliable, depth 1) publishes ``--count`` commands of the
-controller's shape (``Float64MultiArray``, 2 efforts, the label) at ~1 kHz
+controller's shape (``Float64MultiArray``, 2 efforts, the label) at ~1 kHz,
+alternately as the message object (``Float64ArrayAdapter.message``, which
+rclpy converts) and as the bytes the node publishes
+(``Float64ArrayAdapter.payload``: the same command serialized directly), each
+timed from its build to the return of ``publish()``
 
 1. to a bare subscriber process (a ``SingleThreadedExecutor`` doing nothing
    else): the floor of rclpy and Fast DDS on this machine;
@@ -45,12 +49,18 @@ while time.monotonic() < end:
 
 
 def publish_times(count: int, subscriber: list) -> np.ndarray:
-    """Start ``subscriber``, publish ``count`` commands at ~1 kHz; return each publish's µs."""
+    """
+    Start ``subscriber``, publish ``count`` commands at ~1 kHz; return µs per publish.
+
+    Rows: the message object's build + ``publish()``; the bytes' build +
+    ``publish()`` (alternating, so both see the same machine).
+    """
     import rclpy
     from rclpy.context import Context
-    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    from std_msgs.msg import Float64MultiArray
 
     from tdectl_ros import wire
+    from tdectl_ros.ros.adapters import Float64ArrayAdapter
     from tdectl_ros.ros.qos import profile
 
     sub = subprocess.Popen(subscriber, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
@@ -64,18 +74,20 @@ def publish_times(count: int, subscriber: list) -> np.ndarray:
         while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(2.0)                 # the subscriber's process settled (its kernels loaded)
-        msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(
-            label=wire.command_label(123456789, 1), size=2, stride=2)]
-        out = np.empty(count)
+        adapter = Float64ArrayAdapter(['j1', 'j2'])
+        u = np.zeros(2)
+        out = ([], [])
         for k in range(count):
-            msg.data = [0.0, 0.0]
             t0 = time.perf_counter_ns()
-            pub.publish(msg)
-            out[k] = (time.perf_counter_ns() - t0) / 1e3
+            if k % 2:
+                pub.publish(adapter.payload(u, answer_ns=123456789, seq=k)[0])
+            else:
+                pub.publish(adapter.message(u, answer_ns=123456789, seq=k)[0])
+            out[k % 2].append((time.perf_counter_ns() - t0) / 1e3)
             time.sleep(0.0008)
         node.destroy_node()
-        return out
+        skip = count // 20                       # the first tenth of the run: settling
+        return np.array(out[0][skip:]), np.array(out[1][skip:])
     finally:
         rclpy.try_shutdown(context=ctx)
         ctx.destroy()
@@ -100,14 +112,13 @@ def main() -> int:
              [sys.executable, '-m', 'tdectl_ros.ros.sim_node', '--ros-args', '--params-file',
               config, '-p', f'sim.duration:={seconds}'])]
     print()
-    print('| command publish to | publish() p50 / p90 / p99 | p50 / bare |')
-    print('|---|---|---|')
-    bare = None
+    print('| command publish to | message: build + publish() p50 / p90 / p99 | bytes: build + '
+          'publish() p50 / p90 / p99 | bytes / message, p50 |')
+    print('|---|---|---|---|')
     for label, cmd in runs:
-        t = publish_times(args.count, cmd)[args.count // 10:]
-        p50, p90, p99 = np.percentile(t, [50, 90, 99])
-        bare = p50 if bare is None else bare
-        print(f'| {label} | {p50:.1f} / {p90:.1f} / {p99:.1f} µs | {p50 / bare:.2f} |')
+        rows = [np.percentile(t, [50, 90, 99]) for t in publish_times(args.count, cmd)]
+        cells = ' | '.join(f'{a:.1f} / {b:.1f} / {c:.1f} µs' for a, b, c in rows)
+        print(f'| {label} | {cells} | {rows[1][0] / rows[0][0]:.2f} |')
     return 0
 
 

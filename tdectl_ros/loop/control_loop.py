@@ -768,7 +768,7 @@ class ControlLoop:
             return self._safe(s.last_error, sample.stamp_ns)
         self._remember(law_ns, sample.q)
         s.counters.steps += 1
-        if np.any(res.saturated):
+        if res.saturated.any():
             s.counters.saturated_steps += 1
         s.stepped = sample
         s.stepped_time_ns = time_ns

@@ -78,6 +78,7 @@ shoulder is not locked by this, the user (or a fixture) must hold it.
 from abc import ABC, abstractmethod
 import array
 from dataclasses import dataclass
+import struct
 from typing import Any, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
@@ -93,8 +94,9 @@ __all__ = [
     'CartesianForceAdapter', 'Float64ArrayAdapter', 'ForceCommand', 'ForceMapping',
     'JointStateEffortAdapter', 'OMNI_COMMON_NAMES', 'OutputAdapter', 'axes_matrix',
     'base_angles_from_joint_state', 'cartesian_force_command', 'expand_to_base',
-    'fake_omni_common_joint_state', 'from_driver_frame', 'joint_torque_from_driver_force',
-    'make_output_adapter', 'to_driver_frame', 'to_vector3', 'to_wrench_stamped',
+    'fake_omni_common_joint_state', 'float64_multiarray_cdr', 'from_driver_frame',
+    'joint_torque_from_driver_force', 'make_output_adapter', 'to_driver_frame', 'to_vector3',
+    'to_wrench_stamped',
 ]
 
 #: The six joint names of the omni_common family, in its publishing order.
@@ -319,6 +321,34 @@ def _stamp_msg(stamp_ns: int) -> Any:
     return Time(sec=sec, nanosec=nanosec)
 
 
+#: XCDR1 little-endian encapsulation, one ``MultiArrayDimension``, the label's length.
+_CDR_HEAD = struct.Struct('<4sII')
+#: ``size``, ``stride``, ``data_offset`` and the data's length.
+_CDR_DIM = struct.Struct('<IIII')
+
+
+def float64_multiarray_cdr(label: bytes, data: np.ndarray) -> bytes:
+    """
+    Serialize a ``std_msgs/Float64MultiArray`` with one dimension ``(label, n, n)`` and ``data``.
+
+    The bytes rmw's serializer writes for the same message (plain CDR, little
+    endian: the encapsulation header, the dimension count, the label as a
+    length-prefixed NUL-terminated string padded to 4, ``size``, ``stride``,
+    ``data_offset = 0``, the data's length padded to 8, the doubles), with the
+    padding zeroed; ``Publisher.publish`` sends them without converting a
+    Python message (``test/ros/test_adapters.py`` checks them against
+    ``rclpy.serialization`` both ways).  ``data`` is a 1-D float64 array.
+    """
+    n = len(data)
+    size = len(label) + 1
+    offset = 8 + size                        # of the payload, after the label's NUL
+    pad = -offset % 4
+    pad8 = -(offset + pad + 16) % 8
+    return b''.join((_CDR_HEAD.pack(b'\x00\x01\x00\x00', 1, size), label, bytes(1 + pad),
+                     _CDR_DIM.pack(n, n, 0, n), bytes(pad8),
+                     np.ascontiguousarray(data, dtype='<f8').tobytes()))
+
+
 class OutputAdapter(ABC):
     """
     The command message of one output kind.
@@ -332,6 +362,8 @@ class OutputAdapter(ABC):
     """
 
     kind: OutputKind
+    #: Whether the message carries ``stamp_ns`` (the node reads its clock only then).
+    stamped = True
 
     def __init__(self, joints: Sequence[str], jmap: Optional[JointMap] = None):
         self.joints = tuple(joints)
@@ -351,18 +383,34 @@ class OutputAdapter(ABC):
                 q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
         """Build the command message for clipped torques ``u``."""
 
+    def payload(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
+                q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
+        """
+        Return what the node publishes for ``u``: :meth:`message`'s, or it serialized.
+
+        ``Publisher.publish`` takes a message or its serialized bytes; an adapter
+        that writes the bytes directly (:class:`Float64ArrayAdapter`) spares the
+        control thread the message's fill and rclpy's conversion of it.
+        """
+        return self.message(u, answer_ns=answer_ns, seq=seq, stamp_ns=stamp_ns, q_base=q_base)
+
     def zero_message(self, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0) -> Any:
         """Build the safe command (zero torque, or zero force for a force adapter)."""
         return self.message(np.zeros(len(self.joints)), answer_ns=answer_ns, seq=seq,
                             stamp_ns=stamp_ns)[0]
 
+    def _checked_wire(self, u: Any) -> np.ndarray:
+        """Return the wire efforts of ``u`` (``jmap``'s effort gain), all finite, one per joint."""
+        u = np.asarray(u, dtype=np.float64)
+        wire_u = self.jmap._arrays[2] * u if u.shape == (len(self.joints),) else None
+        if wire_u is None or not np.isfinite(wire_u).all():
+            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got '
+                                  f'{u.tolist()}')
+        return wire_u
+
     def _wire_efforts(self, u: Any) -> 'array.array[float]':
         """Return the wire efforts of ``u`` (``jmap``'s effort gain) for a message field."""
-        wire_u = self.jmap._arrays[2] * np.asarray(u, dtype=np.float64)
-        if wire_u.shape != (len(self.joints),) or not np.all(np.isfinite(wire_u)):
-            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got '
-                                  f'{np.asarray(u).tolist()}')
-        return array.array('d', wire_u.tobytes())
+        return array.array('d', self._checked_wire(u).tobytes())
 
 
 class Float64ArrayAdapter(OutputAdapter):
@@ -371,10 +419,12 @@ class Float64ArrayAdapter(OutputAdapter):
 
     ``layout.dim[0]`` carries :func:`tdectl_ros.wire.command_label` (the answered
     stamp and the sequence number); the data stay the flat vector an effort
-    controller takes.  One message object is reused (publishing serialises it).
+    controller takes.  One message object is reused; the node publishes
+    :meth:`payload`, the same message serialized directly.
     """
 
     kind = OutputKind.FLOAT64_ARRAY
+    stamped = False
 
     def __init__(self, joints: Sequence[str], jmap: Optional[JointMap] = None):
         super().__init__(joints, jmap)
@@ -396,6 +446,12 @@ class Float64ArrayAdapter(OutputAdapter):
         self._dim.label = wire.command_label(answer_ns, seq)
         self._msg.data = self._wire_efforts(u)
         return self._msg, None
+
+    def payload(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
+                q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
+        """Return :meth:`message` serialized (:func:`float64_multiarray_cdr`), written directly."""
+        return float64_multiarray_cdr(wire.command_label(answer_ns, seq).encode('ascii'),
+                                      self._checked_wire(u)), None
 
 
 class JointStateEffortAdapter(OutputAdapter):

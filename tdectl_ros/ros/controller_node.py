@@ -11,6 +11,7 @@ math in the core law it holds.  The route of a joint position::
       --> ControlLoop.tick (timer, or on the sample with loop.trigger: sample)
       --> Action (STEP / HOLD / SAFE / RESEND, with the reason)
       --> _publish: clip to the limits again, one OutputAdapter builds the message
+          (or its serialized bytes: OutputAdapter.payload)
 
 Lifecycle (``ros2 lifecycle set /tde_controller <transition>``)
     ``configure`` reads and validates the parameters (one frozen
@@ -518,14 +519,14 @@ class ControllerNode(LifecycleNode):
         with self._lock:
             self._seq += 1
             seq = self._seq
-            stamp_ns = self.get_clock().now().nanoseconds
+            stamp_ns = self.get_clock().now().nanoseconds if adapter.stamped else 0
             safe = action.kind is ActionKind.SAFE
             try:
                 if safe or (adapter.needs_base_angles and q_base is None):
                     msg, info = adapter.zero_message(answer_ns=action.stamp_ns, seq=seq,
                                                      stamp_ns=stamp_ns), None
                 else:
-                    msg, info = adapter.message(u, answer_ns=action.stamp_ns, seq=seq,
+                    msg, info = adapter.payload(u, answer_ns=action.stamp_ns, seq=seq,
                                                 stamp_ns=stamp_ns, q_base=q_base)
             except ConversionError as err:     # not expected: inputs are validated
                 self.last_error = f'output adapter failed, publishing the safe command: {err}'

@@ -168,3 +168,66 @@ def test_float64_adapter_labels_the_answered_stamp_and_sequence():
     assert msg.layout.dim[0].size == 2
     with pytest.raises(ConversionError, match='finite efforts'):
         adapter.message([float('nan'), 0.0])
+
+
+def _cdr_padding(label_len: int) -> list:
+    """
+    Return the offsets of the CDR padding bytes of a serialized one-dim Float64MultiArray.
+
+    Plain CDR aligns each primitive to its size, counted from the end of the 4-byte
+    encapsulation header: the label string (4-byte length, the characters, a NUL)
+    is followed by padding to 4 for ``size``; the data's 4-byte length by padding to
+    8 for the doubles.
+    """
+    end = 4 + 8 + label_len + 1                  # the header, the count, the string's length
+    pad = -(end - 4) % 4
+    data = end + pad + 16                        # size, stride, data_offset, the data's length
+    return list(range(end, end + pad)) + list(range(data, data + (-(data - 4) % 8)))
+
+
+def test_the_serialized_float64_command_is_the_message_rclpy_serializes():
+    """
+    The command's bytes, written directly, are rmw's serialization of the same message.
+
+    Both ways: rclpy deserializes them to the message, and they equal rclpy's own
+    serialization byte for byte except the CDR padding (which rmw leaves
+    uninitialised and this writes as zeros).
+    """
+    pytest.importorskip('std_msgs.msg')
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    from tdectl_ros import wire
+    from tdectl_ros.ros.adapters import Float64ArrayAdapter, float64_multiarray_cdr
+
+    rng = np.random.default_rng(20261225)
+    for k in range(400):
+        n = int(rng.integers(0, 8))
+        label = wire.command_label(int(rng.integers(0, 2**62)),
+                                   int(rng.integers(0, 10 ** int(rng.integers(1, 12)))))
+        label = label[:int(rng.integers(0, len(label) + 1))]    # every length mod 4 and 8
+        data = rng.normal(scale=10.0 ** int(rng.integers(-3, 4)), size=n)
+        raw = float64_multiarray_cdr(label.encode('ascii'), data)
+        back = deserialize_message(raw, Float64MultiArray)
+        assert [(d.label, d.size, d.stride) for d in back.layout.dim] == [(label, n, n)]
+        assert back.layout.data_offset == 0 and list(back.data) == data.tolist()
+        msg = Float64MultiArray(data=data.tolist())
+        msg.layout.dim = [MultiArrayDimension(label=label, size=n, stride=n)]
+        theirs = bytearray(serialize_message(msg))
+        assert len(theirs) == len(raw)
+        pads = _cdr_padding(len(label))
+        assert all(raw[i] == 0 for i in pads)
+        for i in pads:
+            theirs[i] = 0
+        assert bytes(theirs) == raw, (label, n)
+    # the adapter's payload: the message it builds, serialized; non-finite refused
+    adapter = Float64ArrayAdapter(['j1', 'j2'], JointMap(names=('j1', 'j2'),
+                                                         effort_scale=(1000.0, 1.0)))
+    raw, info = adapter.payload([0.5, -2.0], answer_ns=7_000_000, seq=42)
+    back = deserialize_message(raw, Float64MultiArray)
+    assert info is None and list(back.data) == [500.0, -2.0]
+    assert wire.parse_command_label(back.layout.dim[0].label) == (7_000_000, 42)
+    with pytest.raises(ConversionError, match='finite efforts'):
+        adapter.payload([0.0, float('inf')])
+    with pytest.raises(ConversionError, match='2 finite efforts'):
+        adapter.payload([0.0, 1.0, 2.0])
