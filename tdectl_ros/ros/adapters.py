@@ -78,8 +78,10 @@ shoulder is not locked by this, the user (or a fixture) must hold it.
 from abc import ABC, abstractmethod
 import array
 from dataclasses import dataclass
+import functools
+import math
 import struct
-from typing import Any, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -93,7 +95,7 @@ from ..core.omni import (base_joint_index, force_from_joint_torque, joint_torque
 __all__ = [
     'CartesianForceAdapter', 'Float64ArrayAdapter', 'ForceCommand', 'ForceMapping',
     'JointStateEffortAdapter', 'OMNI_COMMON_NAMES', 'OutputAdapter', 'axes_matrix',
-    'base_angles_from_joint_state', 'cartesian_force_command', 'expand_to_base',
+    'base_angles_from_joint_state', 'cartesian_force_command', 'clip_to_limits', 'expand_to_base',
     'fake_omni_common_joint_state', 'float64_multiarray_cdr', 'from_driver_frame',
     'joint_torque_from_driver_force', 'make_output_adapter', 'to_driver_frame', 'to_vector3',
     'to_wrench_stamped',
@@ -321,32 +323,49 @@ def _stamp_msg(stamp_ns: int) -> Any:
     return Time(sec=sec, nanosec=nanosec)
 
 
-#: XCDR1 little-endian encapsulation, one ``MultiArrayDimension``, the label's length.
-_CDR_HEAD = struct.Struct('<4sII')
-#: ``size``, ``stride``, ``data_offset`` and the data's length.
-_CDR_DIM = struct.Struct('<IIII')
+def clip_to_limits(u: Any, lower: Sequence[float], upper: Sequence[float],
+                   safe: Any) -> List[float]:
+    """
+    Return the torque the node puts on the wire for ``u``: clipped to the limits, as floats.
+
+    Each entry is ``min(max(u_i, lower_i), upper_i)``; a non-finite entry is
+    ``safe_i``, and a ``u`` of the wrong length is ``safe`` whole (``safe``:
+    inside the limits, ``TorqueLimits.safe_torque``).  The node's last clip
+    before the output adapter, in Python floats: for the few joints of an arm
+    several times cheaper than the same in numpy (``TorqueLimits.clip``, which
+    ``test/ros/test_adapters.py`` checks it against).
+    """
+    values = u.tolist() if isinstance(u, np.ndarray) else list(u)
+    if len(values) != len(lower):
+        return [float(x) for x in safe]
+    return [float(s) if not math.isfinite(x) else (lo if x < lo else hi if x > hi else float(x))
+            for x, lo, hi, s in zip(values, lower, upper, safe)]
 
 
-def float64_multiarray_cdr(label: bytes, data: np.ndarray) -> bytes:
+@functools.lru_cache(maxsize=256)
+def _cdr_struct(size: int, n: int) -> struct.Struct:
+    """Return the ``Struct`` of a one-dim ``Float64MultiArray`` (label ``size`` with NUL, n)."""
+    pad = -(8 + size) % 4                    # ``size`` after the label: aligned to 4
+    pad8 = -(8 + size + pad + 16) % 8        # the doubles: aligned to 8
+    return struct.Struct(f'<4sII{size - 1}s{1 + pad}xIIII{pad8}x{n}d')
+
+
+def float64_multiarray_cdr(label: bytes, data: Sequence[float]) -> bytes:
     """
     Serialize a ``std_msgs/Float64MultiArray`` with one dimension ``(label, n, n)`` and ``data``.
 
     The bytes rmw's serializer writes for the same message (plain CDR, little
-    endian: the encapsulation header, the dimension count, the label as a
-    length-prefixed NUL-terminated string padded to 4, ``size``, ``stride``,
-    ``data_offset = 0``, the data's length padded to 8, the doubles), with the
-    padding zeroed; ``Publisher.publish`` sends them without converting a
-    Python message (``test/ros/test_adapters.py`` checks them against
-    ``rclpy.serialization`` both ways).  ``data`` is a 1-D float64 array.
+    endian, alignment counted after the 4-byte encapsulation header: the
+    dimension count, the label as a length-prefixed NUL-terminated string
+    padded to 4, ``size``, ``stride``, ``data_offset = 0``, the data's length
+    padded to 8, the doubles), with the padding zeroed; ``Publisher.publish``
+    sends them without converting a Python message
+    (``test/ros/test_adapters.py`` checks them against ``rclpy.serialization``
+    both ways).
     """
     n = len(data)
     size = len(label) + 1
-    offset = 8 + size                        # of the payload, after the label's NUL
-    pad = -offset % 4
-    pad8 = -(offset + pad + 16) % 8
-    return b''.join((_CDR_HEAD.pack(b'\x00\x01\x00\x00', 1, size), label, bytes(1 + pad),
-                     _CDR_DIM.pack(n, n, 0, n), bytes(pad8),
-                     np.ascontiguousarray(data, dtype='<f8').tobytes()))
+    return _cdr_struct(size, n).pack(b'\x00\x01\x00\x00', 1, size, label, n, n, 0, n, *data)
 
 
 class OutputAdapter(ABC):
@@ -431,6 +450,7 @@ class Float64ArrayAdapter(OutputAdapter):
         from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
         n = len(self.joints)
+        self._gains = tuple(self.jmap._arrays[2].tolist())     # the effort gains, as floats
         self._msg = Float64MultiArray()
         self._dim = MultiArrayDimension(label='', size=n, stride=n)
         self._msg.layout.dim = [self._dim]
@@ -450,8 +470,16 @@ class Float64ArrayAdapter(OutputAdapter):
     def payload(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
                 q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
         """Return :meth:`message` serialized (:func:`float64_multiarray_cdr`), written directly."""
+        values = u.tolist() if isinstance(u, np.ndarray) else list(u)
+        try:
+            wire_u = ([float(x) * g for x, g in zip(values, self._gains)]
+                      if len(values) == len(self._gains) else [])
+        except (TypeError, ValueError):
+            wire_u = []
+        if not wire_u or not all(map(math.isfinite, wire_u)):
+            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got {values}')
         return float64_multiarray_cdr(wire.command_label(answer_ns, seq).encode('ascii'),
-                                      self._checked_wire(u)), None
+                                      wire_u), None
 
 
 class JointStateEffortAdapter(OutputAdapter):

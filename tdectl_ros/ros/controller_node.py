@@ -74,8 +74,8 @@ from tdectl_ros.core.modes import Trigger as LoopTrigger
 from tdectl_ros.core.planning.process import PlannerProcess
 from tdectl_ros.loop import Action, ActionKind, ControlLoop, Sample, SampleVerdict
 from tdectl_ros.ros.adapters import (base_angles_from_joint_state, CartesianForceAdapter,
-                                     JointStateEffortAdapter, make_output_adapter,
-                                     OutputAdapter)
+                                     clip_to_limits, JointStateEffortAdapter,
+                                     make_output_adapter, OutputAdapter)
 from tdectl_ros.ros.convert import ConversionError, from_joint_state_msg, JointMap
 from tdectl_ros.ros.params import declare_node_parameters, read_config, updates_from
 from tdectl_ros.ros.qos import profile
@@ -513,8 +513,8 @@ class ControllerNode(LifecycleNode):
         adapter = self.adapter
         if loop is None or adapter is None or self.command_pub is None:
             return
-        u = np.where(np.isfinite(action.u), action.u, loop.safe_u)
-        u = loop.limits.clip(u)
+        limits = loop.limits
+        u = clip_to_limits(action.u, limits.lower, limits.upper, loop.safe_u)
         q_base = action.sample.extra if action.sample is not None else None
         with self._lock:
             self._seq += 1

@@ -231,3 +231,30 @@ def test_the_serialized_float64_command_is_the_message_rclpy_serializes():
         adapter.payload([0.0, float('inf')])
     with pytest.raises(ConversionError, match='2 finite efforts'):
         adapter.payload([0.0, 1.0, 2.0])
+
+
+def test_the_last_clip_before_the_wire_is_the_numpy_clip_and_never_leaves_the_limits():
+    """``clip_to_limits`` (the node's last clip, floats) equals the numpy path it replaced."""
+    from tdectl_ros.core.saturation import TorqueLimits
+    from tdectl_ros.ros.adapters import clip_to_limits
+
+    rng = np.random.default_rng(7)
+    specials = np.array([np.nan, np.inf, -np.inf, 1e308, -1e308, 0.0, -0.0, 5e-324])
+    for k in range(2000):
+        n = int(rng.integers(1, 7))
+        lo = -rng.uniform(0.1, 50.0, n)
+        hi = rng.uniform(0.1, 50.0, n)
+        limits = TorqueLimits(tuple(lo), tuple(hi))
+        safe = limits.safe_torque()
+        u = rng.normal(scale=10.0 ** rng.integers(-2, 4), size=n)
+        mask = rng.random(n) < 0.3
+        u[mask] = rng.choice(specials, size=int(mask.sum()))
+        out = clip_to_limits(u, limits.lower, limits.upper, safe)
+        assert all(type(x) is float for x in out)
+        expected = limits.clip(np.where(np.isfinite(u), u, safe))
+        assert out == expected.tolist()
+        assert all(a <= x <= b for x, a, b in zip(out, lo, hi))
+        assert clip_to_limits(list(u), limits.lower, limits.upper, safe) == out
+        # a vector of the wrong length (not expected from the loop) is the safe torque whole
+        assert clip_to_limits(np.append(u, 1.0), limits.lower, limits.upper, safe) \
+            == safe.tolist()
