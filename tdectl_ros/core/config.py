@@ -319,6 +319,13 @@ class LoopConfig:
                               'at normal priority; 0: the normal scheduler. Needs CAP_SYS_NICE '
                               'or an rtprio limit: refused, the node says so once and runs at '
                               'normal priority', lo=0, hi=99, read_only=True, nodes=_CTRL)
+    control_cpu: int = _p(-1, 'the CPU the control thread runs on while active '
+                          "(sched_setaffinity; cf. ros2_control_node's cpu_affinity), the "
+                          "node's other threads (DDS, watchdog, the planner's) moved to the "
+                          "process's other CPUs, so that none of them delays a step; -1: the "
+                          'scheduler places every thread. A CPU the machine refuses: the '
+                          'node says so once and nothing moves', lo=-1, read_only=True,
+                          nodes=_CTRL)
     planner_cpu: int = _p(-1, 'the CPU the planner process of a planning law runs on '
                           '(sched_setaffinity), so that it never takes the control '
                           "thread's core (e.g. the controller under taskset -c 0, this 1); "

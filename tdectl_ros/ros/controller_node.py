@@ -81,7 +81,8 @@ from tdectl_ros.ros.params import declare_node_parameters, read_config, updates_
 from tdectl_ros.ros.qos import profile
 from tdectl_ros.ros.rarelog import RareLog
 from tdectl_ros.ros.sections import DiagnosticsConfig, IoConfig
-from tdectl_ros.ros.spin import freeze_heap, run_node, set_thread_priority, spin_executor
+from tdectl_ros.ros.spin import (freeze_heap, run_node, set_thread_priority, spin_executor,
+                                 ThreadPlacement)
 
 __all__ = ['ControllerNode', 'main']
 
@@ -156,6 +157,7 @@ class ControllerNode(LifecycleNode):
         self._last_sample_extra: Any = None
         self._planner_seen = (0, 0)
         self._priority_raised = False      # loop.thread_priority in force (while active)
+        self._placement = ThreadPlacement()   # loop.control_cpu (while active)
         self._rare = RareLog(self.get_logger(), _THROTTLE)
         self.command_pub: Any = None
         if enable_communication_interface:
@@ -307,6 +309,7 @@ class ControllerNode(LifecycleNode):
         if self._timer is not None:
             self._timer.reset()
         self._start_watchdog()
+        self._pin_control_thread()          # after the watchdog's start: it moves off the CPU
         self.get_logger().info('active: closing the loop from the next joint state')
         self.publish_diagnostics()         # every transition is reported at once
         return TransitionCallbackReturn.SUCCESS
@@ -328,6 +331,20 @@ class ControllerNode(LifecycleNode):
         if self._priority_raised:
             set_thread_priority(0)
             self._priority_raised = False
+        self._placement.restore()
+
+    def _pin_control_thread(self) -> None:
+        """Put this (the executor's) thread alone on ``loop.control_cpu``, the others off it."""
+        assert self.loop is not None
+        cpu = int(self.loop.config.loop.control_cpu)
+        if cpu < 0:
+            return
+        done, what = self._placement.pin(cpu)
+        if done:
+            self.get_logger().info(f'{what} while active (loop.control_cpu)')
+        else:
+            self.get_logger().warning(f'control thread where the scheduler puts it: {what} '
+                                      '(loop.control_cpu)')
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Publish the safe effort and stop stepping."""

@@ -14,13 +14,14 @@ import io
 import os
 import sys
 import tempfile
-from typing import Any, Callable, Iterator, List, Optional, Tuple, Type
+import threading
+from typing import Any, Callable, Iterator, List, Optional, Set, Tuple, Type
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
 __all__ = ['freeze_heap', 'make_executor', 'run_node', 'set_thread_priority', 'spin_executor',
-           'spin_until_signal']
+           'spin_until_signal', 'ThreadPlacement']
 
 
 def set_thread_priority(priority: int) -> Tuple[bool, str]:
@@ -47,6 +48,68 @@ def set_thread_priority(priority: int) -> Tuple[bool, str]:
         return False, (f'SCHED_FIFO priority {priority} refused ({err.strerror or err}; '
                        'needs CAP_SYS_NICE or an rtprio limit, e.g. /etc/security/limits.conf '
                        '"@realtime - rtprio 99")')
+
+
+class ThreadPlacement:
+    """
+    The calling thread alone on one CPU, the process's other threads off it (and back).
+
+    :meth:`pin` puts the calling thread (the control thread) on ``cpu`` and
+    every other thread of the process alive then (the DDS middleware's, the
+    watchdog, a planner's sender and receiver) on the process's other allowed
+    CPUs; threads those start later inherit their CPUs, threads the control
+    thread starts later inherit ``cpu``.  :meth:`restore` gives every thread
+    the CPUs the process had before.  Linux only (``/proc/self/task``).
+    """
+
+    def __init__(self) -> None:
+        self.saved: Optional[Set[int]] = None
+
+    def pin(self, cpu: int) -> Tuple[bool, str]:
+        """Return ``(done, what)``: where the threads are, or why ``cpu`` was refused."""
+        if not hasattr(os, 'sched_setaffinity'):      # pragma: no cover - not Linux
+            return False, 'CPU affinity is not available on this system'
+        allowed = os.sched_getaffinity(0)
+        if cpu not in allowed:
+            return False, (f'CPU {cpu} refused: this process may use CPUs '
+                           f'{_cpu_list(allowed)} only')
+        others = allowed - {cpu}
+        try:
+            os.sched_setaffinity(0, {cpu})
+        except OSError as err:
+            return False, f'CPU {cpu} refused ({err.strerror or err})'
+        self.saved = allowed
+        moved = self._others(others) if others else 0
+        where = (f'{moved} other threads on CPU {_cpu_list(others)}' if others else
+                 'the only CPU of the process: the other threads share it')
+        return True, f'control thread on CPU {cpu}, {where}'
+
+    def restore(self) -> None:
+        """Give this thread and the others the CPUs the process had before :meth:`pin`."""
+        if self.saved is None:
+            return
+        saved, self.saved = self.saved, None
+        os.sched_setaffinity(0, saved)
+        self._others(saved)
+
+    @staticmethod
+    def _others(cpus: Set[int]) -> int:
+        me = threading.get_native_id()
+        moved = 0
+        for entry in os.listdir('/proc/self/task'):
+            tid = int(entry)
+            if tid == me:
+                continue
+            try:
+                os.sched_setaffinity(tid, cpus)
+                moved += 1
+            except OSError:         # a thread that ended meanwhile
+                pass
+        return moved
+
+
+def _cpu_list(cpus: Set[int]) -> str:
+    return ', '.join(str(c) for c in sorted(cpus))
 
 
 def freeze_heap(*, collect: bool = False) -> None:
