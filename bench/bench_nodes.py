@@ -18,12 +18,14 @@ In one run, one after the other on the same machine, each real-time phase with
 4. law ``anticipating`` (``config/anticipating.yaml``) in timer mode, its
    planner in its own process: the control callback with this law, plans per
    second, late plans and the planner's own time per plan;
-5. pinned (``--no-pinned`` skips it): phase 1 (single-threaded) again with
-   this process on core 0, and phases 2 and 4 with the controller's control
-   thread alone on core 0 and everything else on core 1: ``sim_robot``
-   (``os.sched_setaffinity``), the controller's other threads (DDS, watchdog,
-   the planner's; ``loop.control_cpu: 0``) and the planner process
-   (``loop.planner_cpu: 1``): the controller's own cost apart from core sharing;
+5. pinned (``--no-pinned`` skips it): phases 1 (single-threaded), 2 and 4 again
+   with the controller (this process, all its threads) on core 0 and
+   everything else (``sim_robot``; the planner process by ``loop.planner_cpu:
+   1``) on core 1 (``os.sched_setaffinity``): the controller's own cost apart
+   from core sharing;
+5a. phases 2 and 4 with only the control thread on core 0
+   (``loop.control_cpu: 0``): the controller's other threads (DDS, watchdog,
+   the planner's) on core 1 with ``sim_robot`` and the planner process;
 5b. unpinned with ``loop.thread_priority: 50`` (the control thread under
    SCHED_FIFO, as ros2_control's controller manager runs its loop; skipped
    with the reason where the system refuses it): phases 2 and 4 again;
@@ -108,7 +110,7 @@ def bare_timer(duration: float, events: bool, period: float = 1e-3):
     return np.array(ticks)
 
 
-def controller_realtime(duration: float, config: Path, extra=None, pinned: bool = False):
+def controller_realtime(duration: float, config: Path, extra=None, pinned: str = ''):
     """
     Close the loop with ``sim_robot`` in a subprocess; return the timing records and more.
 
@@ -119,10 +121,11 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
     ``planner`` (a planning law) is ``(plans installed, mean and max seconds per
     plan in the planner, late plans, requests, the planner process's timing)`` over
     the window; ``extras`` the command ``publish()`` times (µs) and the full garbage
-    collections (ms) in the window.  ``pinned``: the control thread (this
-    process's main thread, which spins the executor) alone on ``CONTROL_CORE``
-    (``loop.control_cpu``), this process's other threads, ``sim_robot`` and the
-    planner process on ``OTHER_CORE``.
+    collections (ms) in the window.  ``pinned``: ``'process'``, this process
+    (the controller, all its threads) on ``CONTROL_CORE``; ``'thread'``, only the
+    control thread (this process's main thread, which spins the executor) there
+    (``loop.control_cpu``) and the process's other threads on ``OTHER_CORE``;
+    either way ``sim_robot`` and the planner process on ``OTHER_CORE``.
     """
     from rclpy.parameter import Parameter
 
@@ -138,10 +141,13 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
         preexec_fn=_other_core if pinned else None)
     ctx = Context()
     rclpy.init(context=ctx)
+    pin = Pinned(pinned == 'process')
+    pin.__enter__()
     try:
-        if pinned:      # the control thread on its core, the rest (planner too) on the other
-            extra = {**(extra or {}), 'loop.control_cpu': CONTROL_CORE,
-                     'loop.planner_cpu': OTHER_CORE}
+        if pinned:      # the planner process (of a planning law) beside the simulator
+            extra = {**(extra or {}), 'loop.planner_cpu': OTHER_CORE}
+        if pinned == 'thread':
+            extra['loop.control_cpu'] = CONTROL_CORE
         overrides = to_overrides(load_config(config)) + [
             Parameter('io.state_decimation', value=10)] + [
             Parameter(k, value=v) for k, v in (extra or {}).items()]
@@ -228,6 +234,7 @@ def controller_realtime(duration: float, config: Path, extra=None, pinned: bool 
     finally:
         from tdectl_ros.ros.spin import set_thread_priority
         set_thread_priority(0)        # this thread ran the loop (loop.thread_priority)
+        pin.__exit__()
         rclpy.try_shutdown(context=ctx)
         ctx.destroy()   # the DDS participant too, not at garbage collection
         sim.terminate()
@@ -318,8 +325,10 @@ def main():
     if pinned:
         with Pinned(True):
             bare_pin = np.diff(bare_timer(T, events=False))
-        timer_pin = controller_realtime(T, CONFIG, pinned=True)
-        anti_pin = controller_realtime(T, ANTICIPATING, pinned=True)
+        timer_pin = controller_realtime(T, CONFIG, pinned='process')
+        anti_pin = controller_realtime(T, ANTICIPATING, pinned='process')
+        timer_thr = controller_realtime(T, CONFIG, pinned='thread')
+        anti_thr = controller_realtime(T, ANTICIPATING, pinned='thread')
     from tdectl_ros.ros.spin import set_thread_priority
     fifo, why = set_thread_priority(50)
     set_thread_priority(0)
@@ -350,11 +359,14 @@ def main():
         print(f'| pinned: bare rclpy timer, SingleThreadedExecutor, core {CONTROL_CORE} | '
               f'{len(bare_pin) / T:.1f} Hz | {p50:.0f} / {p99:.0f} / {pmax:.0f} µs | 1.00 '
               '(pinned bare) | - | - |')
-        print_loop(f'pinned: tde_controller, proposed, timer (control thread on core '
-                   f'{CONTROL_CORE}; the rest and sim on {OTHER_CORE})', timer_pin[0], T, p99)
-        print_loop(f'pinned: tde_controller, anticipating, timer (control thread on core '
-                   f'{CONTROL_CORE}; the rest, sim and planner on {OTHER_CORE})', anti_pin[0],
-                   T, p99)
+        print_loop(f'pinned: tde_controller, proposed, timer (core {CONTROL_CORE}; sim on '
+                   f'{OTHER_CORE})', timer_pin[0], T, p99)
+        print_loop(f'pinned: tde_controller, anticipating, timer (core {CONTROL_CORE}; sim '
+                   f'and planner on {OTHER_CORE})', anti_pin[0], T, p99)
+        print_loop(f'loop.control_cpu {CONTROL_CORE}: proposed, timer (the other threads and '
+                   f'sim on {OTHER_CORE})', timer_thr[0], T, p99)
+        print_loop(f'loop.control_cpu {CONTROL_CORE}: anticipating, timer (the other threads, '
+                   f'sim and planner on {OTHER_CORE})', anti_thr[0], T, p99)
     if fifo:
         print_loop('loop.thread_priority 50: proposed, timer', timer_rt[0], T, b99)
         print_loop('loop.thread_priority 50: anticipating, timer', anti_rt[0], T, b99)
@@ -363,7 +375,8 @@ def main():
     print()
     runs = [('timer', timer), ('sample', sample), ('anticipating', anti)]
     if pinned:
-        runs += [('pinned timer', timer_pin), ('pinned anticipating', anti_pin)]
+        runs += [('pinned timer', timer_pin), ('pinned anticipating', anti_pin),
+                 ('control_cpu timer', timer_thr), ('control_cpu anticipating', anti_thr)]
     if fifo:
         runs += [('SCHED_FIFO timer', timer_rt), ('SCHED_FIFO anticipating', anti_rt)]
     for label, run in runs:
@@ -376,12 +389,14 @@ def main():
     print_planner('unpinned', anti, T)
     if pinned:
         print_planner('pinned', anti_pin, T)
+        print_planner('loop.control_cpu', anti_thr, T)
     if fifo:
         print_planner('loop.thread_priority 50', anti_rt, T)
     print()
     print_aims('unpinned', timer, anti, T, b99)
     if pinned:
         print_aims('pinned', timer_pin, anti_pin, T, stats_us(bare_pin)[1])
+        print_aims('loop.control_cpu', timer_thr, anti_thr, T, stats_us(bare_pin)[1])
     if fifo:
         print_aims('loop.thread_priority 50', timer_rt, anti_rt, T, b99)
     rate, steps = lockstep_throughput(min(T, 10.0))
