@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.3207392929998605
+  solve_time: 1.1121016959987173
   build_time: 0.0
 on_limit_fraction:
 - 0.601

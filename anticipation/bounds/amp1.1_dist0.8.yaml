@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.3280524509991665
+  solve_time: 1.0097524840020924
   build_time: 0.0
 on_limit_fraction:
 - 0.381

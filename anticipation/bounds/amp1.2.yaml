@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.3214257739982713
+  solve_time: 1.1040446129991324
   build_time: 0.0
 on_limit_fraction:
 - 0.403

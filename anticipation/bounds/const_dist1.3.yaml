@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 19
-  solve_time: 1.2045910459983133
+  solve_time: 1.1175902469985886
   build_time: 0.0
 on_limit_fraction:
 - 0.549

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.3302555289992597
+  solve_time: 1.0627472560008755
   build_time: 0.0
 on_limit_fraction:
 - 0.295

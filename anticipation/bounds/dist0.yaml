@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.24061232799977
+  solve_time: 1.1237800529997912
   build_time: 0.0
 on_limit_fraction:
 - 0.389

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.2867780050000874
+  solve_time: 1.0198928270001488
   build_time: 0.0
 on_limit_fraction:
 - 0.811

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 21
-  solve_time: 1.3211589259990433
+  solve_time: 0.9228113659992232
   build_time: 0.0
 on_limit_fraction:
 - 0.456

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 21
-  solve_time: 1.1511399519986298
+  solve_time: 1.0778945589991054
   build_time: 0.0
 on_limit_fraction:
 - 0.472

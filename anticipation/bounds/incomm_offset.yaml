@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.5779493229983927
+  solve_time: 1.0657537330007472
   build_time: 0.0
 on_limit_fraction:
 - 0.561

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 27
-  solve_time: 1.5856610629998613
+  solve_time: 1.2026484460002393
   build_time: 0.0
 on_limit_fraction:
 - 0.647

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.351470428000539
+  solve_time: 1.0965208750021702
   build_time: 0.0
 on_limit_fraction:
 - 0.613

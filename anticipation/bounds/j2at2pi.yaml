@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 22
-  solve_time: 1.2451362909996533
+  solve_time: 1.0576654030010104
   build_time: 0.0
 on_limit_fraction:
 - 0.711

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.330319991999204
+  solve_time: 0.9955886480020126
   build_time: 0.0
 on_limit_fraction:
 - 0.618

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.3574766900001123
+  solve_time: 1.0747984890003863
   build_time: 0.0
 on_limit_fraction:
 - 0.663

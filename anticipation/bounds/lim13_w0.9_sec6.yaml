@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.4612502679992758
+  solve_time: 1.0538476150031784
   build_time: 0.0
 on_limit_fraction:
 - 0.605

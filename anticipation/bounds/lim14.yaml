@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.3079856390013447
+  solve_time: 1.1787326769990614
   build_time: 0.0
 on_limit_fraction:
 - 0.684

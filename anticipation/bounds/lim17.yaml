@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 21
-  solve_time: 1.216844636001042
+  solve_time: 1.006276866999542
   build_time: 0.0
 on_limit_fraction:
 - 0.274

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.2818806920004135
+  solve_time: 1.0146450649990584
   build_time: 0.0
 on_limit_fraction:
 - 0.392

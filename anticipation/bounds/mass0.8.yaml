@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 22
-  solve_time: 1.2354224400005478
+  solve_time: 1.0233456789974298
   build_time: 0.0
 on_limit_fraction:
 - 0.259

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 23
-  solve_time: 1.2670729649998975
+  solve_time: 1.0041452769983152
   build_time: 0.0
 on_limit_fraction:
 - 0.879

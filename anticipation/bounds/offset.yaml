@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.338114709000365
+  solve_time: 1.138222945999587
   build_time: 0.0
 on_limit_fraction:
 - 0.543

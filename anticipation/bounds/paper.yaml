@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.3075907839993306
+  solve_time: 1.1118351280001662
   build_time: 0.0
 on_limit_fraction:
 - 0.465

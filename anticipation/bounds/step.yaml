@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 22
-  solve_time: 1.2874321269991924
+  solve_time: 0.9813819180017163
   build_time: 0.0
 on_limit_fraction:
 - 0.292

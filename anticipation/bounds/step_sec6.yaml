@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 20
-  solve_time: 1.2667128660013987
+  solve_time: 0.9567017189983744
   build_time: 0.0
 on_limit_fraction:
 - 0.546

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 20
-  solve_time: 1.140544587999102
+  solve_time: 0.9504495779983699
   build_time: 0.0
 on_limit_fraction:
 - 0.343

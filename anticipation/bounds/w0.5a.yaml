@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 22
-  solve_time: 1.2134556680011883
+  solve_time: 1.0004216999986966
   build_time: 0.0
 on_limit_fraction:
 - 0.422

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.3608399400000053
+  solve_time: 1.1822342819978076
   build_time: 0.0
 on_limit_fraction:
 - 0.517

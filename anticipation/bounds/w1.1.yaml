@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 24
-  solve_time: 1.4102610030004143
+  solve_time: 1.0680754670029273
   build_time: 0.0
 on_limit_fraction:
 - 0.602

@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 25
-  solve_time: 1.4020424129994353
+  solve_time: 1.1787855559996387
   build_time: 0.0
 on_limit_fraction:
 - 0.722

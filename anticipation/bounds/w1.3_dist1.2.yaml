@@ -53,7 +53,7 @@ solver:
   status: Solve_Succeeded
   converged: true
   iterations: 27
-  solve_time: 1.6964203110001108
+  solve_time: 1.1948342949981452
   build_time: 0.0
 on_limit_fraction:
 - 0.768
