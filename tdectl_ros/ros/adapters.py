@@ -387,6 +387,7 @@ class OutputAdapter(ABC):
     def __init__(self, joints: Sequence[str], jmap: Optional[JointMap] = None):
         self.joints = tuple(joints)
         self.jmap = JointMap(names=self.joints) if jmap is None else jmap
+        self._gains = tuple(self.jmap._arrays[2].tolist())     # the effort gains, as floats
 
     @property
     def needs_base_angles(self) -> bool:
@@ -418,18 +419,22 @@ class OutputAdapter(ABC):
         return self.message(np.zeros(len(self.joints)), answer_ns=answer_ns, seq=seq,
                             stamp_ns=stamp_ns)[0]
 
-    def _checked_wire(self, u: Any) -> np.ndarray:
+    def _checked_wire(self, u: Any) -> List[float]:
         """Return the wire efforts of ``u`` (``jmap``'s effort gain), all finite, one per joint."""
-        u = np.asarray(u, dtype=np.float64)
-        wire_u = self.jmap._arrays[2] * u if u.shape == (len(self.joints),) else None
-        if wire_u is None or not np.isfinite(wire_u).all():
-            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got '
-                                  f'{u.tolist()}')
+        values = u.tolist() if isinstance(u, np.ndarray) else list(u)
+        gains = self._gains
+        try:
+            wire_u = ([float(x) * g for x, g in zip(values, gains)]
+                      if len(values) == len(gains) else [])
+        except (TypeError, ValueError):
+            wire_u = []
+        if not wire_u or not all(map(math.isfinite, wire_u)):
+            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got {values}')
         return wire_u
 
     def _wire_efforts(self, u: Any) -> 'array.array[float]':
         """Return the wire efforts of ``u`` (``jmap``'s effort gain) for a message field."""
-        return array.array('d', self._checked_wire(u).tobytes())
+        return array.array('d', self._checked_wire(u))
 
 
 class Float64ArrayAdapter(OutputAdapter):
@@ -450,7 +455,6 @@ class Float64ArrayAdapter(OutputAdapter):
         from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
         n = len(self.joints)
-        self._gains = tuple(self.jmap._arrays[2].tolist())     # the effort gains, as floats
         self._msg = Float64MultiArray()
         self._dim = MultiArrayDimension(label='', size=n, stride=n)
         self._msg.layout.dim = [self._dim]
@@ -470,16 +474,8 @@ class Float64ArrayAdapter(OutputAdapter):
     def payload(self, u: Any, *, answer_ns: int = 0, seq: int = 0, stamp_ns: int = 0,
                 q_base: Any = None) -> Tuple[Any, Optional[ForceCommand]]:
         """Return :meth:`message` serialized (:func:`float64_multiarray_cdr`), written directly."""
-        values = u.tolist() if isinstance(u, np.ndarray) else list(u)
-        try:
-            wire_u = ([float(x) * g for x, g in zip(values, self._gains)]
-                      if len(values) == len(self._gains) else [])
-        except (TypeError, ValueError):
-            wire_u = []
-        if not wire_u or not all(map(math.isfinite, wire_u)):
-            raise ConversionError(f'u: expected {len(self.joints)} finite efforts, got {values}')
         return float64_multiarray_cdr(wire.command_label(answer_ns, seq).encode('ascii'),
-                                      wire_u), None
+                                      self._checked_wire(u)), None
 
 
 class JointStateEffortAdapter(OutputAdapter):
